@@ -1,0 +1,59 @@
+"""Convergence histories: error against run time, recorded outside the timed work."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def max_unshot_power(r, area):
+    """max_i |r_i A_i| over patches and channels: the report's stopping measure."""
+    return float(np.max(np.abs(r) * area[:, None])) if r.size else 0.0
+
+
+def error_norms(B, reference, E, area):
+    """RMS error (area-weighted) and Gortler error of B against a reference solution."""
+    d = reference - B
+    rms = float(np.sqrt((area[:, None] * d * d).sum() / (area.sum() * d.shape[1])))
+    denom = np.linalg.norm(reference - E)
+    gortler = float(np.linalg.norm(d) / denom) if denom > 0 else float(np.linalg.norm(d))
+    return rms, gortler
+
+
+class History:
+    """One record per iteration: seconds, steps, max |r_i A_i|, L2 residual [, RMS, Gortler].
+
+    The clock runs only while the solver works: the time spent here computing norms
+    is excluded (``pause``), as in the report, so ``seconds`` is the solver's own time.
+    """
+
+    def __init__(self, system, reference=None):
+        self.system = system
+        self.reference = reference
+        self.records = []
+        self._t0 = time.perf_counter()
+        self._paused = 0.0
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self._t0 - self._paused
+
+    def record(self, B, r, steps, iteration):
+        """Append a record for iterate B with residual r; return max |r_i A_i|."""
+        seconds = self.elapsed()
+        start = time.perf_counter()
+        area = self.system.area
+        rec = {"iteration": int(iteration), "seconds": seconds, "steps": int(steps),
+               "max_rA": max_unshot_power(r, area),
+               "l2": float(np.sqrt(np.sum(r * r) / r.shape[1]))}
+        if self.reference is not None:
+            rec["rms"], rec["gortler"] = error_norms(B, self.reference, self.system.E, area)
+        self.records.append(rec)
+        self._paused += time.perf_counter() - start
+        return rec["max_rA"]
+
+    def column(self, key):
+        return np.array([r.get(key, np.nan) for r in self.records], dtype=np.float64)
+
+    def to_list(self):
+        return [dict(r) for r in self.records]

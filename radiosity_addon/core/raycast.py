@@ -1,0 +1,96 @@
+"""One small wrapper around embreex that hides its quirks.
+
+Quirks handled here (see FACTS.md): embreex wants float32 (N, 3) arrays, tnear is fixed
+at 0 so origins are offset by the caller's scale-aware epsilon, OCCLUDED answers
+0 for "occluded" and -1 for "free", and one ``run()`` uses one core but releases the
+GIL, so batches are split over threads.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+try:
+    from embreex import rtcore_scene as _rtcs
+    from embreex.mesh_construction import TriangleMesh as _TriangleMesh
+except ImportError as exc:  # pragma: no cover - only without the wheel
+    _rtcs = None
+    _IMPORT_ERROR = exc
+
+# Below this many rays a thread pool costs more than it saves.
+_MIN_RAYS_PER_THREAD = 20000
+
+
+class RayCaster:
+    """Closest-hit and visibility queries against a fixed triangle set.
+
+    Geometry is translated so its bounding-box centre is at the origin before it is
+    rounded to float32: scenes far from the world origin keep their precision.
+
+    Parameters
+    ----------
+    vertices : (nv, 3) float
+    triangles : (nt, 3) int
+    threads : int, optional
+        Threads to trace on; default all cores.
+    """
+
+    def __init__(self, vertices, triangles, threads=None):
+        if _rtcs is None:
+            raise RuntimeError(f"embreex is not available: {_IMPORT_ERROR}")
+        vertices = np.asarray(vertices, dtype=np.float64)
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        self.shift = 0.5 * (lo + hi)
+        self.extent = float(np.linalg.norm(hi - lo)) or 1.0
+        self.threads = threads or os.cpu_count() or 1
+        self._scene = _rtcs.EmbreeScene()
+        _TriangleMesh(self._scene,
+                      np.ascontiguousarray(vertices - self.shift, dtype=np.float32),
+                      np.ascontiguousarray(triangles, dtype=np.int32))
+
+    @property
+    def epsilon(self) -> float:
+        """Origin offset that clears float32 rounding of the surface anywhere in the scene."""
+        # 2^-13 of the extent is ~1000 float32 ulps of the largest recentred coordinate.
+        return self.extent * 1.2e-4
+
+    def intersect(self, origins, directions) -> np.ndarray:
+        """Index of the first triangle hit by each ray, -1 for a miss."""
+        return self._run(origins, directions, None, "INTERSECT")
+
+    def distance(self, origins, directions) -> np.ndarray:
+        """Distance to the first hit (float32), ``inf`` for a miss."""
+        t = self._run(origins, directions, None, "DISTANCE")
+        return np.where(t >= 1e36, np.inf, t)
+
+    def visible(self, origins, directions, dists) -> np.ndarray:
+        """True where nothing lies within ``dists`` along the ray (``directions`` unit)."""
+        return self._run(origins, directions, dists, "OCCLUDED") == -1
+
+    def _run(self, origins, directions, dists, query):
+        o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64) - self.shift,
+                                 dtype=np.float32).reshape(-1, 3)
+        d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
+        if dists is not None:
+            # embreex writes into a float32 tfar array in place: always give it a copy.
+            dists = np.array(np.broadcast_to(dists, (len(o),)), dtype=np.float32)
+        count = len(o)
+        chunks = min(self.threads, max(1, count // _MIN_RAYS_PER_THREAD))
+        if chunks == 1:
+            return self._scene.run(o, d, dists=dists, query=query)
+        if not self._scene.is_committed:
+            # The first run() commits; committing from two threads at once would race.
+            self._scene.run(o[:1], d[:1], query=query)
+        bounds = np.linspace(0, count, chunks + 1).astype(int)
+
+        def part(k):
+            s, e = bounds[k], bounds[k + 1]
+            return self._scene.run(o[s:e], d[s:e],
+                                   dists=None if dists is None else dists[s:e],
+                                   query=query)
+
+        with ThreadPoolExecutor(chunks) as pool:
+            return np.concatenate(list(pool.map(part, range(chunks))))
