@@ -24,3 +24,13 @@ package: $(STAMP)
 
 clean:
 	rm -rf $(OUT) dist radiosity_addon/wheels
+
+# Benchmarks print ratios measured in one run; outputs go to $(OUT)/bench/.
+.PHONY: bench bench-formfactors bench-solvers bench-animation
+bench: bench-formfactors bench-solvers bench-animation
+bench-formfactors: $(STAMP)
+	$(PY) benchmarks/bench_formfactors.py --out $(OUT)/bench
+bench-solvers: $(STAMP)
+	$(PY) benchmarks/bench_solvers.py --out $(OUT)/bench
+bench-animation: $(STAMP)
+	$(PY) benchmarks/bench_animation.py --out $(OUT)/bench

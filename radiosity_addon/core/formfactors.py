@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .matrix import DenseMatrix
 from .raycast import RayCaster
 from .sampling import PatchSampler, cosine_directions, r4_sequence
 
@@ -25,8 +26,8 @@ class FormFactors:
 
     Attributes
     ----------
-    matrix : (n, n) float32 ndarray
-        ``matrix[i, j]`` = F_ij.
+    matrix : DenseMatrix or CSRMatrix
+        F_ij, behind the interface of ``matrix.py``.
     sky : (n,) float64
         Fraction of each patch's rays that left the scene.
     rays_per_patch : int
@@ -34,7 +35,7 @@ class FormFactors:
         Rays traced, seconds, storage description.
     """
 
-    matrix: np.ndarray
+    matrix: object
     sky: np.ndarray
     rays_per_patch: int
     estimator: str = "shooting"
@@ -42,14 +43,14 @@ class FormFactors:
 
     @property
     def n(self) -> int:
-        return self.matrix.shape[0]
+        return self.matrix.n
 
     def row_sums(self) -> np.ndarray:
-        return np.asarray(self.matrix.sum(axis=1), dtype=np.float64)
+        return self.matrix.row_sums()
 
     def matmul(self, x):
-        """F @ x for x of shape (n,) or (n, c), in float64."""
-        return self.matrix @ np.asarray(x, dtype=self.matrix.dtype)
+        """F @ x for x of shape (n,) or (n, c)."""
+        return self.matrix.matmul(x)
 
 
 def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None):
@@ -97,6 +98,7 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None):
         if progress is not None:
             progress(p1 / n)
     seconds = time.perf_counter() - t0
-    stats = {"rays": n * N, "seconds": seconds, "storage": "dense float32",
-             "bytes": int(F.nbytes), "density": float(np.count_nonzero(F)) / F.size}
-    return FormFactors(F, escaped / N, N, "shooting", stats)
+    M = DenseMatrix(F)
+    stats = {"rays": n * N, "seconds": seconds, "storage": M.storage,
+             "bytes": M.nbytes, "density": M.density}
+    return FormFactors(M, escaped / N, N, "shooting", stats)

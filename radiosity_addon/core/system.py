@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from .matrix import DenseMatrix
+
 
 class RadiositySystem:
     """B = E + diag(rho) F B for every column (colour channel or frame) of E.
 
     Parameters
     ----------
-    F : object with ``matmul(x)`` and ``matrix``, or an (n, n) ndarray
-        Form factors; ``F.matmul(x)`` returns F @ x for x of shape (n, c).
+    F : FormFactors, a matrix of ``matrix.py``, or an (n, n) ndarray
+        Form factors; ``self.F`` is always the ``matrix.py`` interface.
     rho : (n, c) float
         Reflectivity per patch and column.
     E : (n, c) float
@@ -21,7 +23,9 @@ class RadiositySystem:
     """
 
     def __init__(self, F, rho, E, area):
-        self.F = F if hasattr(F, "matmul") else _Dense(np.asarray(F))
+        if isinstance(F, np.ndarray):
+            F = DenseMatrix(F)
+        self.F = getattr(F, "matrix", F)
         self.rho = np.atleast_2d(np.asarray(rho, dtype=np.float64).T).T
         self.E = np.atleast_2d(np.asarray(E, dtype=np.float64).T).T
         self.area = np.asarray(area, dtype=np.float64).reshape(-1)
@@ -56,11 +60,3 @@ class RadiositySystem:
     def rho_avg(self) -> np.ndarray:
         """Area-weighted mean reflectivity per column."""
         return self.area @ self.rho / self.area.sum()
-
-
-class _Dense:
-    def __init__(self, matrix):
-        self.matrix = matrix
-
-    def matmul(self, x):
-        return self.matrix @ np.asarray(x, dtype=self.matrix.dtype)
