@@ -1,0 +1,22 @@
+"""Blender glue: properties, operators and panel, registered in order."""
+
+from __future__ import annotations
+
+import bpy
+
+from . import properties
+from .operators import classes as _operator_classes
+
+classes = (properties.RadiositySettings, *_operator_classes)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    properties.register_properties()
+
+
+def unregister():
+    properties.unregister_properties()
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
