@@ -14,8 +14,8 @@ import numpy as np
 WHITE = (0.725, 0.71, 0.68)
 RED = (0.63, 0.065, 0.05)
 GREEN = (0.14, 0.45, 0.091)
-# Spectrum of the published light reduced to RGB, scaled so that red is 1.
-LIGHT_COLOUR = (1.0, 0.706, 0.235)
+# A neutral white light, so that colour bleeding is the walls' doing alone.
+LIGHT_COLOUR = (1.0, 1.0, 1.0)
 LIGHT_STRENGTH = 40.0
 # The light hangs this far below the ceiling: coplanar faces make ray hits ambiguous.
 LIGHT_DROP_MM = 1.0

@@ -1,0 +1,94 @@
+"""The Cornell box baked through the operator, in the real bpy module with real embreex."""
+
+from __future__ import annotations
+
+import json
+
+import bpy
+import numpy as np
+import pytest
+
+
+def _corner_colours(ob, name="Radiosity"):
+    attr = ob.data.color_attributes[name]
+    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
+    attr.data.foreach_get("color", rgba)
+    return rgba.reshape(-1, 4)[:, :3]
+
+
+def _vertex_positions(ob):
+    co = np.empty(len(ob.data.vertices) * 3)
+    ob.data.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+def test_cornell_bake_values(cornell):
+    scene, objects = cornell
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    report = json.loads(scene.radiosity.last_report)
+    assert report["converged"] and report["patches"] > 500
+    assert set(report["seconds"]) >= {"read_scene", "form_factors", "solve", "write_colours",
+                                      "total"}
+    assert report["history"] and {"seconds", "steps", "max_rA", "l2"} <= set(report["history"][0])
+    by_name = {ob.name: ob for ob in objects}
+    for ob in objects:
+        c = _corner_colours(ob)
+        assert c.shape[0] == len(ob.data.vertices)  # POINT domain by default
+        assert np.isfinite(c).all() and (c >= 0).all()
+
+    floor = by_name["Floor"]
+    c, p = _corner_colours(floor), _vertex_positions(floor)
+    light = by_name["Light"].data.vertices
+    lx = np.mean([v.co.x for v in light])
+    ly = np.mean([v.co.y for v in light])
+    # The blocks stand under much of the light: compare the brightest floor point near
+    # its projection with the floor's four corners.
+    under = np.hypot(p[:, 0] - lx, p[:, 1] - ly) < 0.12
+    corners = np.argsort(np.hypot(p[:, 0] - p[:, 0].mean(), p[:, 1] - p[:, 1].mean()))[-4:]
+    assert c[under].sum(axis=1).max() > 1.3 * c[corners].sum(axis=1).max()
+
+    # Colour bleeding: the white floor and ceiling next to the red wall (x ~ 0.55) have
+    # more red than green, next to the green wall (x ~ 0) more green than red.
+    for name in ("Floor", "Ceiling"):
+        ob = by_name[name]
+        c, p = _corner_colours(ob), _vertex_positions(ob)
+        near_red = c[p[:, 0] > 0.5].mean(axis=0)
+        near_green = c[p[:, 0] < 0.05].mean(axis=0)
+        assert near_red[0] > near_red[1], name
+        assert near_green[1] > near_green[0], name
+
+
+def test_flat_domain(cornell):
+    scene, objects = cornell
+    scene.radiosity.domain = "CORNER"
+    scene.radiosity.attribute_name = "Flat"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    for ob in objects:
+        attr = ob.data.color_attributes["Flat"]
+        assert attr.domain == "CORNER" and attr.data_type == "FLOAT_COLOR"
+        assert len(attr.data) == len(ob.data.loops)
+
+
+def test_no_light_leaves_scene_unchanged(cornell):
+    scene, objects = cornell
+    for mat in bpy.data.materials:
+        bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+        bsdf.inputs["Emission Strength"].default_value = 0.0
+    before = {ob.name: set(ob.data.attributes.keys()) for ob in objects}
+    with pytest.raises(RuntimeError, match="nothing emits light"):
+        bpy.ops.radiosity.bake()
+    assert scene.radiosity.last_report == ""
+    assert {ob.name: set(ob.data.attributes.keys()) for ob in objects} == before
+
+
+def test_display_material_on_and_off(cornell):
+    from radiosity_addon.blender import display
+
+    scene, objects = cornell
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    own = {ob.name: [s.material.name for s in ob.material_slots] for ob in objects}
+    display.show(objects, "Radiosity")
+    assert all(s.material.name == display.MATERIAL_NAME for ob in objects for s in ob.material_slots)
+    assert all(ob.data.materials[0].name == own[ob.name][0] for ob in objects)
+    display.hide(objects)
+    assert {ob.name: [s.material.name for s in ob.material_slots] for ob in objects} == own
