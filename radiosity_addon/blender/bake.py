@@ -11,9 +11,11 @@ import time
 import numpy as np
 
 from ..core import formfactors
+from ..core.ffcache import cached_form_factors
 from ..core.solvers import solve
 from ..core.system import RadiositySystem
 from . import attributes
+from .lighting import light_scene
 from .scene_read import SceneReadError, read_scene
 
 
@@ -47,9 +49,10 @@ def bake(context, objects, settings, progress=None):
     except (SceneReadError, ValueError) as exc:
         raise BakeError(str(exc)) from exc
     patches = scene.patches
-    if not (patches.emission > 0).any():
-        raise BakeError("nothing emits light: give a material emission (strength > 0) "
-                        "before baking")
+    lighting = light_scene(context, scene)
+    if not (lighting.emission > 0).any():
+        raise BakeError("nothing emits light: add a lamp or give a material emission "
+                        "(strength > 0) before baking")
     for ob in objects:
         try:
             attributes.check_writable(ob, settings.attribute_name, settings.domain)
@@ -58,12 +61,13 @@ def bake(context, objects, settings, progress=None):
     seconds["read_scene"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    ff = formfactors.shoot(patches, settings.rays_per_patch, seed=settings.seed,
-                           progress=lambda f: say("form factors", f))
+    ff, cache_hit = cached_form_factors(
+        patches, lambda: formfactors.shoot(patches, settings.rays_per_patch, seed=settings.seed,
+                                           progress=lambda f: say("form factors", f)))
     seconds["form_factors"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    system = RadiositySystem(ff, patches.rho, patches.emission, patches.area)
+    system = RadiositySystem(ff, patches.rho, lighting.emission, patches.area)
     last = {"n": 0}
 
     def on_record(rec):
@@ -95,12 +99,14 @@ def bake(context, objects, settings, progress=None):
         "patches": patches.n,
         "objects": [p.name for p in scene.objects],
         "rays": ff.stats["rays"],
-        "form_factors": {k: v for k, v in ff.stats.items() if k != "seconds"},
+        "form_factors": {**{k: v for k, v in ff.stats.items() if k != "seconds"},
+                         "cache_hit": cache_hit},
+        "lighting": lighting.sources,
         "method": result.method,
         "iterations": result.iterations,
         "converged": result.converged,
         "message": result.message,
         "seconds": seconds,
         "history": result.history,
-        "notes": scene.notes,
+        "notes": scene.notes + lighting.notes,
     }

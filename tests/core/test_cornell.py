@@ -56,11 +56,12 @@ def test_closed_box_energy_balance():
     ps = _closed_box()
     ff = shoot(ps, 512)
     res = solve(RadiositySystem(ff, ps.rho, ps.emission, ps.area), "jacobi", tol=1e-10)
-    # Closed box, grey rho: total emitted power = total absorbed power.
+    # Closed box, grey rho: total emitted power = total absorbed power (up to the
+    # sampling error of sum_i A_i F_ij = A_j, which shooting meets only on average).
     emitted = (ps.emission[:, 0] * ps.area).sum()
     absorbed = ((1 - ps.rho[:, 0]) * (res.B[:, 0] - ps.emission[:, 0]) / ps.rho[:, 0]
                 * ps.area).sum()
-    assert absorbed == pytest.approx(emitted, rel=1e-6)
+    assert absorbed == pytest.approx(emitted, rel=5e-3)
 
 
 def test_cornell_box_arrays():
