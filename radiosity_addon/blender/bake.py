@@ -12,10 +12,11 @@ import numpy as np
 
 from ..core import formfactors
 from ..core.ffcache import cached_form_factors
+from ..core.raycast import RayCaster
 from ..core.solvers import solve
 from ..core.system import RadiositySystem
 from . import attributes
-from .lighting import light_scene
+from .lighting import has_light, light_scene
 from .scene_read import SceneReadError, read_scene
 
 
@@ -49,8 +50,7 @@ def bake(context, objects, settings, progress=None):
     except (SceneReadError, ValueError) as exc:
         raise BakeError(str(exc)) from exc
     patches = scene.patches
-    lighting = light_scene(context, scene)
-    if not (lighting.emission > 0).any():
+    if not has_light(context, scene):
         raise BakeError("nothing emits light: add a lamp or give a material emission "
                         "(strength > 0) before baking")
     for ob in objects:
@@ -61,10 +61,16 @@ def bake(context, objects, settings, progress=None):
     seconds["read_scene"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    caster = RayCaster(patches.vertices, patches.triangles)
     ff, cache_hit = cached_form_factors(
         patches, lambda: formfactors.shoot(patches, settings.rays_per_patch, seed=settings.seed,
+                                           caster=caster,
                                            progress=lambda f: say("form factors", f)))
     seconds["form_factors"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    lighting = light_scene(context, scene, caster=caster, form_factors=ff)
+    seconds["lighting"] = time.perf_counter() - t
 
     t = time.perf_counter()
     system = RadiositySystem(ff, patches.rho, lighting.emission, patches.area)
