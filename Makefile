@@ -34,3 +34,8 @@ bench-solvers: $(STAMP)
 	$(PY) benchmarks/bench_solvers.py --out $(OUT)/bench
 bench-animation: $(STAMP)
 	$(PY) benchmarks/bench_animation.py --out $(OUT)/bench
+
+# The report's experiment (docs/paper.md): writes docs/results/paper/, caches form factors.
+.PHONY: paper
+paper: $(STAMP)
+	$(PY) blender_scripts/paper.py --out docs/results/paper --cache $(OUT)/paper_cache

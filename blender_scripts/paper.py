@@ -1,0 +1,396 @@
+"""Reproduce the report's experiment: error against run time for every method, cases A-F.
+
+    python blender_scripts/paper.py [--out DIR] [--cache DIR] [--cases ABCDEF] ...
+    make paper
+
+For each case of ``core.scene_sphere_room`` (the report's sphere in a room): shoot
+the form factors (cached on disk), analyse the spectrum of G, solve with every method
+of ``core.solvers.METHODS`` from its own starting guess to max |r_i A_i| < 1e-6 with
+the direct solve as reference, and write to DIR (default docs/results/paper/):
+
+- ``case_X.json``: scene, form factors, spectrum, every method's history;
+- ``case_X_<measure>_<seconds|steps>.png``: error against time / steps, one line per
+  method, for the four measures;
+- ``eigenvalues.png``, ``spectrum_density.png``, ``case_X_eigenvalues.png``;
+- ``table.md`` and ``table.json``: time to tolerance, fastest first (the report's Table 2
+  at 1e-3, and the same at other tolerances).
+
+No bpy is needed, except for ``--blend FILE``, which writes one case's scene as a
+.blend file (materials the add-on reads: Principled base colour and emission).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from radiosity_addon.core import solvers, spectrum  # noqa: E402
+from radiosity_addon.core.formfactors import shoot  # noqa: E402
+from radiosity_addon.core.matrix import DenseMatrix  # noqa: E402
+from radiosity_addon.core.plot import save_line_plot  # noqa: E402
+from radiosity_addon.core.raycast import RayCaster  # noqa: E402
+from radiosity_addon.core.scene_sphere_room import CASES, sphere_in_room  # noqa: E402
+from radiosity_addon.core.system import RadiositySystem  # noqa: E402
+
+#: The report's stopping test, and the other tolerances the tables read off histories.
+REPORT_TOL = 1e-3
+TOLERANCES = (1e-1, 1e-2, REPORT_TOL, 1e-6)
+MEASURES = {"max_rA": "max |r_i A_i|", "l2": "L2 residual",
+            "rms": "RMS error", "gortler": "Gortler error"}
+# Histories longer than this are thinned for the JSON and the plots (not for the tables).
+MAX_RECORDS = 1500
+
+
+# ---------------------------------------------------------------------------
+# Scene, form factors, spectrum
+
+
+def form_factors(patches, rays, seed, cache):
+    """Shot form factors of ``patches``, from the cache when the same scene was shot before.
+
+    Returns the (n, n) float32 matrix and the shooting stats (``cached`` says which).
+    """
+    key = hashlib.sha1()
+    for a in (patches.vertices, patches.triangles, patches.tri_patch):
+        key.update(np.ascontiguousarray(a).tobytes())
+    key.update(f"{rays}/{seed}".encode())
+    path = Path(cache) / f"ff_{key.hexdigest()[:16]}.npz"
+    if path.exists():
+        with np.load(path) as z:
+            return z["F"], dict(json.loads(str(z["stats"])), cached=True)
+    ff = shoot(patches, rays, seed=seed)
+    F = ff.matrix.to_dense()
+    stats = {k: ff.stats[k] for k in ("rays", "seconds", "density")}
+    stats["rays_per_patch"] = rays
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, F=F, stats=json.dumps(stats))
+    return F, dict(stats, cached=False)
+
+
+def visible_pair_density(patches):
+    """Fraction of (i, j) pairs, diagonal included, whose centroids face and see each other.
+
+    The structural density the shooting estimate tends to as rays per patch grow.
+    """
+    caster = RayCaster(patches.vertices, patches.triangles)
+    c, nrm, n = patches.centroid, patches.normal, patches.n
+    i, j = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
+    d = c[j] - c[i]
+    dist = np.linalg.norm(d, axis=1)
+    d /= np.where(dist > 0, dist, 1.0)[:, None]
+    facing = ((np.einsum("ij,ij->i", d, nrm[i]) > 1e-9)
+              & (np.einsum("ij,ij->i", d, nrm[j]) < -1e-9))
+    eps = caster.epsilon
+    k = np.flatnonzero(facing)
+    seen = caster.visible(c[i[k]] + eps * nrm[i[k]], d[k], dist[k] - 2 * eps)
+    return (int(seen.sum()) + n) / n ** 2
+
+
+# ---------------------------------------------------------------------------
+# Solving and reading histories
+
+
+def time_to(history, tol):
+    """The first record with max |r_i A_i| < tol, or None."""
+    return next((r for r in history if r["max_rA"] < tol), None)
+
+
+def thin(history, tols=TOLERANCES, limit=MAX_RECORDS):
+    """At most about ``limit`` records: every k-th, the last, and each tolerance's first."""
+    if len(history) <= limit:
+        return list(history)
+    stride = -(-len(history) // limit)
+    keep = set(range(0, len(history), stride)) | {len(history) - 1}
+    keep |= {history.index(r) for r in (time_to(history, t) for t in tols) if r is not None}
+    return [history[k] for k in sorted(keep)]
+
+
+def run_methods(system, reference, methods, tol, repeats):
+    """Solve with every method ``repeats`` times, interleaved so noise spreads evenly.
+
+    Returns, per method: the run with the median total time (its full history) and,
+    per tolerance, the median seconds to reach it over the runs that did.
+    """
+    runs = {name: [] for name in methods}
+    for _ in range(repeats):
+        for name in methods:
+            try:
+                res = solvers.METHODS[name](system, tol=tol, tol_mode="absolute",
+                                            reference=reference)
+            except solvers.SolveError as exc:
+                runs[name].append({"error": str(exc)})
+                continue
+            runs[name].append({"info": res.info, "converged": res.converged,
+                               "message": res.message, "seconds": res.seconds,
+                               "iterations": res.iterations, "steps": res.steps,
+                               "matvecs": res.matvecs, "history": res.history})
+    out = {}
+    for name, rs in runs.items():
+        ok = [r for r in rs if "error" not in r]
+        if not ok:
+            out[name] = {"error": rs[0]["error"]}
+            continue
+        median = sorted(ok, key=lambda r: r["seconds"])[len(ok) // 2]
+        reached = {}
+        for t in TOLERANCES:
+            hits = [h for h in (time_to(r["history"], t) for r in ok) if h is not None]
+            if hits:
+                secs = sorted(h["seconds"] for h in hits)
+                first = time_to(median["history"], t) or hits[0]
+                reached[f"{t:g}"] = {"seconds": secs[len(secs) // 2], "runs": secs,
+                                     "steps": first["steps"], "iterations": first["iteration"]}
+        out[name] = dict(median, history=thin(median["history"]), records=len(median["history"]),
+                         to_tol=reached, repeats=len(ok))
+    return out
+
+
+def run_case(case, args):
+    """Everything for one case, as the dict written to case_X.json."""
+    patches, meta = sphere_in_room(case, args.grid, args.sphere_patches)
+    F, ff_stats = form_factors(patches, args.rays, args.seed, args.cache)
+    rho, E, area = patches.rho[:, :1], patches.emission[:, :1], patches.area
+    t0 = time.perf_counter()
+    spec = spectrum.analyse(F, rho[:, 0], area)
+    spec["seconds"] = time.perf_counter() - t0
+    spec["visible_pair_density"] = visible_pair_density(patches)
+    system = RadiositySystem(DenseMatrix(F), rho, E, area)
+    # The reference: the exact solution of the stored (float32) system.
+    reference = np.linalg.solve(spectrum.system_matrix(F, rho[:, 0]), E)
+    methods = [m for m in solvers.METHODS if not args.methods or m in args.methods]
+    results = run_methods(system, reference, methods, args.tol, args.repeats)
+    scene = {k: v for k, v in meta.items() if k not in ("faces", "surface")}
+    scene.update(n=patches.n, max_EA=float(np.max(E[:, 0] * area)),
+                 total_area=float(area.sum()))
+    return {"case": case, "scene": scene, "form_factors": ff_stats, "spectrum": spec,
+            "tol": args.tol, "repeats": args.repeats, "methods": results}
+
+
+# ---------------------------------------------------------------------------
+# Plots and tables
+
+
+def plot_case(res, out):
+    """Error against seconds and against steps, per measure; the case's eigenvalues."""
+    case, written = res["case"], []
+    methods = {m: r for m, r in res["methods"].items() if "history" in r}
+    for key, label in MEASURES.items():
+        for axis in ("seconds", "steps"):
+            series = [(m, [h[axis] for h in r["history"]], [h.get(key, np.nan) for h in r["history"]])
+                      for m, r in methods.items()]
+            if key == "max_rA":
+                xs = [x for _, xx, _ in series for x in xx] or [0.0]
+                series.append((f"tol {REPORT_TOL:g}", [min(xs), max(xs)], [REPORT_TOL] * 2))
+            path = out / f"case_{case}_{key}_{axis}.png"
+            save_line_plot(path, series, title=f"case {case}: {label} against {axis}",
+                           xlabel=axis, ylabel=label, logy=True)
+            written.append(path.name)
+    spec = res["spectrum"]
+    eigs = spec["eigenvalues"]
+    x = np.linspace(0, 1, len(eigs)).tolist()
+
+    def bounds(label, lo_hi):
+        # Two horizontal lines in one series: a NaN breaks the line between them.
+        return label, [0, 1, np.nan, 0, 1], [lo_hi[0]] * 2 + [np.nan] + [lo_hi[1]] * 2
+
+    series = [("eigenvalues of G", x, eigs),
+              bounds("Gerschgorin (rows and columns)", spec["gerschgorin"]["both"]),
+              bounds("1 -/+ rho_avg", spec["rho_avg_bounds"])]
+    path = out / f"case_{case}_eigenvalues.png"
+    save_line_plot(path, series, title=f"case {case}: spectrum of G and its bounds",
+                   xlabel="rank / n", ylabel="eigenvalue", logy=False)
+    return written + [path.name]
+
+
+def plot_spectra(results, out):
+    """All cases' sorted eigenvalues and spectral densities on one plot each."""
+    sorted_ev, dens = [], []
+    for res in results:
+        eigs = np.asarray(res["spectrum"]["eigenvalues"])
+        sorted_ev.append((res["case"], np.linspace(0, 1, len(eigs)), eigs))
+        centres, d = spectrum.histogram(eigs, bins=40)
+        dens.append((res["case"], centres, d))
+    save_line_plot(out / "eigenvalues.png", sorted_ev, title="eigenvalues of G, ascending",
+                   xlabel="rank / n", ylabel="eigenvalue", logy=False)
+    save_line_plot(out / "spectrum_density.png", dens, title="spectral density of G",
+                   xlabel="eigenvalue", ylabel="fraction per unit", logy=True)
+    return ["eigenvalues.png", "spectrum_density.png"]
+
+
+def rankings(results, tol):
+    """Per case: [(method, seconds, steps, iterations, converged)], fastest first."""
+    table = {}
+    for res in results:
+        rows = []
+        for m, r in res["methods"].items():
+            hit = r.get("to_tol", {}).get(f"{tol:g}")
+            if hit is not None:
+                rows.append({"method": m, "seconds": hit["seconds"], "steps": hit["steps"],
+                             "iterations": hit["iterations"]})
+            else:
+                rows.append({"method": m, "seconds": None, "status": r.get("error") or r["message"]})
+        rows.sort(key=lambda row: np.inf if row["seconds"] is None else row["seconds"])
+        table[res["case"]] = rows
+    return table
+
+
+def _cell(row, fastest):
+    if row["seconds"] is None:
+        return f"{row['method']} failed"
+    ratio = row["seconds"] / fastest if fastest else 1.0
+    return f"{row['method']} {row['seconds'] * 1e3:.3g} ms (x{ratio:.3g})"
+
+
+def tables_markdown(results, tables, command):
+    """The tables as markdown: Table 2 at every tolerance, then steps and iterations."""
+    cases = [r["case"] for r in results]
+    lines = [f"Generated by `{command}`.", ""]
+    for tol, table in tables.items():
+        lines += [f"### Time to max |r_i A_i| < {tol}, fastest first", "",
+                  "| " + " | ".join(cases) + " |", "|" + "---|" * len(cases)]
+        depth = max(len(table[c]) for c in cases)
+        for k in range(depth):
+            cells = []
+            for c in cases:
+                rows = table[c]
+                fastest = rows[0]["seconds"] if rows and rows[0]["seconds"] else None
+                cells.append(_cell(rows[k], fastest) if k < len(rows) else "")
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += [f"### Steps and iterations to {REPORT_TOL:g}", "",
+              "| case | method | ms | steps | iterations | status |", "|---|---|---|---|---|---|"]
+    for c in cases:
+        for row in tables[f"{REPORT_TOL:g}"][c]:
+            if row["seconds"] is None:
+                lines.append(f"| {c} | {row['method']} | | | | {row['status']} |")
+            else:
+                lines.append(f"| {c} | {row['method']} | {row['seconds'] * 1e3:.3g} | "
+                             f"{row['steps']} | {row['iterations']} | |")
+    lines += ["", "### Cases", "",
+              "| case | n | rho_avg | density of G | visible pairs | lambda_min | lambda_max "
+              "| Gerschgorin | 1 -/+ rho_avg | skew bound | form factors |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        s, f = r["spectrum"], r["form_factors"]
+        g = s["gerschgorin"]["both"]
+        lines.append(
+            f"| {r['case']} | {s['n']} | {s['rho_avg']:.3f} | {s['density']:.1%} | "
+            f"{s['visible_pair_density']:.1%} | {s['lambda_min']:.4f} | {s['lambda_max']:.4f} | "
+            f"[{g[0]:.3f}, {g[1]:.3f}] | [{s['rho_avg_bounds'][0]:.2f}, {s['rho_avg_bounds'][1]:.2f}]"
+            f" | {s['skew']:.2g} | {f['rays_per_patch']} rays/patch, {f['seconds']:.2f} s |")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------
+# Blender
+
+
+def build_blender_scene(case, grid=12, sphere_patches=128):
+    """Add the case's scene to the current bpy scene: objects Room, Light and Sphere.
+
+    One polygon per patch, so the add-on reads back the same patches; materials are
+    Principled BSDFs with the patches' grey rho as base colour and E as emission strength.
+    """
+    import bpy
+
+    patches, meta = sphere_in_room(case, grid, sphere_patches)
+    objects = []
+    surface = np.array(meta["surface"])
+    groups = {"Room": (surface != "light") & (surface != "sphere"),
+              "Light": surface == "light", "Sphere": surface == "sphere"}
+    for name, mask in groups.items():
+        faces = [meta["faces"][k] for k in np.flatnonzero(mask)]
+        used, inverse = np.unique(np.concatenate(faces), return_inverse=True)
+        sizes = np.cumsum([0] + [len(f) for f in faces])
+        local = [inverse[sizes[k]:sizes[k + 1]].tolist() for k in range(len(faces))]
+        mesh = bpy.data.meshes.new(name)
+        mesh.from_pydata(patches.vertices[used].tolist(), [], local)
+        mesh.validate()
+        first = np.flatnonzero(mask)[0]
+        rho, e = float(patches.rho[first, 0]), float(patches.emission[first, 0])
+        mat = bpy.data.materials.new(name)
+        if mat.node_tree is None:
+            mat.use_nodes = True
+        bsdf = next(nd for nd in mat.node_tree.nodes if nd.type == "BSDF_PRINCIPLED")
+        bsdf.inputs["Base Color"].default_value = (rho, rho, rho, 1.0)
+        bsdf.inputs["Emission Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+        bsdf.inputs["Emission Strength"].default_value = e
+        mat.diffuse_color = (rho, rho, rho, 1.0)
+        mesh.materials.append(mat)
+        objects.append(bpy.data.objects.new(name, mesh))
+        bpy.context.scene.collection.objects.link(objects[-1])
+    return objects
+
+
+def write_blend(case, path, grid=12, sphere_patches=128):
+    """Write the case's scene, alone, as a .blend file."""
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    build_blender_scene(case, grid, sphere_patches)
+    bpy.ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()))
+
+
+# ---------------------------------------------------------------------------
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="paper.py", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "paper")
+    parser.add_argument("--cache", type=Path, default=ROOT / "out" / "paper_cache",
+                        help="form-factor cache (default out/paper_cache)")
+    parser.add_argument("--cases", default="".join(CASES), help="cases to run, e.g. AD")
+    parser.add_argument("--grid", type=int, default=12, help="patches per room-face edge")
+    parser.add_argument("--sphere-patches", type=int, default=128)
+    parser.add_argument("--rays", type=int, default=8000, help="rays shot per patch")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--tol", type=float, default=1e-6,
+                        help="absolute max |r_i A_i| every method runs to")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per method (median kept)")
+    parser.add_argument("--methods", nargs="*", help="subset of solvers.METHODS")
+    parser.add_argument("--blend", type=Path, help="only write the first case as this .blend")
+    args = parser.parse_args(argv)
+    unknown = set(args.cases) - set(CASES)
+    if unknown:
+        parser.error(f"unknown case(s) {''.join(sorted(unknown))}")
+    if args.blend:
+        write_blend(args.cases[0], args.blend, args.grid, args.sphere_patches)
+        print(f"wrote {args.blend}")
+        return None
+
+    command = "python blender_scripts/paper.py" + "".join(f" {a}" for a in (argv or sys.argv[1:]))
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for case in args.cases:
+        t0 = time.perf_counter()
+        res = run_case(case, args)
+        res["plots"] = plot_case(res, args.out)
+        (args.out / f"case_{case}.json").write_text(json.dumps(res, indent=1) + "\n")
+        results.append(res)
+        fastest = rankings([res], REPORT_TOL)[case][0]
+        print(f"case {case}: {len(res['methods'])} methods in {time.perf_counter() - t0:.1f} s;"
+              f" fastest to {REPORT_TOL:g}: {fastest['method']}", flush=True)
+    plot_spectra(results, args.out)
+    tables = {f"{t:g}": rankings(results, t) for t in TOLERANCES}
+    env = {"command": command, "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+           "numpy": np.__version__, "python": platform.python_version(),
+           "cpus": os.cpu_count(), "methods": list(solvers.METHODS)}
+    (args.out / "table.json").write_text(json.dumps({"environment": env, "tables": tables},
+                                                    indent=1) + "\n")
+    (args.out / "table.md").write_text(tables_markdown(results, tables, command))
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,144 @@
+"""The report's experiment: its scene, the spectrum of G, and a reduced run of the pipeline."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from radiosity_addon.core import solvers, spectrum
+from radiosity_addon.core.scene_sphere_room import CASES, sphere_in_room
+
+SCRIPT = Path(__file__).resolve().parents[2] / "blender_scripts" / "paper.py"
+
+
+def _paper():
+    spec = importlib.util.spec_from_file_location("paper_script", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _rho_avg(p):
+    return p.area @ p.rho[:, 0] / p.area.sum()
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_scene_matches_the_report(case):
+    p, meta = sphere_in_room(case)
+    assert p.n == 6 * 144 + 128
+    assert len(meta["light"]) == 16
+    assert np.allclose(p.emission[meta["light"]], 1.0) and p.emission.sum() == 16 * 3
+    assert np.allclose(p.centroid[meta["light"], 2], 3.0)
+    assert _rho_avg(p) == pytest.approx(CASES[case][1], abs=1e-12)
+    room, sph = slice(0, 864), slice(864, None)
+    assert (np.einsum("ij,ij->i", p.normal[room], -p.centroid[room]) > 0).all()
+    assert (np.einsum("ij,ij->i", p.normal[sph], p.centroid[sph]) > 0).all()
+    assert np.linalg.norm(p.vertices[p.triangles[p.tri_patch >= 864]], axis=-1) == \
+        pytest.approx(CASES[case][0])
+    assert p.area[room].sum() == pytest.approx(6 * 36)
+
+
+def test_sphere_rho_solves_the_walls_for_rho_avg():
+    p, meta = sphere_in_room("C", sphere_rho=0.3)
+    assert _rho_avg(p) == pytest.approx(0.77)
+    assert np.all(p.rho[864:] == 0.3) and meta["rho_room"] > 0.77
+    assert p.rho[meta["light"][0], 0] == meta["rho_room"]
+    with pytest.raises(ValueError):
+        sphere_in_room("D", sphere_rho=0.0)   # walls would need rho > 1
+    with pytest.raises(ValueError):
+        sphere_in_room("A", sphere_patches=100)
+    with pytest.raises(ValueError):
+        sphere_in_room("Z")
+
+
+def _reciprocal(n, seed=0):
+    """Random F with A_i F_ij symmetric, zero diagonal, rows summing to less than 1."""
+    rng = np.random.default_rng(seed)
+    area = rng.uniform(0.5, 2.0, n)
+    K = rng.random((n, n)) * (rng.random((n, n)) < 0.6)
+    K = K + K.T
+    np.fill_diagonal(K, 0)
+    F = K / area[:, None]
+    F /= 1.1 * F.sum(axis=1).max()
+    return F, area
+
+
+def test_spectrum_matches_the_nonsymmetric_eigenvalues():
+    F, area = _reciprocal(60)
+    rho = np.random.default_rng(1).uniform(0.0, 0.9, 60)
+    rho[:5] = 0.0                                   # unit rows: eigenvalue 1
+    G = spectrum.system_matrix(F, rho)
+    full = np.linalg.eigvals(G)
+    assert np.abs(full.imag).max() < 1e-10
+    assert np.allclose(spectrum.eigenvalues(F, rho, area), np.sort(full.real), atol=1e-10)
+    a = spectrum.analyse(F, rho, area)
+    assert a["skew"] < 1e-12
+    for lo, hi in a["gerschgorin"].values():
+        assert lo <= a["lambda_min"] and a["lambda_max"] <= hi
+    assert a["density"] == pytest.approx(np.count_nonzero(G) / 60 ** 2)
+    centres, dens = spectrum.histogram(np.asarray(a["eigenvalues"]), bins=10)
+    assert np.sum(dens * np.diff(centres).mean()) == pytest.approx(1.0)
+
+
+def test_reduced_pipeline(tmp_path):
+    """The whole command on a coarse scene: every method, every output, tables consistent."""
+    paper = _paper()
+    out = tmp_path / "paper"
+    results = paper.main(["--out", str(out), "--cache", str(tmp_path / "cache"), "--cases", "AF",
+                          "--grid", "4", "--sphere-patches", "32", "--rays", "300",
+                          "--repeats", "1"])
+    assert [r["case"] for r in results] == ["A", "F"]
+    for case in "AF":
+        data = json.loads((out / f"case_{case}.json").read_text())
+        assert set(data["methods"]) == set(solvers.METHODS)
+        assert data["scene"]["n"] == 6 * 16 + 32
+        assert data["spectrum"]["lambda_min"] == pytest.approx(1 - CASES[case][1], abs=1e-3)
+        for name, m in data["methods"].items():
+            assert "error" in m or m["history"], name
+        for png in data["plots"]:
+            assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert len(data["plots"]) == 4 * 2 + 1
+    table = json.loads((out / "table.json").read_text())["tables"]
+    for case in "AF":
+        rows = table["0.001"][case]
+        times = [r["seconds"] for r in rows if r["seconds"] is not None]
+        assert times == sorted(times) and times, case
+    text = (out / "table.md").read_text()
+    assert "Time to max |r_i A_i| < 0.001" in text and "--grid 4" in text
+    assert (out / "eigenvalues.png").exists() and (out / "spectrum_density.png").exists()
+    # The second run reads the form factors from the cache.
+    again = paper.run_case("A", argparse.Namespace(
+        grid=4, sphere_patches=32, rays=300, seed=0, cache=tmp_path / "cache", tol=1e-6,
+        repeats=1, methods=["jacobi"]))
+    assert again["form_factors"]["cached"] is True
+
+
+def test_time_to_and_thin():
+    paper = _paper()
+    hist = [{"max_rA": 10.0 ** -k, "seconds": float(k), "steps": k, "iteration": k}
+            for k in range(5000)]
+    assert paper.time_to(hist, 1e-3)["iteration"] == 4
+    thin = paper.thin(hist, tols=(0.5e-2,), limit=100)
+    assert len(thin) <= 102 and thin[-1] is hist[-1] and hist[3] in thin
+    assert paper.time_to(hist, 1e-9999) is None
+
+
+@pytest.mark.blender
+def test_scene_loads_into_blender():
+    bpy = pytest.importorskip("bpy")
+    from radiosity_addon.blender.scene_read import read_scene
+
+    paper = _paper()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    objects = paper.build_blender_scene("B", grid=4, sphere_patches=32)
+    data = read_scene(bpy.context, objects)
+    p, meta = sphere_in_room("B", grid=4, sphere_patches=32)
+    assert data.patches.n == p.n
+    assert data.patches.area.sum() == pytest.approx(p.area.sum())
+    assert _rho_avg(data.patches) == pytest.approx(0.46, abs=1e-6)
+    assert data.patches.emission[:, 0].sum() == pytest.approx(len(meta["light"]))
