@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
-from .base import Monitor, start_from_emission
+from .base import Residual, solver, start_from_emission
 
 
-def solve_jacobi(system, *, tol=1e-6, tol_mode="relative", maxiter=None, x0=None,
-                 reference=None, callback=None):
+@solver("jacobi")
+def solve_jacobi(system, mon, x0):
     """Jacobi iteration from B = E (or ``x0``); see ``base`` for the common signature."""
-    mon = Monitor(system, "jacobi", tol=tol, tol_mode=tol_mode, maxiter=maxiter,
-                  reference=reference, callback=callback)
     B = start_from_emission(system, x0)
-    r = system.residual(B)
+    residual = Residual(system, B)
+    r = residual.r
     steps = 0
-    while not mon.done(B, r, steps):
+    while not mon.done(B, r, steps, exact=False):
+        if mon.restart is not None:
+            residual.rebase(B, mon.restart)
+            r = mon.restart
         # Jacobi's update is the residual itself: B + r = E + rho F B.
         B = B + r
-        r = system.residual(B)
+        r = residual(B)
         steps += system.n
     return mon.result(B)

@@ -1,0 +1,37 @@
+"""Solve fewer columns: those proportional to another with the same reflectivity.
+
+Within a group of columns sharing one rho vector, B is linear in E, so a column
+E_j = s E_k has B_j = s B_k. Grey albedos with one light colour (or frames that only
+scale a light) thus cost one column. Representatives are taken in decreasing
+max |E A|, so |s| <= 1 and the scaled columns meet any tolerance their representative
+meets, in both tolerance modes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Relative tolerance of the proportionality test (float64 round-off of E_j = s E_k).
+_PROPORTIONAL = 1e-12
+
+
+def reduce_columns(system):
+    """Representative columns and the (m, c) matrix S with B = B_rep @ S."""
+    c = system.channels
+    power = np.abs(system.E * system.area[:, None]).max(axis=0)
+    reps, S = [], np.zeros((c, c))
+    for cols, _ in system.rho_groups():
+        mine = []
+        for j in sorted(cols, key=lambda j: -power[j]):
+            e = system.E[:, j]
+            for k in mine:
+                ek = system.E[:, k]
+                s = (e @ ek) / (ek @ ek) if ek.any() else 0.0
+                if np.abs(e - s * ek).max() <= _PROPORTIONAL * np.abs(e).max():
+                    S[len(reps) - len(mine) + mine.index(k), j] = s
+                    break
+            else:
+                mine.append(j)
+                reps.append(j)
+                S[len(reps) - 1, j] = 1.0
+    return np.array(reps), S[:len(reps)]

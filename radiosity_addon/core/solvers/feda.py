@@ -1,0 +1,33 @@
+"""Feda's overshooting: progressive refinement that also shoots the ambient estimate.
+
+Shot power of patch i (PAPER.md §3, in power units): S_i = min(P_i + A_i rho_i Ambient,
+sum_j P_j), Ambient = R / sum A * sum_j P_j with R = 1 / (1 - rho_avg); the patch with
+the largest |S_i| is shot, and P_i becomes P_i - S_i (negative when it overshot), which
+keeps P = (E - G X) A exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import solver
+from .shooting import SHOOT_PATIENCE, max_power, shoot_loop
+
+# Highest rho_avg used for the interreflection factor.
+_RHO_CAP = 1.0 - 1e-6
+
+
+@solver("feda", fallback="gauss_seidel", default_maxiter=lambda n: 2000 * n + 10000,
+        patience=SHOOT_PATIENCE)
+def solve_feda(system, mon, x0, record_every=None):
+    """Overshooting from X = 0 (or ``x0``); ``maxiter`` counts shots."""
+    R = 1.0 / (1.0 - np.minimum(system.rho_avg(), _RHO_CAP))
+    Arho = system.area[:, None] * system.rho * (R / system.area.sum())
+
+    def choose(P):
+        total = P.sum(axis=0)
+        S = np.minimum(P + Arho * total, total)
+        i = max_power(S)
+        return i, S[i]
+
+    return shoot_loop(system, mon, x0, choose, record_every)

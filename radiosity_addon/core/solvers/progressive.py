@@ -1,0 +1,18 @@
+"""Progressive refinement (Southwell): shoot the patch with the most unshot power."""
+
+from __future__ import annotations
+
+from .base import solver
+from .shooting import SHOOT_PATIENCE, max_power, shoot_loop
+
+
+def _choose(P):
+    i = max_power(P)
+    return i, P[i].copy()
+
+
+@solver("progressive", default_maxiter=lambda n: 2000 * n + 10000,
+        patience=SHOOT_PATIENCE)
+def solve_progressive(system, mon, x0, record_every=None):
+    """Progressive refinement from X = 0 (or ``x0``); ``maxiter`` counts shots."""
+    return shoot_loop(system, mon, x0, _choose, record_every)

@@ -1,0 +1,52 @@
+"""The shooting loop shared by progressive refinement and overshooting (Feda).
+
+The state is the unshot power P = r * A (r = E - G X the residual of the shot
+radiosity X). Shooting power S from patch i adds S / A_i to X_i and, for every j,
+rho_j F_ji A_i / A_j * S to r_j, that is rho_j F_ij S to P_j: by reciprocity the
+column F_:i the update needs is the row F_i: the matrix gives cheaply. P_i then
+loses S (F_ii S of it comes back through the same update for a concave patch).
+One shot is one step of iteration; the history is recorded every ``record_every``
+shots (default n // 10), so recording does not dominate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Records without a new best before stagnation: the largest unshot power fluctuates
+# while it falls, by about 1 - rho per n shots (10 records).
+SHOOT_PATIENCE = 1000
+
+
+def shoot_loop(system, mon, x0, choose, record_every=None):
+    """Shoot the patch and power ``choose(P)`` returns until ``mon`` stops.
+
+    ``choose(P) -> (i, S)``: the patch index and the (c,) power to shoot from it.
+    """
+    mon.unit = "shots"
+    A = system.area[:, None]
+    rho = system.rho
+    if x0 is None:
+        X = np.zeros_like(system.E)
+        P = system.E * A
+    else:
+        X = np.array(x0, dtype=np.float64).reshape(system.E.shape)
+        P = system.residual(X) * A
+    every = max(1, system.n // 10) if record_every is None else int(record_every)
+    row = system.F.row
+    shots = 0
+    while not mon.done(X, P / A, shots, exact=False, advance=every):
+        if mon.restart is not None:
+            P = mon.restart * A
+        for _ in range(every):
+            i, S = choose(P)
+            X[i] += S / A[i]
+            P += rho * (row(i)[:, None] * S)
+            P[i] -= S
+        shots += every
+    return mon.result(X)
+
+
+def max_power(P):
+    """Index of the patch with the most unshot power, summed over channels."""
+    return int(np.abs(P).sum(axis=1).argmax())
