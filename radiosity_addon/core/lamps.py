@@ -1,0 +1,273 @@
+"""Direct irradiance from Blender-style lamps, with shadow rays, in Cycles' units.
+
+Each lamp is converted exactly as Cycles converts it (``intern/cycles/scene/light.cpp``
+``device_update_lights`` and ``kernel/light/{point,spot,area,distant}.h``; the
+derivations are in ``docs/units.md``):
+
+- POINT / SPOT of power P watts and radius r > 0: a Lambertian emitter of radiance
+  ``L = P / (4 pi r^2 * pi)``; with r = 0 a point of intensity ``I = P / (4 pi)`` W/sr.
+  With ``soft_falloff`` (Blender's default) the emitter is a disk of radius r turned
+  toward the receiver, otherwise a sphere of radius r. Far away both give I = P/(4 pi).
+- SPOT: times ``smoothstep((cos a - cos(s/2)) / ((1 - cos(s/2)) * blend))`` where a is
+  the angle from the spot axis and s the spot size (a hard cone when blend = 0).
+- AREA of power P: one-sided Lambertian radiance ``L = P / (4 A)`` toward the lamp's -Z,
+  A = size * size_y (times pi/4 for disks and ellipses); ``normalize`` off drops the 1/A.
+- SUN of strength S W/m^2: irradiance S on a surface facing it (exactly
+  ``2 S / (1 + cos(angle/2))`` for a disc of angular diameter ``angle``, as Cycles).
+
+``direct_irradiance`` estimates, for every patch, the irradiance H (W/m^2) that reaches
+it straight from the lamps: stratified points on the patch (``sampling.RaySampler``),
+one light sample per point and lamp, one shadow ray each. The radiosity system then
+takes ``E = Le + rho * H / pi`` (radiance units, like the rest of the solve).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .sampling import RaySampler, r4_points, tangent_frames
+
+KINDS = ("POINT", "SPOT", "AREA", "SUN")
+SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
+# Rays per batch of patches: bounded working memory on big scenes.
+_BATCH_RAYS = 1 << 18
+
+
+@dataclass
+class Lamp:
+    """One lamp, in world space and Blender's units.
+
+    Parameters
+    ----------
+    kind : {"POINT", "SPOT", "AREA", "SUN"}
+    color : (3,) float
+        Linear RGB colour (already times temperature colour and 2^exposure if used).
+    power : float
+        Watts for POINT, SPOT and AREA; for SUN the strength in W/m^2.
+    position : (3,) float
+        World position (unused for SUN).
+    direction : (3,) float
+        Unit direction the light travels: the lamp's -Z axis.
+    radius : float
+        POINT / SPOT soft size (``shadow_soft_size``), metres.
+    spot_size, spot_blend : float
+        SPOT cone angle (full, radians) and blend in [0, 1].
+    shape : {"SQUARE", "RECTANGLE", "DISK", "ELLIPSE"}
+    size, size_y : float
+        AREA lamp size along its local X and Y (``size_y`` for RECTANGLE / ELLIPSE only).
+    axes : (3, 3) float
+        Rows: world vectors of the lamp's local X, Y, Z axes, object scale included
+        (AREA extents are ``axes[0] * size`` and ``axes[1] * size_y``).
+    angle : float
+        SUN angular diameter, radians.
+    soft_falloff : bool
+        POINT / SPOT with radius: disk turned toward the receiver (Blender's default)
+        rather than a sphere.
+    normalize : bool
+        Power spread over the lamp's area (Blender's default); off: power is radiance.
+    spread : float
+        AREA spread angle, radians (pi: plain Lambertian).
+    """
+
+    kind: str
+    color: np.ndarray
+    power: float
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    direction: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
+    radius: float = 0.0
+    spot_size: float = np.pi
+    spot_blend: float = 0.0
+    shape: str = "SQUARE"
+    size: float = 0.0
+    size_y: float = 0.0
+    axes: np.ndarray = field(default_factory=lambda: np.eye(3))
+    angle: float = 0.0
+    soft_falloff: bool = True
+    normalize: bool = True
+    spread: float = np.pi
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"lamp kind must be one of {KINDS}, not {self.kind!r}")
+        if self.shape not in SHAPES:
+            raise ValueError(f"area lamp shape must be one of {SHAPES}, not {self.shape!r}")
+        self.color = np.asarray(self.color, dtype=np.float64).reshape(3)
+        self.position = np.asarray(self.position, dtype=np.float64).reshape(3)
+        d = np.asarray(self.direction, dtype=np.float64).reshape(3)
+        self.direction = d / (np.linalg.norm(d) or 1.0)
+        self.axes = np.asarray(self.axes, dtype=np.float64).reshape(3, 3)
+
+    @property
+    def extents(self):
+        """AREA: full edge vectors (u, v) in world space."""
+        sv = self.size_y if self.shape in ("RECTANGLE", "ELLIPSE") else self.size
+        return self.axes[0] * self.size, self.axes[1] * sv
+
+    @property
+    def area(self) -> float:
+        """Emitting area as Cycles' ``Light::area`` computes it (m^2)."""
+        if self.kind == "AREA":
+            u, v = self.extents
+            a = np.linalg.norm(u) * np.linalg.norm(v)
+            return a * (np.pi / 4 if self.shape in ("DISK", "ELLIPSE") else 1.0)
+        if self.kind == "SUN":
+            half = 0.5 * self.angle
+            return np.pi * np.sin(half) ** 2 if half > 0 else 1.0
+        # POINT / SPOT: sphere area, 4 for a point (so that eval_fac = 1 / (4 pi)).
+        return 4 * np.pi * self.radius ** 2 if self.radius > 0 else 4.0
+
+    def radiance(self) -> np.ndarray:
+        """(3,) emitted radiance of the lamp's surface (W/m^2/sr) as Cycles evaluates it.
+
+        POINT / SPOT with radius 0: the radiant intensity (W/sr) instead. SUN: the
+        radiance of its disc (angle 0: the irradiance).
+        """
+        inv_area = 1.0 / self.area if self.normalize else 1.0
+        scale = {"POINT": 1 / np.pi, "SPOT": 1 / np.pi, "AREA": 0.25, "SUN": 1.0}[self.kind]
+        return self.color * self.power * inv_area * scale
+
+
+def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
+    """Irradiance (W/m^2) straight from ``lamps`` on each patch, shadows included.
+
+    Parameters
+    ----------
+    patches : PatchSet
+    caster : RayCaster
+        Of the same triangles; shadow rays use ``caster.visible``.
+    lamps : sequence of Lamp
+    samples : int
+        Points per patch (stratified over its area), one light sample and one shadow
+        ray per point and lamp.
+    seed : int
+
+    Returns
+    -------
+    (n, 3) float64
+        Patch-averaged irradiance per colour channel.
+    """
+    n, N = patches.n, max(1, int(samples))
+    H = np.zeros((n, 3))
+    lamps = [lp for lp in lamps if lp.power != 0 and np.any(lp.color != 0)]
+    if not lamps:
+        return H
+    rng = np.random.default_rng(seed)
+    sampler = RaySampler(patches, N, caster.shift, caster.epsilon)
+    pos_shift = rng.random((n, 4))
+    light_shift = rng.random((len(lamps), n, 2))
+    template = r4_points(N)[:, 2:4]
+    normals = tangent_frames(patches.normal)[:, 2]
+    step = max(1, _BATCH_RAYS // N)
+    for p0 in range(0, n, step):
+        p1 = min(n, p0 + step)
+        o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
+        x = o.astype(np.float64) + caster.shift
+        nrm = np.repeat(normals[p0:p1], N, axis=0)
+        for k, lamp in enumerate(lamps):
+            u = ((template[None] + light_shift[k, p0:p1, None]) % 1.0).reshape(-1, 2)
+            w, dist, weight = _light_sample(lamp, x, u)
+            cos_x = np.einsum("ij,ij->i", w, nrm)
+            live = np.flatnonzero((weight > 0) & (cos_x > 0))
+            if len(live) == 0:
+                continue
+            seen = caster.visible(x[live], w[live], dist[live])
+            contrib = np.zeros(len(x))
+            contrib[live[seen]] = weight[live[seen]] * cos_x[live[seen]]
+            H[p0:p1] += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
+    return H
+
+
+def _light_sample(lamp, x, u):
+    """Direction to the lamp (m, 3), shadow-ray length (m,) and weight (m,) per point.
+
+    ``weight * cos(receiver) * lamp.radiance()`` is an unbiased estimate of the
+    irradiance at ``x`` (the weight is a solid angle, or 1 / d^2 for a point lamp).
+    """
+    if lamp.kind == "SUN":
+        half = 0.5 * lamp.angle
+        w = _cone(-lamp.direction[None], 1.0 - np.cos(half), u) if half > 0 else \
+            np.broadcast_to(-lamp.direction, x.shape)
+        solid = 2 * np.pi * (1 - np.cos(half)) if half > 0 else 1.0
+        return w, np.full(len(x), 1e30), np.full(len(x), solid)
+    if lamp.kind == "AREA":
+        return _area_sample(lamp, x, u)
+    to_c = lamp.position - x
+    d = np.linalg.norm(to_c, axis=1)
+    axis = to_c / d[:, None]
+    r = lamp.radius
+    if r <= 0:
+        w, dist, weight = axis, d, 1.0 / d ** 2
+    elif lamp.soft_falloff:
+        # Disk of radius r through the centre, facing the receiver (Cycles' "soft falloff").
+        frames = tangent_frames(-axis)
+        rr, phi = r * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
+        y = (lamp.position + (rr * np.cos(phi))[:, None] * frames[:, 0]
+             + (rr * np.sin(phi))[:, None] * frames[:, 1])
+        v = y - x
+        dist = np.linalg.norm(v, axis=1)
+        w = v / dist[:, None]
+        cos_l = np.einsum("ij,ij->i", w, axis)  # the disk's normal is -axis, seen from x
+        weight = np.pi * r * r * cos_l / dist ** 2
+    else:
+        # Sphere: uniform directions in the cone it subtends; its solid angle is the weight.
+        sin2 = np.minimum((r / d) ** 2, 1.0)
+        one_minus_cos = sin2 / (1 + np.sqrt(1 - sin2))
+        w = _cone(axis, one_minus_cos, u)
+        cos_t = np.einsum("ij,ij->i", w, axis)
+        dist = d * cos_t - np.sqrt(np.maximum(r * r - d * d * (1 - cos_t ** 2), 0.0))
+        weight = np.where(d > r, 2 * np.pi * one_minus_cos, 0.0)
+    if lamp.kind == "SPOT":
+        weight = weight * spot_attenuation(lamp, -w)
+    return w, dist * (1 - 1e-6), weight
+
+
+def spot_attenuation(lamp, rays):
+    """Cycles' spot mask for unit ``rays`` (m, 3) leaving the lamp."""
+    cos_a = rays @ lamp.direction
+    cos_half = np.cos(0.5 * lamp.spot_size)
+    if lamp.spot_blend <= 0:
+        return (cos_a > cos_half).astype(np.float64)
+    t = np.clip((cos_a - cos_half) / ((1 - cos_half) * lamp.spot_blend), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def _area_sample(lamp, x, u):
+    eu, ev = lamp.extents
+    if lamp.shape in ("DISK", "ELLIPSE"):
+        rr, phi = np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
+        a, b = 0.5 * rr * np.cos(phi), 0.5 * rr * np.sin(phi)
+    else:
+        a, b = u[:, 0] - 0.5, u[:, 1] - 0.5
+    y = lamp.position + a[:, None] * eu + b[:, None] * ev
+    v = y - x
+    dist = np.linalg.norm(v, axis=1)
+    w = v / np.maximum(dist, 1e-300)[:, None]
+    cos_l = -(w @ lamp.direction)  # one-sided: light leaves along the lamp's -Z
+    weight = np.where(cos_l > 0, lamp.area * cos_l / np.maximum(dist, 1e-300) ** 2, 0.0)
+    if lamp.spread < np.pi:
+        weight = weight * _spread_attenuation(lamp.spread, cos_l)
+    return w, dist * (1 - 1e-6), weight
+
+
+def _spread_attenuation(spread, cos_l):
+    """Cycles' soft-box grid factor of an area lamp with ``spread`` < pi."""
+    half = 0.5 * max(spread, 0.0)
+    if half <= 0:
+        return np.zeros_like(cos_l)
+    tan_half = np.tan(half)
+    norm = 1.0 / (tan_half - half) if half > 0.05 else 3.0 / half ** 3
+    tan_a = np.sqrt(np.maximum(1 - cos_l ** 2, 0.0)) / np.maximum(cos_l, 1e-12)
+    return np.maximum((tan_half - tan_a) * norm, 0.0)
+
+
+def _cone(axis, one_minus_cos, u):
+    """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``."""
+    axis = np.broadcast_to(axis, (len(u), 3))
+    cos_t = 1.0 - one_minus_cos * u[:, 0]
+    sin_t = np.sqrt(np.maximum(1.0 - cos_t ** 2, 0.0))
+    phi = 2 * np.pi * u[:, 1]
+    f = tangent_frames(axis)
+    return ((sin_t * np.cos(phi))[:, None] * f[:, 0] + (sin_t * np.sin(phi))[:, None] * f[:, 1]
+            + cos_t[:, None] * f[:, 2])
