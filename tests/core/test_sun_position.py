@@ -46,7 +46,8 @@ def test_local_noon_elevation_and_azimuth(latitude):
     p = sp.solar_position(when, latitude, 0.0, refraction=False)
     assert p.elevation == pytest.approx(90.0 - abs(latitude - p.declination), abs=0.02)
     if latitude:
-        assert p.azimuth == pytest.approx(180.0 if latitude > 0 else 0.0, abs=0.5)
+        off = (p.azimuth - (180.0 if latitude > 0 else 0.0) + 180.0) % 360.0 - 180.0
+        assert off == pytest.approx(0.0, abs=0.5)
 
 
 def test_morning_east_evening_west_and_direction_frame():
