@@ -9,7 +9,7 @@ tri_patch and the settings dict; the key is stored inside too and checked on loa
 an entry is never reused for other geometry or settings. Entries are written to a
 temporary file in the same directory and renamed into place (``os.replace`` is atomic
 on POSIX and Windows), so processes sharing one cache directory (farm chunks) see
-either no entry or a whole one. An unreadable entry counts as a miss and is rewritten.
+either no entry or a whole one. An unreadable entry counts as a miss and is rewritten (``atomic.write_npz``).
 """
 
 from __future__ import annotations
@@ -18,11 +18,11 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 import zipfile
 
 import numpy as np
 
+from .atomic import pack_json, unpack_json, write_npz
 from .matrix import DenseMatrix
 from .sparse import CSRMatrix
 
@@ -99,20 +99,8 @@ def save(path, ff, key):
             meta["fields"][f.name] = "array"
         else:
             meta["fields"][f.name] = ["json", value]
-    arrays["meta"] = np.frombuffer(json.dumps(meta, default=_json_scalar).encode(), np.uint8)
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".ff-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    arrays["meta"] = pack_json(meta, default=_json_scalar)
+    write_npz(path, arrays)
 
 
 def load(path, key, n):
@@ -123,7 +111,7 @@ def load(path, key, n):
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(z["meta"].tobytes().decode())
+            meta = unpack_json(z["meta"])
             if meta.get("key") != key or meta.get("version") != FORMAT_VERSION:
                 return None
             values = {name: _field(z, name, kind) for name, kind in meta["fields"].items()}

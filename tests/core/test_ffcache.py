@@ -52,7 +52,7 @@ def test_miss_then_hit_returns_same_matrix(patches, tmp_path):
         np.testing.assert_array_equal(np.asarray(ff1.sky_bins), np.asarray(ff2.sky_bins))
     assert ff2.rays_per_patch == ff1.rays_per_patch and ff2.estimator == ff1.estimator
     assert ff2.stats["rays"] == ff1.stats["rays"]
-    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".tmp-")]
 
 
 def test_settings_or_geometry_change_is_a_miss(patches, tmp_path):
