@@ -1,8 +1,14 @@
-"""Form factors by shooting cosine-distributed rays from every patch.
+"""Form factors: estimators, storage choice, memory check, reciprocity.
 
-F_ij = (rays from i whose first hit is the front of j) / (rays shot from i). Rays that
-hit nothing left the scene: their fraction is the patch's view of the sky. Rays that
-hit the back of a surface are absorbed there (one-sided surfaces).
+Shooting (the report's SR, stratified): F_ij = (rays from i whose first hit is the
+front of j) / (rays shot from i). Rays that hit nothing left the scene: their fraction
+is the patch's view of the sky, also kept per direction bin (``skydirs``). Rays that hit
+the back of a surface are absorbed there (one-sided surfaces) and counted in
+``stats["back_hits"]``.
+
+Quadrature (the report's PDM) lives in ``quadrature.py``; ``compute_form_factors``
+chooses between them, picks dense or CSR storage and refuses, before allocating, a
+computation that would not fit the memory budget.
 """
 
 from __future__ import annotations
@@ -12,12 +18,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import skydirs
 from .matrix import DenseMatrix
 from .raycast import RayCaster
-from .sampling import PatchSampler, cosine_directions, r4_sequence
+from .sampling import RaySampler
+from .sparse import CSRMatrix
 
-# Rays traced per batch: bounds the memory of origins, directions and hit keys.
-_BATCH_RAYS = 2_000_000
+# Rays per batch: large enough that NumPy's per-call cost vanishes, small enough that
+# a batch's arrays stay in a core's L2 cache (measured: 2^16 beats 2^14 and 2^18).
+_BATCH_RAYS = 1 << 16
+# Bytes of working memory per ray in flight (origins, directions, temporaries).
+_BYTES_PER_RAY = 96
+# Below this many patches dense storage is always chosen (16 MB at float32).
+_SMALL_N = 2048
+
+
+class FormFactorMemoryError(MemoryError):
+    """The form factors would not fit the memory budget (the message says what to change)."""
 
 
 @dataclass
@@ -31,8 +48,13 @@ class FormFactors:
     sky : (n,) float64
         Fraction of each patch's rays that left the scene.
     rays_per_patch : int
+    estimator : str
+        ``"shooting"`` or ``"quadrature"``.
     stats : dict
-        Rays traced, seconds, storage description.
+        ``rays``, ``seconds``, ``storage``, ``bytes``, ``density`` and more.
+    sky_bins : (n, skydirs.NBINS) float32 ndarray or CSRMatrix, optional
+        Fraction of patch i's rays that escaped through direction bin k (rows sum to
+        ``sky``); filled by shooting only.
     """
 
     matrix: object
@@ -40,6 +62,7 @@ class FormFactors:
     rays_per_patch: int
     estimator: str = "shooting"
     stats: dict = field(default_factory=dict)
+    sky_bins: object = None
 
     @property
     def n(self) -> int:
@@ -53,7 +76,8 @@ class FormFactors:
         return self.matrix.matmul(x)
 
 
-def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None):
+def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
+          storage="dense"):
     """Estimate form factors of ``patches`` by shooting ``rays_per_patch`` rays each.
 
     Parameters
@@ -61,44 +85,124 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None):
     patches : PatchSet
     rays_per_patch : int
     seed : int
-        Seeds the per-patch shifts of the low-discrepancy sequence.
+        Seeds the per-patch shifts of the low-discrepancy point set.
     caster : RayCaster, optional
         Reuse an existing Embree scene of the same triangles.
     progress : callable(fraction) -> None, optional
-        Called after each batch; may raise to cancel.
+        Called after each batch; may raise (``solvers.base.Cancelled``) to cancel.
+    storage : {"dense", "csr"}
+        Storage of the matrix and of ``sky_bins``.
+
+    Returns
+    -------
+    FormFactors
     """
     if rays_per_patch < 1:
         raise ValueError("rays_per_patch must be at least 1")
+    if storage not in ("dense", "csr"):
+        raise ValueError(f"storage must be 'dense' or 'csr', not {storage!r}")
     t0 = time.perf_counter()
     caster = caster or RayCaster(patches.vertices, patches.triangles)
-    sampler = PatchSampler(patches)
-    n, N = patches.n, int(rays_per_patch)
-    shifts = np.random.default_rng(seed).random((n, 4))
-    F = np.zeros((n, n), dtype=np.float32)
-    escaped = np.zeros(n)
-    # Patches per batch: bounded by rays and by the dense key range of bincount.
-    step = max(1, min(_BATCH_RAYS // N, _BATCH_RAYS // max(n, 1)))
-    eps = caster.epsilon
-    for p0 in range(0, n, step):
-        p1 = min(n, p0 + step)
-        ids = np.repeat(np.arange(p0, p1), N)
-        u = r4_sequence(N, shifts[p0:p1])
-        pts, tri = sampler.points(ids, u[:, 0], u[:, 1])
-        dirs = cosine_directions(sampler.frames[ids], u[:, 2], u[:, 3])
-        origins = pts + eps * sampler.tri_normal[tri]
-        prim = caster.intersect(origins, dirs)
-        hit = prim >= 0
-        escaped[p0:p1] = np.bincount(ids[~hit] - p0, minlength=p1 - p0)
-        hp = prim[hit]
-        front = np.einsum("ij,ij->i", dirs[hit], sampler.tri_normal[hp]) < 0
-        j = patches.tri_patch[hp[front]]
-        key = (ids[hit][front] - p0) * n + j
-        counts = np.bincount(key, minlength=(p1 - p0) * n)
-        F[p0:p1] = counts.reshape(p1 - p0, n) * np.float32(1.0 / N)
+    shooter = _Shooter(patches, int(rays_per_patch), seed, caster, storage)
+    n, N = patches.n, shooter.N
+    step = max(1, _BATCH_RAYS // N)
+    batches = [(p0, min(n, p0 + step)) for p0 in range(0, n, step)]
+    parts = []
+    for p1, part in zip((b[1] for b in batches), caster.map(shooter.batch, batches)):
+        parts.append(part)
         if progress is not None:
             progress(p1 / n)
-    seconds = time.perf_counter() - t0
-    M = DenseMatrix(F)
-    stats = {"rays": n * N, "seconds": seconds, "storage": M.storage,
-             "bytes": M.nbytes, "density": M.density}
-    return FormFactors(M, escaped / N, N, "shooting", stats)
+    M, sky_bins = shooter.finish(parts)
+    sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
+                     sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)
+    stats = {"rays": n * N, "seconds": time.perf_counter() - t0,
+             "threads": caster.threads, "back_hits": shooter.back_hits / max(1, n * N)}
+    return FormFactors(M, sky, N, "shooting", _storage_stats(M, stats), sky_bins)
+
+
+class _Shooter:
+    """Per-batch work of ``shoot``: generate, trace and count on a worker thread."""
+
+    def __init__(self, patches, N, seed, caster, storage):
+        self.n, self.N, self.storage = patches.n, N, storage
+        self.caster = caster
+        self.sampler = RaySampler(patches, N, caster.shift, caster.epsilon)
+        self.shifts = np.random.default_rng(seed).random((patches.n, 4))
+        # Dense counting (one bincount over P * (n + 2) keys) while n is not much more
+        # than N; beyond, sorting the keys of the rays costs less than clearing rows.
+        self.dense_keys = self.n + 2 <= 8 * N
+        keys = np.int32 if self.dense_keys else np.int64
+        # Per triangle, one row (a single np.take per ray): its unit normal as float32
+        # bits and its patch (the column it counts in). The extra last row, picked by a
+        # miss's index -1, has a zero normal and the miss column n.
+        nt = len(patches.triangles)
+        self.hit_table = np.zeros((nt + 1, 4), np.int32)
+        self.hit_table[:nt, :3] = self.sampler.tri_normal.T.astype(np.float32).view(np.int32)
+        self.hit_table[:nt, 3] = patches.tri_patch
+        self.hit_table[nt, 3] = self.n
+        # Key offset of every ray of a batch: its patch's row times the row width n + 2.
+        step = max(1, _BATCH_RAYS // N)
+        self.row_key = np.repeat(np.arange(step, dtype=keys) * (self.n + 2), N)
+        self.F = np.zeros((self.n, self.n), np.float32) if storage == "dense" else None
+        self.bins = (np.zeros((self.n, skydirs.NBINS), np.float32)
+                     if storage == "dense" else None)
+        self.back_hits = 0
+
+    def batch(self, span):
+        p0, p1 = span
+        N, n, P = self.N, self.n, span[1] - span[0]
+        o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1])
+        prim = self.caster.trace_local(o, d)
+        hit = np.take(self.hit_table, prim, axis=0)
+        normal, dt = hit.view(np.float32), d.T  # d.T: contiguous components
+        facing = normal[:, 0] * dt[0]
+        facing += normal[:, 1] * dt[1]
+        facing += normal[:, 2] * dt[2]
+        key = hit[:, 3].astype(self.row_key.dtype)
+        key[facing > 0] = n + 1  # the back of a surface: absorbed, counted in column n + 1
+        key += self.row_key[:P * N]
+        esc = np.flatnonzero(prim < 0)
+        sky = np.bincount(esc // N * skydirs.NBINS + skydirs.bin_index(d[esc]),
+                          minlength=P * skydirs.NBINS).reshape(P, skydirs.NBINS)
+        scale = np.float32(1.0 / N)
+        if self.dense_keys:
+            counts = np.bincount(key, minlength=P * (n + 2)).reshape(P, n + 2)
+            back = int(counts[:, n + 1].sum())
+            if self.F is not None:
+                self.F[p0:p1] = counts[:, :n] * scale
+                self.bins[p0:p1] = sky * scale
+                return back, None
+            return back, (_rows_from_dense(counts[:, :n], scale), _rows_from_dense(sky, scale))
+        key.sort()
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        r, c = np.divmod(key[starts], n + 2)
+        cnt = np.diff(np.r_[starts, len(key)])
+        keep = c < n
+        back = int(cnt[c == n + 1].sum())
+        rows = (np.bincount(r[keep], minlength=P), c[keep], cnt[keep] * scale)
+        return back, (rows, _rows_from_dense(sky, scale))
+
+    def finish(self, parts):
+        """The matrix and the sky bins from the batches' results, in batch order."""
+        self.back_hits = sum(p[0] for p in parts)
+        if self.storage == "dense":
+            return DenseMatrix(self.F), self.bins
+        return (_csr_from_parts([p[1][0] for p in parts], (self.n, self.n)),
+                _csr_from_parts([p[1][1] for p in parts], (self.n, skydirs.NBINS)))
+
+
+def _rows_from_dense(counts, scale):
+    """(entries per row, columns, values) of the nonzeros of a dense block."""
+    r, c = np.nonzero(counts)
+    return np.bincount(r, minlength=len(counts)), c, counts[r, c] * scale
+
+
+def _csr_from_parts(parts, shape):
+    indptr = np.r_[0, np.cumsum(np.concatenate([p[0] for p in parts]))]
+    return CSRMatrix(indptr, np.concatenate([p[1] for p in parts]),
+                     np.concatenate([p[2] for p in parts]).astype(np.float32), shape)
+
+
+def _storage_stats(M, stats):
+    stats.update(storage=M.storage, bytes=M.nbytes, density=M.density)
+    return stats

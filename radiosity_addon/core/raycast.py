@@ -9,7 +9,9 @@ GIL, so batches are split over threads.
 from __future__ import annotations
 
 import os
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from itertools import islice
 
 import numpy as np
 
@@ -54,8 +56,43 @@ class RayCaster:
     @property
     def epsilon(self) -> float:
         """Origin offset that clears float32 rounding of the surface anywhere in the scene."""
-        # 2^-13 of the extent is ~1000 float32 ulps of the largest recentred coordinate.
-        return self.extent * 1.2e-4
+        # Recentred coordinates are at most extent / 2, where a float32 ulp is
+        # extent * 2^-24: 2^-17 of the extent is 128 ulps, far above the rounding of a
+        # point computed on a triangle, and far below any patch size.
+        return self.extent * 2.0 ** -17
+
+    def commit(self):
+        """Build the acceleration structure now (a run() from two threads at once would race)."""
+        if not self._scene.is_committed:
+            self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32),
+                            query="INTERSECT")
+
+    def trace_local(self, origins, directions, query="INTERSECT", dists=None):
+        """One Embree call on the calling thread, for rays already in scene coordinates.
+
+        ``origins`` and ``directions`` are C-contiguous float32 (m, 3), origins with
+        ``shift`` already subtracted; call ``commit()`` first when threads share the scene.
+        """
+        return self._scene.run(origins, directions, dists=dists, query=query)
+
+    def map(self, fn, items):
+        """Yield ``fn(item)`` for each item in order, computed on ``threads`` threads.
+
+        ``fn`` should spend its time in Embree and NumPy, which release the GIL. At most
+        ``2 * threads`` items are in flight; closing the generator cancels the rest.
+        """
+        self.commit()
+        items = iter(items)
+        with ThreadPoolExecutor(self.threads) as pool:
+            pending = deque(pool.submit(fn, it) for it in islice(items, 2 * self.threads))
+            try:
+                while pending:
+                    result = pending.popleft().result()
+                    pending.extend(pool.submit(fn, it) for it in islice(items, 1))
+                    yield result
+            finally:
+                for f in pending:
+                    f.cancel()
 
     def intersect(self, origins, directions) -> np.ndarray:
         """Index of the first triangle hit by each ray, -1 for a miss."""
@@ -81,9 +118,7 @@ class RayCaster:
         chunks = min(self.threads, max(1, count // _MIN_RAYS_PER_THREAD))
         if chunks == 1:
             return self._scene.run(o, d, dists=dists, query=query)
-        if not self._scene.is_committed:
-            # The first run() commits; committing from two threads at once would race.
-            self._scene.run(o[:1], d[:1], query=query)
+        self.commit()
         bounds = np.linspace(0, count, chunks + 1).astype(int)
 
         def part(k):

@@ -1,9 +1,19 @@
-"""Low-discrepancy sample points on patches and cosine-distributed directions.
+"""Stratified ray origins on patches and cosine-distributed directions, fast.
 
-Every patch gets the same Kronecker (R4) sequence with its own random Cranley-Patterson
-shift: the points of one patch are stratified over its area and hemisphere (error falls
-faster than 1/sqrt(N)), while patches stay independent of each other. Everything is
-vectorised over all rays of a batch of patches at once.
+Every patch gets the same Kronecker (R4) point set of N points with its own random
+Cranley-Patterson shift: the rays of one patch are stratified over its area and
+hemisphere (error falls faster than 1/sqrt(N)), while patches stay independent.
+
+Speed (FACTS.md: generating rays must cost less than Embree tracing them): nothing is
+done per ray that can be done per patch or per triangle.
+
+- The template is sorted by its first coordinate u1 and stored twice in a row, so the
+  shifted points of a patch, in increasing shifted u1, are one contiguous slice of it.
+- u1 picks the triangle by area (inverse CDF). Because the slice is sorted, the number
+  of rays of each triangle follows from one ``searchsorted`` per *triangle*, and the
+  per-ray triangle rows come from ``np.repeat`` instead of a per-ray search.
+- The shift of the azimuth coordinate is a rotation of the patch's tangent frame.
+- Everything is float32 in the ray caster's recentred coordinates, ready for Embree.
 """
 
 from __future__ import annotations
@@ -15,45 +25,9 @@ _PHI4 = 1.1673039782614187
 _ALPHA = np.array([_PHI4 ** -(d + 1) for d in range(4)]) % 1.0
 
 
-def r4_sequence(count, shifts):
-    """(len(shifts) * count, 4) points: ``count`` R4 points per shift, patch-major."""
-    k = np.arange(1, count + 1, dtype=np.float64)[:, None] * _ALPHA  # (count, 4)
-    return ((shifts[:, None, :] + k[None]) % 1.0).reshape(-1, 4)
-
-
-class PatchSampler:
-    """Area-uniform points on a patch set's triangles, grouped by patch."""
-
-    def __init__(self, patches):
-        self.patches = patches
-        order = np.argsort(patches.tri_patch, kind="stable")
-        self.tri_sorted = order
-        tp = patches.tri_patch[order]
-        frac = patches.tri_area[order] / patches.area[tp]
-        # cum[t] = patch index + fraction of that patch's area up to and including t.
-        ends = np.cumsum(frac)
-        starts_of_patch = np.concatenate([[0.0], np.cumsum(np.bincount(tp, frac))])[:-1]
-        self.cum = tp + (ends - starts_of_patch[tp])
-        self.cum[np.r_[tp[1:] != tp[:-1], True]] = tp[np.r_[tp[1:] != tp[:-1], True]] + 1.0
-        self.width = frac
-        v = patches.vertices[patches.triangles]
-        cross = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        self.tri_normal = cross / np.linalg.norm(cross, axis=1, keepdims=True).clip(1e-300)
-        self.frames = tangent_frames(patches.normal)
-
-    def points(self, patch_ids, u1, u2):
-        """Points (m, 3), their triangles (m,) for patch ids with uniforms u1, u2 in [0, 1)."""
-        key = patch_ids + u1
-        pos = np.searchsorted(self.cum, key, side="right")
-        pos = np.minimum(pos, len(self.cum) - 1)
-        tri = self.tri_sorted[pos]
-        lo = self.cum[pos] - self.width[pos]
-        a = np.clip((key - lo) / self.width[pos], 0.0, 1.0)
-        s = np.sqrt(a)
-        v = self.patches.vertices[self.patches.triangles[tri]]
-        p = (v[:, 0] * (1 - s)[:, None] + v[:, 1] * (s * (1 - u2))[:, None]
-             + v[:, 2] * (s * u2)[:, None])
-        return p, tri
+def r4_points(count):
+    """(count, 4) Kronecker points k * alpha mod 1, k = 1..count."""
+    return (np.arange(1, count + 1, dtype=np.float64)[:, None] * _ALPHA) % 1.0
 
 
 def tangent_frames(normals):
@@ -66,9 +40,115 @@ def tangent_frames(normals):
     return np.stack([t, b, n], axis=1)
 
 
-def cosine_directions(frames, u3, u4):
-    """Cosine-weighted unit directions in each ray's frame (Malley's method)."""
-    r = np.sqrt(u3)
-    phi = 2.0 * np.pi * u4
-    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u3))], axis=1)
-    return np.einsum("mk,mkj->mj", local, frames)
+def triangle_normals(e1, e2):
+    """Unit normals (3, nt) of triangles with edges ``e1``, ``e2`` given as (3, nt)."""
+    # By components: np.cross and norms over length-3 rows are slow.
+    c = np.stack([e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                  e1[0] * e2[1] - e1[1] * e2[0]])
+    return c / np.maximum(np.sqrt((c * c).sum(axis=0)), 1e-300)
+
+
+class RaySampler:
+    """Rays for a patch set: N per patch, stratified over area and hemisphere.
+
+    Parameters
+    ----------
+    patches : PatchSet
+    rays_per_patch : int
+    centre : (3,) float
+        Subtracted from every position (the ray caster's recentring shift).
+    epsilon : float
+        Origins are lifted this far along their triangle's normal (no self-hits).
+    """
+
+    def __init__(self, patches, rays_per_patch, centre, epsilon):
+        self.n = patches.n
+        self.N = N = int(rays_per_patch)
+        tp = patches.tri_patch
+        # Scene readers emit triangles patch by patch: sort only when they did not.
+        order = np.arange(len(tp)) if (tp[1:] >= tp[:-1]).all() else np.argsort(tp, kind="stable")
+        tp = tp[order]
+        self.tri_sorted = order
+        self.tri_first = np.searchsorted(tp, np.arange(self.n + 1))
+        # Upper end of each triangle's slice of its patch's area, exactly 1 for the last.
+        frac = patches.tri_area[order] / patches.area[tp]
+        hi = np.cumsum(frac)
+        hi -= np.repeat(np.r_[0.0, hi[self.tri_first[1:-1] - 1]], np.diff(self.tri_first))
+        hi[self.tri_first[1:] - 1] = 1.0
+        self.hi = hi
+        vt = (patches.vertices - np.asarray(centre, dtype=np.float64)).T
+        v0, v1, v2 = (vt[:, patches.triangles[order, k]] for k in range(3))
+        e1, e2 = v1 - v0, v2 - v0
+        normal = triangle_normals(e1, e2)
+        # Unit normal (3, nt) of every triangle in the PatchSet's own order.
+        self.tri_normal = np.empty_like(normal)
+        self.tri_normal[:, order] = normal
+        # Per triangle: lifted corner (3), edges (3 + 3), area slice start, 1 / its width.
+        self.table = np.concatenate(
+            [v0 + epsilon * normal, e1, e2, (hi - frac)[None],
+             1.0 / np.maximum(frac, 1e-300)[None]]).astype(np.float32)
+        self.frames = tangent_frames(patches.normal)
+        base = r4_points(N)
+        base = base[np.argsort(base[:, 0], kind="stable")]
+        self.u1 = base[:, 0]
+        phi = 2.0 * np.pi * base[:, 3]
+        cols = np.stack([base[:, 0], base[:, 1], base[:, 2], np.cos(phi), np.sin(phi)])
+        self.template = np.concatenate([cols, cols], axis=1).astype(np.float32)
+
+    def rays(self, p0, p1, shifts):
+        """Origins and directions (M, 3) float32 of patches p0..p1-1, patch-major.
+
+        Both are transposed views of C-contiguous (3, M) arrays (``.T`` gives those).
+
+        ``shifts`` (p1 - p0, 4) in [0, 1) are the patches' Cranley-Patterson shifts.
+        """
+        N, P = self.N, p1 - p0
+        s = np.asarray(shifts, dtype=np.float64)
+        t0, t1 = self.tri_first[p0], self.tri_first[p1]
+        local = np.repeat(np.arange(P), np.diff(self.tri_first[p0:p1 + 1]))
+        # Rays of each triangle: template points whose shifted u1 falls in its slice.
+        c0 = np.searchsorted(self.u1, 1.0 - s[:, 0])
+        y = self.hi[t0:t1] - s[local, 0]
+        cum = np.searchsorted(self.u1, y % 1.0) - c0[local] + N * (y >= 0)
+        cum[self.tri_first[p0 + 1:p1 + 1] - 1 - t0] = N
+        counts = np.diff(np.r_[0, cum])
+        counts[self.tri_first[p0:p1] - t0] = cum[self.tri_first[p0:p1] - t0]
+        cols = np.repeat(self.table[:, t0:t1], counts, axis=1)  # (11, M)
+        window = np.lib.stride_tricks.sliding_window_view(self.template, N, axis=1)
+        u1, u2, u3, cphi, sphi = window[:, np.minimum(c0, N)]  # each (P, N)
+        s32 = s.astype(np.float32)
+        u1 = _shift(u1, s32[:, 0]).reshape(-1)
+        u2 = _shift(u2, s32[:, 1]).reshape(-1)
+        u3 = _shift(u3, s32[:, 2])
+        # Square-root warp of the unit square onto the triangle (area-uniform).
+        a = (u1 - cols[9]) * cols[10]
+        np.sqrt(np.minimum(np.maximum(a, 0.0, out=a), 1.0, out=a), out=a)
+        b = a * u2
+        a -= b
+        # Component-major (3, M) arrays: every NumPy loop runs over contiguous rays,
+        # and Embree reads the transposed views without a copy.
+        origins = cols[3:6] * a
+        origins += cols[0:3]
+        origins += cols[6:9] * b
+        # Azimuth shift = rotation of the tangent frame; then Malley's method.
+        ang = 2.0 * np.pi * s[:, 3]
+        f = self.frames[p0:p1]
+        t = (np.cos(ang)[:, None] * f[:, 0] + np.sin(ang)[:, None] * f[:, 1]).astype(np.float32)
+        bt = (np.cos(ang)[:, None] * f[:, 1] - np.sin(ang)[:, None] * f[:, 0]).astype(np.float32)
+        nz = f[:, 2].astype(np.float32)
+        r = np.sqrt(u3)
+        x, y = r * cphi, r * sphi
+        z = np.sqrt(np.subtract(1.0, u3, out=u3), out=u3)
+        dirs = np.empty((3, P, N), dtype=np.float32)
+        for k in range(3):
+            np.multiply(x, t[:, k, None], out=dirs[k])
+            dirs[k] += y * bt[:, k, None]
+            dirs[k] += z * nz[:, k, None]
+        return origins.T, dirs.reshape(3, -1).T
+
+
+def _shift(u, s):
+    """(u + s) mod 1 for u (P, N) float32 in [0, 1) and per-row shifts s (P,)."""
+    out = u + s[:, None]
+    out -= out >= 1.0
+    return out

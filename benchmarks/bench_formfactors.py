@@ -1,0 +1,124 @@
+"""Form-factor benchmark: pipeline throughput against raw Embree, and the cube accuracy study.
+
+Run ``python benchmarks/bench_formfactors.py --out out/bench`` (``make bench-formfactors``);
+writes ``formfactors.json``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from radiosity_addon.core.patches import PatchSet
+
+
+def quad_grid(origin, eu, ev, div_u, div_v, group=1):
+    """A parallelogram cut into div_u x div_v quads (two triangles each).
+
+    The front side faces ``eu x ev``. Quads are grouped ``group x group`` into patches.
+    Returns vertices (nv, 3), triangles (nt, 3) and the patch of each triangle.
+    """
+    origin, eu, ev = (np.asarray(a, dtype=np.float64) for a in (origin, eu, ev))
+    s, t = np.meshgrid(np.linspace(0, 1, div_u + 1), np.linspace(0, 1, div_v + 1), indexing="ij")
+    verts = origin + s.reshape(-1, 1) * eu + t.reshape(-1, 1) * ev
+    i, j = np.meshgrid(np.arange(div_u), np.arange(div_v), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    a = i * (div_v + 1) + j
+    b, c, d = a + (div_v + 1), a + (div_v + 2), a + 1
+    tris = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    gv = -(-div_v // group)
+    patch = (i // group) * gv + j // group
+    return verts, tris, np.concatenate([patch, patch])
+
+
+def box_grids(lo, hi, div, group=1, inward=True):
+    """The six faces of an axis-aligned box as ``quad_grid`` triples, fronts in or out."""
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    size = hi - lo
+    grids = []
+    for axis in range(3):
+        u, v = (axis + 1) % 3, (axis + 2) % 3
+        eu, ev = np.zeros(3), np.zeros(3)
+        eu[u], ev[v] = size[u], size[v]
+        for side in (0, 1):
+            origin = lo.copy()
+            origin[axis] = hi[axis] if side else lo[axis]
+            # eu x ev points along +axis; flip for the faces whose front must face -axis.
+            flip = (side == 1) == inward
+            grids.append(quad_grid(origin + (eu if flip else 0), -eu if flip else eu, ev,
+                                   div, div, group))
+    return grids
+
+
+def patch_set(grids, rho=0.5):
+    """One PatchSet from ``quad_grid`` triples (patch indices made consecutive)."""
+    verts, tris, tri_patch, nv, npatch = [], [], [], 0, 0
+    for v, t, p in grids:
+        verts.append(v)
+        tris.append(t + nv)
+        tri_patch.append(p + npatch)
+        nv += len(v)
+        npatch += int(p.max()) + 1
+    return PatchSet(np.concatenate(verts), np.concatenate(tris), np.concatenate(tri_patch),
+                    np.full(npatch, rho), np.zeros(npatch))
+
+
+def cube_scene(div, side=1.0, offset=(0.0, 0.0, 0.0)):
+    """Closed cube seen from inside, each face div x div patches (6 div^2 in all)."""
+    lo = np.asarray(offset, dtype=np.float64)
+    return patch_set(box_grids(lo, lo + side, div))
+
+
+def room_scene(div=48, group=4, boxes=((1.0, 1.0, 0.02, 2.0, 2.0, 1.2),
+                                         (3.5, 2.5, 0.02, 5.0, 3.5, 0.8),
+                                         (2.0, 4.0, 0.02, 2.8, 5.0, 2.0)), box_div=16):
+    """A 6 x 6 x 3 room with boxes on its floor: tens of thousands of triangles."""
+    grids = box_grids((0, 0, 0), (6, 6, 3), div, group, inward=True)
+    for b in boxes:
+        grids += box_grids(b[:3], b[3:], box_div, group, inward=False)
+    return patch_set(grids)
+
+
+def throughput(patches, rays_per_patch, repeats=5):
+    """Pipeline (``shoot``) against raw Embree on the same rays, all cores, one run.
+
+    The raw run traces the exact rays the pipeline generates, pre-built in the same
+    batches and traced by the same threads, so the ratio isolates what generation and
+    accumulation cost. Runs alternate; each side keeps its best time (the machine is
+    shared, and the best time is the least disturbed one).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from radiosity_addon.core import formfactors
+    from radiosity_addon.core.raycast import RayCaster
+
+    caster = RayCaster(patches.vertices, patches.triangles)
+    caster.commit()
+    shooter = formfactors._Shooter(patches, rays_per_patch, 0, caster, "dense")
+    step = max(1, formfactors._BATCH_RAYS // rays_per_patch)
+    rays = [shooter.sampler.rays(p0, min(patches.n, p0 + step), shooter.shifts[p0:p0 + step])
+            for p0 in range(0, patches.n, step)]
+
+    def raw():
+        t = time.perf_counter()
+        with ThreadPoolExecutor(caster.threads) as pool:
+            list(pool.map(lambda od: caster.trace_local(*od), rays))
+        return time.perf_counter() - t
+
+    def pipeline():
+        t = time.perf_counter()
+        formfactors.shoot(patches, rays_per_patch, caster=caster)
+        return time.perf_counter() - t
+
+    times = {"raw": [], "pipeline": []}
+    for _ in range(repeats):
+        times["raw"].append(raw())
+        times["pipeline"].append(pipeline())
+    count = patches.n * rays_per_patch
+    raw_s, pipe_s = min(times["raw"]), min(times["pipeline"])
+    return {"triangles": len(patches.triangles), "patches": patches.n,
+            "rays_per_patch": rays_per_patch, "rays": count, "threads": caster.threads,
+            "raw_rays_per_s": count / raw_s, "pipeline_rays_per_s": count / pipe_s,
+            "ratio": raw_s / pipe_s,
+            "pair_ratios": [r / p for r, p in zip(times["raw"], times["pipeline"])]}
