@@ -1,0 +1,92 @@
+"""Daylight frames: sky through escape directions, sun by shadow rays, block vs sequential."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from radiosity_addon.core import cornell, daylight, formfactors, sky, window_room
+from radiosity_addon.core.lamps import Lamp
+from radiosity_addon.core.patches import PatchSet
+from radiosity_addon.core.raycast import RayCaster
+
+
+def _setup(objects, rays=256):
+    patches = cornell.to_patches(objects)
+    caster = RayCaster(patches.vertices, patches.triangles)
+    ff = formfactors.shoot(patches, rays, caster=caster)
+    return patches, caster, ff
+
+
+@pytest.fixture(scope="module")
+def room():
+    return _setup(window_room.window_room(patch_size=0.5))
+
+
+def _sun(elevation_deg, azimuth_deg=180.0, strength=100.0):
+    from radiosity_addon.core.sun_position import direction
+
+    return Lamp(kind="SUN", color=(1, 1, 1), power=strength,
+                direction=-direction(azimuth_deg, elevation_deg))
+
+
+def test_unobstructed_floor_has_daylight_factor_100_and_cosine_sun():
+    floor = [o for o in window_room.window_room(patch_size=0.5) if o.name == "Floor"]
+    patches, caster, ff = _setup(floor, rays=512)
+    solver = daylight.FrameSolver(patches, ff, caster, method="direct")
+    df = solver.daylight_factor()
+    np.testing.assert_allclose(df, 100.0, rtol=0.02)
+    res = solver.solve([daylight.Daylight(sun=_sun(30.0))])
+    np.testing.assert_allclose(res.irradiance[0], 50.0, rtol=1e-6)  # 100 sin 30
+    np.testing.assert_allclose(res.lux[0], 683 * 50.0, rtol=1e-6)
+
+
+def test_room_daylight_factor_falls_with_depth(room):
+    patches, caster, ff = room
+    df = daylight.FrameSolver(patches, ff, caster, method="direct").daylight_factor()
+    floor = np.array([nm == "Floor" for nm in patches.names])
+    y = patches.centroid[floor, 1]
+    near, far = df[floor][y < 1.5].mean(), df[floor][y > 4.5].mean()
+    assert 0.5 < far < near < 30.0
+    assert (df >= 0).all()
+
+
+def test_sun_through_the_window_lights_a_patch_of_floor(room):
+    patches, caster, ff = room
+    solver = daylight.FrameSolver(patches, ff, caster, method="direct")
+    res = solver.solve([daylight.Daylight(sun=_sun(35.0)),
+                        daylight.Daylight(sky=sky.cie_overcast(100.0))])
+    floor = np.array([nm == "Floor" for nm in patches.names])
+    sunlit = res.lux[0][floor]
+    # A 2 x 1.5 m window in a 4 x 6 m floor: a sunlit spot, the rest in shade.
+    lit = sunlit > 0.5 * 683 * 100 * np.sin(np.radians(35))
+    assert 0 < lit.sum() < 0.4 * floor.sum()
+    assert (res.radiance >= 0).all() and np.isfinite(res.radiance).all()
+
+
+def test_block_and_sequential_solves_agree(room):
+    patches, caster, ff = room
+    lights = [daylight.Daylight(sun=_sun(e), sky=sky.cie_clear(
+        -_sun(e).direction, 20.0)) for e in (10.0, 30.0, 50.0)]
+    block = daylight.FrameSolver(patches, ff, caster, method="direct").solve(lights)
+    seq = daylight.FrameSolver(patches, ff, caster, method="gauss_seidel",
+                               tol=1e-9).solve(lights, mode="sequential")
+    np.testing.assert_allclose(seq.radiance, block.radiance, rtol=1e-5,
+                               atol=1e-7 * block.radiance.max())
+    assert len(block.solves) == 1 and len(seq.solves) == 3
+    # Warm starts: later frames need fewer sweeps than the first.
+    assert seq.solves[2]["iterations"] <= seq.solves[0]["iterations"]
+
+
+def test_non_uniform_sky_needs_escape_directions(room):
+    patches, caster, ff = room
+    bare = formfactors.FormFactors(ff.matrix, ff.sky, ff.rays_per_patch)
+    with pytest.raises(ValueError, match="sky_bins"):
+        daylight.sky_irradiance(bare, sky.cie_overcast(1.0))
+    np.testing.assert_allclose(daylight.sky_irradiance(bare, sky.uniform([1, 1, 1]))[:, 0],
+                               np.pi * ff.sky)
+
+
+def test_plane_stats_area_weighted():
+    s = daylight.plane_stats([1.0, 3.0], np.array([3.0, 1.0]))
+    assert s == {"min": 1.0, "mean": 1.5, "max": 3.0}
