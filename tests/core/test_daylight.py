@@ -90,3 +90,20 @@ def test_non_uniform_sky_needs_escape_directions(room):
 def test_plane_stats_area_weighted():
     s = daylight.plane_stats([1.0, 3.0], np.array([3.0, 1.0]))
     assert s == {"min": 1.0, "mean": 1.5, "max": 3.0}
+
+
+def test_false_colour_scale_and_legend(tmp_path):
+    from radiosity_addon.core import falsecolour
+    from radiosity_addon.core.png import read_png
+
+    c = falsecolour.srgb([0.0, 50.0, 100.0, 1e9], 0.0, 100.0)
+    np.testing.assert_allclose(c[0], falsecolour._SCALE[0] / 255)
+    np.testing.assert_allclose(c[2], c[3])  # clipped above hi
+    lin = falsecolour.colours([10.0, 1000.0], 10.0, 1000.0, log=True)
+    assert (lin >= 0).all() and (lin <= 1).all() and lin[0, 2] > lin[0, 0]
+    assert list(falsecolour.ticks(10.0, 1000.0, log=True)) == [10, 20, 50, 100, 200, 500, 1000]
+    path = tmp_path / "legend.png"
+    falsecolour.save_legend(path, 10.0, 1000.0, title="lux", log=True)
+    img = read_png(path)
+    assert img.shape[:2] == (360, 120)
+    assert len(np.unique(img[40:340, 20, :3].reshape(-1, 3), axis=0)) > 50  # a smooth bar
