@@ -10,8 +10,10 @@ derivations are in ``docs/units.md``):
   toward the receiver, otherwise a sphere of radius r. Far away both give I = P/(4 pi).
 - SPOT: times ``smoothstep((cos a - cos(s/2)) / ((1 - cos(s/2)) * blend))`` where a is
   the angle from the spot axis and s the spot size (a hard cone when blend = 0).
-- AREA of power P: one-sided Lambertian radiance ``L = P / (4 A)`` toward the lamp's -Z,
-  A = size * size_y (times pi/4 for disks and ellipses); ``normalize`` off drops the 1/A.
+- AREA of power P: one-sided Lambertian radiance ``L = P / (pi A)`` toward the lamp's -Z
+  (so it emits P watts), A = size * size_y (times pi/4 for disks and ellipses);
+  ``normalize`` off drops the 1/A. (Cycles before 4.x used P / (4 A): Blender 5.0 is
+  the target, and measured, see ``docs/units.md``.)
 - SUN of strength S W/m^2: irradiance S on a surface facing it (exactly
   ``2 S / (1 + cos(angle/2))`` for a disc of angular diameter ``angle``, as Cycles).
 
@@ -69,6 +71,8 @@ class Lamp:
         Power spread over the lamp's area (Blender's default); off: power is radiance.
     spread : float
         AREA spread angle, radians (pi: plain Lambertian).
+    cast_shadow : bool
+        False: the lamp lights through objects (Blender's ``use_shadow`` off).
     """
 
     kind: str
@@ -87,6 +91,7 @@ class Lamp:
     soft_falloff: bool = True
     normalize: bool = True
     spread: float = np.pi
+    cast_shadow: bool = True
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -125,7 +130,7 @@ class Lamp:
         radiance of its disc (angle 0: the irradiance).
         """
         inv_area = 1.0 / self.area if self.normalize else 1.0
-        scale = {"POINT": 1 / np.pi, "SPOT": 1 / np.pi, "AREA": 0.25, "SUN": 1.0}[self.kind]
+        scale = {"POINT": 1 / np.pi, "SPOT": 1 / np.pi, "AREA": 1 / np.pi, "SUN": 1.0}[self.kind]
         return self.color * self.power * inv_area * scale
 
 
@@ -172,7 +177,8 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
             live = np.flatnonzero((weight > 0) & (cos_x > 0))
             if len(live) == 0:
                 continue
-            seen = caster.visible(x[live], w[live], dist[live])
+            seen = (caster.visible(x[live], w[live], dist[live]) if lamp.cast_shadow
+                    else np.ones(len(live), dtype=bool))
             contrib = np.zeros(len(x))
             contrib[live[seen]] = weight[live[seen]] * cos_x[live[seen]]
             H[p0:p1] += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())

@@ -1,0 +1,341 @@
+"""Compare the add-on with Cycles: error against seconds, per vertex, in Blender's units.
+
+    python blender_scripts/compare_cycles.py --scene cornell [--out DIR] [options]
+    python blender_scripts/compare_cycles.py --scene FILE.blend --objects visible ...
+    blender -b --python blender_scripts/compare_cycles.py -- --scene sun_room ...
+
+``--scene`` is ``cornell`` (the built-in box), one of ``example_scenes.SCENES``
+(``sun_room``, ``many_objects``) or a .blend file. The same meshes are baked
+
+- by Cycles: DIFFUSE bake with pass_filter {DIRECT, INDIRECT, COLOR} into a POINT
+  colour attribute, at each of ``--cycles-samples``; a bake at ``--reference-samples``
+  (``--reference-runs`` seeds averaged) is the converged reference;
+- by the add-on, at each of ``--rays`` rays per patch, into a POINT attribute.
+
+Both sides then hold the outgoing radiance of a Lambertian surface, albedo x
+irradiance / pi (``docs/units.md``). Cycles' DIFFUSE pass leaves emission out, so the
+vertices of emitting faces are left out of the error measures; Cycles' mesh emitters
+shine from both faces while the add-on's shine from the front only, so emitters are
+made one-sided in Cycles (a Backfacing mask on the emission strength, in memory only).
+Principled materials get Specular IOR Level 0 unless ``--keep-specular``: the add-on
+models Lambertian surfaces, and the specular layer takes energy from the diffuse one.
+
+Per run: seconds (wall clock of the bake call), area-weighted RMS and max relative
+error against the reference per vertex and channel, and the mean bias
+``sum w (ours - ref) / sum w ref``. Writes DIR/<scene>.json and DIR/<scene>.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import load_addon, script_args  # noqa: E402
+
+CYCLES_ATTR = "CyclesBake"
+ADDON_ATTR = "Radiosity"
+# Relative errors are taken against max(ref, this fraction of the channel's mean).
+REL_FLOOR = 0.01
+
+
+def _ints(text):
+    return [int(v) for v in text.split(",") if v]
+
+
+# ---------------------------------------------------------------- scene preparation
+
+def lambertian_principled(materials):
+    """Set Specular IOR Level 0 on Principled BSDFs (pure Lambertian diffuse)."""
+    for mat in materials:
+        for node in (mat.node_tree.nodes if mat and mat.node_tree else []):
+            if node.type == "BSDF_PRINCIPLED" and "Specular IOR Level" in node.inputs:
+                node.inputs["Specular IOR Level"].default_value = 0.0
+
+
+def one_sided_emitters(materials):
+    """Mask emission strengths by (1 - Backfacing) so emitters shine from the front only."""
+    for mat in materials:
+        tree = mat.node_tree if mat else None
+        for node in list(tree.nodes if tree else []):
+            sock = (node.inputs.get("Emission Strength") if node.type == "BSDF_PRINCIPLED"
+                    else node.inputs.get("Strength") if node.type == "EMISSION" else None)
+            if sock is None or sock.is_linked or sock.default_value == 0:
+                continue
+            geo = tree.nodes.new("ShaderNodeNewGeometry")
+            front = tree.nodes.new("ShaderNodeMath")
+            front.operation = "SUBTRACT"
+            front.inputs[0].default_value = 1.0
+            tree.links.new(geo.outputs["Backfacing"], front.inputs[1])
+            scaled = tree.nodes.new("ShaderNodeMath")
+            scaled.operation = "MULTIPLY"
+            scaled.inputs[1].default_value = sock.default_value
+            tree.links.new(front.outputs[0], scaled.inputs[0])
+            tree.links.new(scaled.outputs[0], sock)
+
+
+def set_cycles(scene, samples, bounces=64, seed=0):
+    """CPU path tracing at ``samples`` per point, no clamping, no denoising, no adaptivity."""
+    scene.render.engine = "CYCLES"
+    c = scene.cycles
+    c.device = "CPU"
+    c.samples = int(samples)
+    c.use_adaptive_sampling = False
+    c.use_denoising = False
+    c.seed = int(seed)
+    c.max_bounces = c.diffuse_bounces = int(bounces)
+    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = 0
+    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+    c.caustics_reflective = c.caustics_refractive = False
+    scene.render.bake.target = "VERTEX_COLORS"
+
+
+def _point_attribute(ob, name):
+    attr = ob.data.color_attributes.get(name)
+    if attr is None or attr.domain != "POINT" or attr.data_type != "FLOAT_COLOR":
+        if attr is not None:
+            ob.data.color_attributes.remove(attr)
+        attr = ob.data.color_attributes.new(name, "FLOAT_COLOR", "POINT")
+    return attr
+
+
+def read_colours(objects, name):
+    """(sum of vertices, 3) RGB of POINT attribute ``name``, objects concatenated."""
+    out = []
+    for ob in objects:
+        attr = ob.data.color_attributes[name]
+        rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
+        attr.data.foreach_get("color", rgba)
+        out.append(rgba.reshape(-1, 4)[:, :3].astype(np.float64))
+    return np.concatenate(out)
+
+
+def cycles_bake(context, objects, samples, *, seed=0, bounces=64, name=CYCLES_ATTR):
+    """Cycles DIFFUSE (direct + indirect, x colour) bake to POINT colours: (values, seconds)."""
+    import bpy
+
+    set_cycles(context.scene, samples, bounces, seed)
+    for ob in objects:
+        ob.data.color_attributes.active_color = _point_attribute(ob, name)
+    for ob in context.view_layer.objects:
+        ob.select_set(ob in objects)
+    context.view_layer.objects.active = objects[0]
+    t = time.perf_counter()
+    bpy.ops.object.bake(type="DIFFUSE", pass_filter={"DIRECT", "INDIRECT", "COLOR"},
+                        target="VERTEX_COLORS")
+    return read_colours(objects, name), time.perf_counter() - t
+
+
+def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0):
+    """The add-on's bake at ``rays`` rays per patch: (values, seconds, report)."""
+    from radiosity_addon.blender.bake import bake
+
+    settings = context.scene.radiosity
+    settings.rays_per_patch = int(rays)
+    settings.attribute_name = name
+    settings.domain = "POINT"
+    settings.seed = seed
+    if hasattr(settings, "cache_dir"):
+        settings.cache_dir = ""
+    t = time.perf_counter()
+    report = bake(context, objects, settings)
+    return read_colours(objects, name), time.perf_counter() - t, report
+
+
+# ---------------------------------------------------------------- error measures
+
+def vertex_weights(objects):
+    """Per vertex: its share of the surrounding faces' area, and whether a face emits."""
+    from radiosity_addon.blender.materials import read_material
+
+    weights, emits = [], []
+    for ob in objects:
+        mesh = ob.data
+        npoly, nl = len(mesh.polygons), len(mesh.loops)
+        area = np.empty(npoly)
+        mesh.polygons.foreach_get("area", area)
+        total = np.empty(npoly, dtype=np.int64)
+        mesh.polygons.foreach_get("loop_total", total)
+        mat_index = np.empty(npoly, dtype=np.int64)
+        mesh.polygons.foreach_get("material_index", mat_index)
+        loop_vert = np.empty(nl, dtype=np.int64)
+        mesh.loops.foreach_get("vertex_index", loop_vert)
+        # World-space area: scale by the object's matrix (uniform scale assumed here).
+        scale = abs(np.linalg.det(np.array(ob.matrix_world)[:3, :3])) ** (2 / 3)
+        slots = [s.material for s in ob.material_slots] or [None]
+        emitting = np.array([max(read_material(m)[1]) > 0 for m in slots])
+        face_emits = emitting[np.clip(mat_index, 0, len(slots) - 1)]
+        loop_poly = np.repeat(np.arange(npoly), total)
+        nv = len(mesh.vertices)
+        weights.append(np.bincount(loop_vert, (scale * area / total)[loop_poly], minlength=nv))
+        emits.append(np.bincount(loop_vert, face_emits[loop_poly], minlength=nv) > 0)
+    return np.concatenate(weights), np.concatenate(emits)
+
+
+def error_measures(values, ref, weight):
+    """Area-weighted RMS and max relative error (per vertex and channel) and the bias."""
+    w = weight[:, None] * np.ones((1, ref.shape[1]))
+    mean_ref = (w * ref).sum(axis=0) / w.sum(axis=0)
+    denom = np.maximum(ref, REL_FLOOR * mean_ref[None, :])
+    rel = (values - ref) / denom
+    return {"rms": float(np.sqrt((w * rel ** 2).sum() / w.sum())),
+            "max": float(np.abs(rel).max()),
+            "bias": float((w * (values - ref)).sum() / (w * ref).sum())}
+
+
+def speedups(cycles_runs, addon_runs, key="rms"):
+    """For each Cycles run: seconds the add-on needs to reach its error, and the ratio.
+
+    The add-on's time at an error level is interpolated log-log along its run curve
+    (runs in increasing time); None where the add-on never gets that low.
+    """
+    a = sorted(addon_runs, key=lambda r: r["seconds"])
+    ts = np.array([r["seconds"] for r in a])
+    es = np.minimum.accumulate(np.array([r[key] for r in a]))
+    out = []
+    for run in cycles_runs:
+        target = run[key]
+        k = int(np.argmax(es <= target)) if (es <= target).any() else None
+        if k is None:
+            t = None
+        elif k == 0:
+            t = float(ts[0])
+        else:
+            # Between runs k-1 (error above target) and k (at or below): log-log line.
+            f = np.log(es[k - 1] / target) / np.log(es[k - 1] / es[k]) if es[k] < es[k - 1] else 1
+            t = float(np.exp(np.log(ts[k - 1]) + f * np.log(ts[k] / ts[k - 1])))
+        out.append({"cycles_samples": run["samples"], "error": target,
+                    "cycles_seconds": run["seconds"], "addon_seconds": t,
+                    "ratio": None if t is None else run["seconds"] / t})
+    return out
+
+
+# ---------------------------------------------------------------- the comparison
+
+def build_scene(context, which, patch_size=None):
+    """Mesh objects of the scene to compare (a built-in name or a .blend path)."""
+    import bpy
+
+    if which.endswith(".blend"):
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(which))
+        load_addon()
+        from radiosity_addon.blender.scene_read import bakeable_objects
+
+        return bakeable_objects(bpy.context)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    load_addon()
+    if which == "cornell":
+        from radiosity_addon.blender.builtin_scenes import build_cornell_box
+
+        return build_cornell_box(bpy.context, patch_size or 0.05)
+    from radiosity_addon.blender import example_scenes
+
+    return example_scenes.build(bpy.context, which, patch_size)
+
+
+def compare(context, objects, *, cycles_samples, reference_samples, reference_runs=1,
+            rays=(256,), keep_specular=False, bounces=64, progress=print):
+    """Run every bake and return the result dict (see the module docstring)."""
+    materials = {s.material for ob in objects for s in ob.material_slots if s.material}
+    if not keep_specular:
+        lambertian_principled(materials)
+    weight, emits = vertex_weights(objects)
+    keep = ~emits
+    addon_runs, addon_values = [], []
+    for r in rays:
+        values, seconds, report = addon_bake(context, objects, r)
+        addon_values.append(values)
+        addon_runs.append({"rays": r, "seconds": seconds, "patches": report["patches"],
+                           "method": report["method"], "iterations": report["iterations"],
+                           "phases": report["seconds"]})
+        progress(f"add-on {r} rays/patch: {seconds:.2f} s")
+    one_sided_emitters(materials)
+    refs, ref_seconds = [], 0.0
+    for k in range(reference_runs):
+        values, seconds = cycles_bake(context, objects, reference_samples, seed=1000 + k,
+                                      bounces=bounces)
+        refs.append(values)
+        ref_seconds += seconds
+        progress(f"reference {reference_samples} samples, seed {1000 + k}: {seconds:.1f} s")
+    ref = np.mean(refs, axis=0)
+    reference = {"samples": reference_samples, "runs": reference_runs,
+                 "seconds": ref_seconds}
+    if reference_runs > 1:
+        # Spread of one run about the mean, scaled to the mean of all runs.
+        spread = [error_measures(v[keep], ref[keep], weight[keep])["rms"] for v in refs]
+        reference["noise_rms"] = float(np.mean(spread) * np.sqrt(1 / (reference_runs - 1)))
+    cycles_runs = []
+    for s in cycles_samples:
+        values, seconds = cycles_bake(context, objects, s, bounces=bounces)
+        cycles_runs.append({"samples": s, "seconds": seconds,
+                            **error_measures(values[keep], ref[keep], weight[keep])})
+        progress(f"cycles {s} samples: {seconds:.2f} s, rms {cycles_runs[-1]['rms']:.4f}")
+    for run, values in zip(addon_runs, addon_values):
+        run.update(error_measures(values[keep], ref[keep], weight[keep]))
+        progress(f"add-on {run['rays']} rays: rms {run['rms']:.4f} bias {run['bias']:+.4f}")
+    return {"vertices": int(keep.sum()), "vertices_left_out_emitting": int(emits.sum()),
+            "objects": [ob.name for ob in objects], "reference": reference,
+            "cycles": cycles_runs, "addon": addon_runs,
+            "speedup_rms": speedups(cycles_runs, addon_runs, "rms"),
+            "settings": {"bounces": bounces, "keep_specular": keep_specular,
+                         "rel_floor": REL_FLOOR}}
+
+
+def save(result, out_dir, label):
+    """Write ``label``.json and ``label``.png (RMS error against seconds) into ``out_dir``."""
+    from radiosity_addon.core.plot import save_line_plot
+
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, f"{label}.json"), "w") as fh:
+        json.dump(result, fh, indent=1)
+    series = [("Cycles (samples)", [r["seconds"] for r in result["cycles"]],
+               [r["rms"] for r in result["cycles"]]),
+              ("add-on (rays/patch)", [r["seconds"] for r in result["addon"]],
+               [r["rms"] for r in result["addon"]])]
+    save_line_plot(os.path.join(out_dir, f"{label}.png"), series,
+                   title=f"{label}: RMS relative error vs converged Cycles",
+                   xlabel="seconds", ylabel="RMS relative error", logy=True, logx=True)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="compare_cycles.py",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--scene", default="cornell",
+                        help="cornell, sun_room, many_objects or a .blend file")
+    parser.add_argument("--patch-size", type=float, default=None, help="metres (built-ins)")
+    parser.add_argument("--cycles-samples", type=_ints, default=[16, 64, 256, 1024])
+    parser.add_argument("--reference-samples", type=int, default=4096)
+    parser.add_argument("--reference-runs", type=int, default=2)
+    parser.add_argument("--rays", type=_ints, default=[64, 256, 1024, 4096])
+    parser.add_argument("--bounces", type=int, default=64)
+    parser.add_argument("--keep-specular", action="store_true")
+    parser.add_argument("--out", default="docs/results/accuracy")
+    parser.add_argument("--label", default=None, help="output file name (default: scene)")
+    args = parser.parse_args(script_args(argv))
+
+    import bpy
+
+    objects = build_scene(bpy.context, args.scene, args.patch_size)
+    result = compare(bpy.context, objects, cycles_samples=args.cycles_samples,
+                     reference_samples=args.reference_samples,
+                     reference_runs=args.reference_runs, rays=args.rays,
+                     keep_specular=args.keep_specular, bounces=args.bounces)
+    label = args.label or os.path.splitext(os.path.basename(args.scene))[0]
+    result.update(scene=args.scene, patch_size=args.patch_size,
+                  command="python blender_scripts/compare_cycles.py " + " ".join(
+                      script_args(argv)))
+    save(result, args.out, label)
+    for row in result["speedup_rms"]:
+        ratio = "not reached" if row["ratio"] is None else f"{row['ratio']:.1f}x"
+        print(f"{label}: Cycles {row['cycles_samples']} samples, rms {row['error']:.4f} in "
+              f"{row['cycles_seconds']:.2f} s; add-on: {ratio}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
