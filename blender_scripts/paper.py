@@ -102,9 +102,18 @@ def visible_pair_density(patches):
 # Solving and reading histories
 
 
+def error_of(record):
+    """max |r_i A_i| of a record, or of E - G B in float64 if that is lower.
+
+    Methods that update r rather than recompute it record an estimate; the monitor
+    accepts convergence on the float64 residual, which only the last record carries.
+    """
+    return min(record["max_rA"], record.get("max_rA_exact", np.inf))
+
+
 def time_to(history, tol):
     """The first record with max |r_i A_i| < tol, or None."""
-    return next((r for r in history if r["max_rA"] < tol), None)
+    return next((r for r in history if error_of(r) < tol), None)
 
 
 def thin(history, tols=TOLERANCES, limit=MAX_RECORDS):
@@ -117,47 +126,8 @@ def thin(history, tols=TOLERANCES, limit=MAX_RECORDS):
     return [history[k] for k in sorted(keep)]
 
 
-def run_methods(system, reference, methods, tol, repeats):
-    """Solve with every method ``repeats`` times, interleaved so noise spreads evenly.
-
-    Returns, per method: the run with the median total time (its full history) and,
-    per tolerance, the median seconds to reach it over the runs that did.
-    """
-    runs = {name: [] for name in methods}
-    for _ in range(repeats):
-        for name in methods:
-            try:
-                res = solvers.METHODS[name](system, tol=tol, tol_mode="absolute",
-                                            reference=reference)
-            except solvers.SolveError as exc:
-                runs[name].append({"error": str(exc)})
-                continue
-            runs[name].append({"info": res.info, "converged": res.converged,
-                               "message": res.message, "seconds": res.seconds,
-                               "iterations": res.iterations, "steps": res.steps,
-                               "matvecs": res.matvecs, "history": res.history})
-    out = {}
-    for name, rs in runs.items():
-        ok = [r for r in rs if "error" not in r]
-        if not ok:
-            out[name] = {"error": rs[0]["error"]}
-            continue
-        median = sorted(ok, key=lambda r: r["seconds"])[len(ok) // 2]
-        reached = {}
-        for t in TOLERANCES:
-            hits = [h for h in (time_to(r["history"], t) for r in ok) if h is not None]
-            if hits:
-                secs = sorted(h["seconds"] for h in hits)
-                first = time_to(median["history"], t) or hits[0]
-                reached[f"{t:g}"] = {"seconds": secs[len(secs) // 2], "runs": secs,
-                                     "steps": first["steps"], "iterations": first["iteration"]}
-        out[name] = dict(median, history=thin(median["history"]), records=len(median["history"]),
-                         to_tol=reached, repeats=len(ok))
-    return out
-
-
-def run_case(case, args):
-    """Everything for one case, as the dict written to case_X.json."""
+def prepare_case(case, args):
+    """The case's scene, form factors, spectrum, system and reference solution."""
     patches, meta = sphere_in_room(case, args.grid, args.sphere_patches)
     F, ff_stats = form_factors(patches, args.rays, args.seed, args.cache)
     rho, E, area = patches.rho[:, :1], patches.emission[:, :1], patches.area
@@ -165,16 +135,67 @@ def run_case(case, args):
     spec = spectrum.analyse(F, rho[:, 0], area)
     spec["seconds"] = time.perf_counter() - t0
     spec["visible_pair_density"] = visible_pair_density(patches)
-    system = RadiositySystem(DenseMatrix(F), rho, E, area)
-    # The reference: the exact solution of the stored (float32) system.
-    reference = np.linalg.solve(spectrum.system_matrix(F, rho[:, 0]), E)
-    methods = [m for m in solvers.METHODS if not args.methods or m in args.methods]
-    results = run_methods(system, reference, methods, args.tol, args.repeats)
     scene = {k: v for k, v in meta.items() if k not in ("faces", "surface")}
     scene.update(n=patches.n, max_EA=float(np.max(E[:, 0] * area)),
                  total_area=float(area.sum()))
     return {"case": case, "scene": scene, "form_factors": ff_stats, "spectrum": spec,
-            "tol": args.tol, "repeats": args.repeats, "methods": results}
+            "system": RadiositySystem(DenseMatrix(F), rho, E, area),
+            # The reference: the exact solution of the stored (float32) system.
+            "reference": np.linalg.solve(spectrum.system_matrix(F, rho[:, 0]), E)}
+
+
+def solve_once(system, reference, name, tol):
+    """One solve by method ``name`` as a plain dict (``error`` if it refused the system)."""
+    try:
+        # No fallback: each method is measured on its own, failures included.
+        res = solvers.METHODS[name](system, tol=tol, tol_mode="absolute",
+                                    reference=reference, fallback=None)
+    except solvers.SolveError as exc:
+        return {"error": str(exc)}
+    history = [dict(r) for r in res.history]
+    if history:
+        r = system.residual(res.B, precise=True)
+        history[-1]["max_rA_exact"] = float(np.max(np.abs(r) * system.area[:, None]))
+    return {"info": res.info, "converged": res.converged, "message": res.message,
+            "seconds": res.seconds, "iterations": res.iterations, "steps": res.steps,
+            "matvecs": res.matvecs, "history": history}
+
+
+def summarise(runs):
+    """The fastest run's history and, per tolerance, the fastest time to reach it.
+
+    The machine is shared, so a run's time is its own cost plus what others took:
+    the minimum over runs estimates the cost (all runs are kept in ``runs``).
+    """
+    ok = [r for r in runs if "error" not in r]
+    if not ok:
+        return {"error": runs[0]["error"]}
+    best = min(ok, key=lambda r: r["seconds"])
+    reached = {}
+    for t in TOLERANCES:
+        hits = [h for h in (time_to(r["history"], t) for r in ok) if h is not None]
+        if hits:
+            first = time_to(best["history"], t) or hits[0]
+            reached[f"{t:g}"] = {"seconds": min(h["seconds"] for h in hits),
+                                 "runs": [h["seconds"] for h in hits],
+                                 "steps": first["steps"], "iterations": first["iteration"]}
+    return dict(best, history=thin(best["history"]), records=len(best["history"]),
+                us_per_step=1e6 * best["seconds"] / max(1, best["steps"]),
+                to_tol=reached, repeats=len(ok))
+
+
+def run_all(cases, methods, tol, repeats):
+    """Every method on every case, ``repeats`` rounds, so a burst of load elsewhere on the
+    machine spreads over all cases and methods instead of spoiling one of them."""
+    runs = {c["case"]: {m: [] for m in methods} for c in cases}
+    for _ in range(repeats):
+        for c in cases:
+            for m in methods:
+                runs[c["case"]][m].append(solve_once(c["system"], c["reference"], m, tol))
+    for c in cases:
+        c["methods"] = {m: summarise(rs) for m, rs in runs[c["case"]].items()}
+        c.update(tol=tol, repeats=repeats)
+    return cases
 
 
 # ---------------------------------------------------------------------------
@@ -187,7 +208,8 @@ def plot_case(res, out):
     methods = {m: r for m, r in res["methods"].items() if "history" in r}
     for key, label in MEASURES.items():
         for axis in ("seconds", "steps"):
-            series = [(m, [h[axis] for h in r["history"]], [h.get(key, np.nan) for h in r["history"]])
+            value = error_of if key == "max_rA" else (lambda h: h.get(key, np.nan))
+            series = [(m, [h[axis] for h in r["history"]], [value(h) for h in r["history"]])
                       for m, r in methods.items()]
             if key == "max_rA":
                 xs = [x for _, xx, _ in series for x in xx] or [0.0]
@@ -269,14 +291,18 @@ def tables_markdown(results, tables, command):
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     lines += [f"### Steps and iterations to {REPORT_TOL:g}", "",
-              "| case | method | ms | steps | iterations | status |", "|---|---|---|---|---|---|"]
-    for c in cases:
+              "| case | method | ms | steps | iterations | us per step (whole run) | status |",
+              "|---|---|---|---|---|---|---|"]
+    for res in results:
+        c = res["case"]
         for row in tables[f"{REPORT_TOL:g}"][c]:
+            m = res["methods"][row["method"]]
+            per_step = f"{m['us_per_step']:.3g}" if "us_per_step" in m else ""
             if row["seconds"] is None:
-                lines.append(f"| {c} | {row['method']} | | | | {row['status']} |")
+                lines.append(f"| {c} | {row['method']} | | | | {per_step} | {row['status']} |")
             else:
                 lines.append(f"| {c} | {row['method']} | {row['seconds'] * 1e3:.3g} | "
-                             f"{row['steps']} | {row['iterations']} | |")
+                             f"{row['steps']} | {row['iterations']} | {per_step} | |")
     lines += ["", "### Cases", "",
               "| case | n | rho_avg | density of G | visible pairs | lambda_min | lambda_max "
               "| Gerschgorin | 1 -/+ rho_avg | skew bound | form factors |",
@@ -357,7 +383,8 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--tol", type=float, default=1e-6,
                         help="absolute max |r_i A_i| every method runs to")
-    parser.add_argument("--repeats", type=int, default=3, help="runs per method (median kept)")
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="runs per method (the fastest is kept)")
     parser.add_argument("--methods", nargs="*", help="subset of solvers.METHODS")
     parser.add_argument("--blend", type=Path, help="only write the first case as this .blend")
     args = parser.parse_args(argv)
@@ -371,19 +398,24 @@ def main(argv=None):
 
     command = "python blender_scripts/paper.py" + "".join(f" {a}" for a in (argv or sys.argv[1:]))
     args.out.mkdir(parents=True, exist_ok=True)
-    results = []
-    for case in args.cases:
-        t0 = time.perf_counter()
-        res = run_case(case, args)
+    t0 = time.perf_counter()
+    cases = [prepare_case(c, args) for c in args.cases]
+    print(f"scenes, form factors and spectra: {time.perf_counter() - t0:.1f} s", flush=True)
+    methods = [m for m in solvers.METHODS if not args.methods or m in args.methods]
+    t0 = time.perf_counter()
+    results = run_all(cases, methods, args.tol, args.repeats)
+    print(f"{len(methods)} methods x {len(cases)} cases x {args.repeats} runs: "
+          f"{time.perf_counter() - t0:.1f} s", flush=True)
+    for res in results:
+        del res["system"], res["reference"]
         res["plots"] = plot_case(res, args.out)
-        (args.out / f"case_{case}.json").write_text(json.dumps(res, indent=1) + "\n")
-        results.append(res)
-        fastest = rankings([res], REPORT_TOL)[case][0]
-        print(f"case {case}: {len(res['methods'])} methods in {time.perf_counter() - t0:.1f} s;"
-              f" fastest to {REPORT_TOL:g}: {fastest['method']}", flush=True)
+        (args.out / f"case_{res['case']}.json").write_text(json.dumps(res, indent=1) + "\n")
+        fastest = rankings([res], REPORT_TOL)[res["case"]][0]
+        print(f"case {res['case']}: fastest to {REPORT_TOL:g}: {fastest['method']}", flush=True)
     plot_spectra(results, args.out)
     tables = {f"{t:g}": rankings(results, t) for t in TOLERANCES}
     env = {"command": command, "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+           "load_average": os.getloadavg(),
            "numpy": np.__version__, "python": platform.python_version(),
            "cpus": os.cpu_count(), "methods": list(solvers.METHODS)}
     (args.out / "table.json").write_text(json.dumps({"environment": env, "tables": tables},

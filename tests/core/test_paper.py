@@ -111,10 +111,9 @@ def test_reduced_pipeline(tmp_path):
     text = (out / "table.md").read_text()
     assert "Time to max |r_i A_i| < 0.001" in text and "--grid 4" in text
     assert (out / "eigenvalues.png").exists() and (out / "spectrum_density.png").exists()
-    # The second run reads the form factors from the cache.
-    again = paper.run_case("A", argparse.Namespace(
-        grid=4, sphere_patches=32, rays=300, seed=0, cache=tmp_path / "cache", tol=1e-6,
-        repeats=1, methods=["jacobi"]))
+    # A second run reads the form factors from the cache.
+    again = paper.prepare_case("A", argparse.Namespace(
+        grid=4, sphere_patches=32, rays=300, seed=0, cache=tmp_path / "cache"))
     assert again["form_factors"]["cached"] is True
 
 
