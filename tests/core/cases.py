@@ -92,3 +92,72 @@ def room(m=4, inner=1, concave=False, rays=512, balanced=True):
     for a in (F, ps.area, light, c):
         a.flags.writeable = False
     return F, ps.area, light, c
+
+
+def _room_system(rho, m=4, inner=1, concave=False, balanced=True, scale=1.0, colours=1,
+                 **kw):
+    """A RadiositySystem on ``room`` with light 10 on the ceiling centre."""
+    from radiosity_addon.core.system import RadiositySystem
+    F, area, light, _ = room(m, inner, concave, balanced=balanced)
+    n = len(area)
+    # rho: a scalar, one value per colour, or an (n, colours) array.
+    rho = np.broadcast_to(np.asarray(rho, dtype=np.float64), (n, colours)).copy()
+    E = np.zeros((n, colours))
+    E[light] = 10.0 * np.linspace(1.0, 0.6, colours)
+    return RadiositySystem((F * scale).astype(np.float32), rho, E, area, **kw)
+
+
+def _black(n_rho=0.9):
+    s = _room_system(n_rho, colours=3)
+    s.rho[::3] = 0.0
+    s.rho_material = s.rho.copy()
+    return s
+
+
+def _dynamic_range():
+    s = _room_system(0.9, colours=3)
+    s.E[s.E > 0] = 1e9
+    s.E[0] = 1.0
+    return s
+
+
+def _n1():
+    from radiosity_addon.core.system import RadiositySystem
+    return RadiositySystem(np.array([[0.25]], np.float32), [[0.8, 0.5, 0.0]],
+                           [[1.0, 2.0, 3.0]], [2.0])
+
+
+def _frames():
+    s = _room_system([0.9, 0.8, 0.7], colours=3)
+    from radiosity_addon.core.system import RadiositySystem
+    E = np.concatenate([s.E * k for k in (1.0, 0.5, 2.0, 0.0)], axis=1)
+    return RadiositySystem(s.F, np.tile(s.rho, 4), E, s.area)
+
+
+def _coloured(rho):
+    return lambda: _room_system(rho * np.array([1.0, 0.9, 0.8]), colours=3)
+
+
+#: name -> (builder of a fresh RadiositySystem, expected outcome: "solve" or an error
+#: message fragment that SolveError must contain).
+SOLVER_CASES = {
+    "rho 0": (lambda: _room_system(0.0, colours=3), "solve"),
+    "rho 0.5 (colour)": (_coloured(0.5), "solve"),
+    "rho 0.9 (colour)": (_coloured(0.9), "solve"),
+    "rho 0.99": (lambda: _room_system(0.99, colours=3), "solve"),
+    "rho 0.999": (lambda: _room_system(0.999, colours=3), "solve"),
+    "rho 1, closed": (lambda: _room_system(1.0, colours=3), "singular"),
+    "row sums 1.02, rho 0.9": (lambda: _room_system(0.9, scale=1.02, colours=3), "solve"),
+    "row sums 1.02, rho 0.99": (lambda: _room_system(0.99, scale=1.02, colours=3),
+                                "normalise_rows"),
+    "row sums 1.02, normalised": (lambda: _room_system(0.99, scale=1.02, colours=3,
+                                                        normalise_rows=True), "solve"),
+    "concave (F_ii > 0)": (lambda: _room_system(0.9, concave=True, colours=3), "solve"),
+    "black patches": (_black, "solve"),
+    "n = 1": (_n1, "solve"),
+    "no emission": (lambda: _room_system(0.9, colours=3, scale=1.0).subsystem(
+        [0, 1, 2], np.zeros((len(room()[1]), 3))), "solve"),
+    "1e9 dynamic range": (_dynamic_range, "solve"),
+    "shot F, not reciprocal": (lambda: _room_system(0.9, balanced=False, colours=3), "solve"),
+    "12 columns (4 frames)": (_frames, "solve"),
+}
