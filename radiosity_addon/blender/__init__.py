@@ -6,8 +6,9 @@ import bpy
 
 from . import properties
 from .operators import classes as _operator_classes
+from .panel import classes as _panel_classes
 
-classes = (properties.RadiositySettings, *_operator_classes)
+classes = (properties.RadiositySettings, *_operator_classes, *_panel_classes)
 
 
 def register():

@@ -15,8 +15,8 @@ def check_writable(ob, name, domain):
     """Raise ``ColourAttributeError`` if ``name`` cannot be written on ``ob`` as asked."""
     mesh = ob.data
     if mesh.library is not None or getattr(mesh, "override_library", None) is not None:
-        raise ColourAttributeError(f"{ob.name}: its mesh is linked from a library and is read-only; "
-                              "make it local to bake it")
+        raise ColourAttributeError(f"{ob.name}: its mesh is linked from a library and is "
+                                   "read-only; make it local to bake it")
     existing = mesh.attributes.get(name)
     if existing is not None and (existing.data_type != "FLOAT_COLOR" or existing.domain != domain):
         raise ColourAttributeError(
@@ -24,38 +24,49 @@ def check_writable(ob, name, domain):
             f"{existing.domain}; choose another output name or remove it")
 
 
-def _loop_polygons(mesh):
+def polygon_mapping(mesh):
+    """(corner, polygon, polygon area) triples: one patch per polygon."""
     totals = np.empty(len(mesh.polygons), dtype=np.int64)
     mesh.polygons.foreach_get("loop_total", totals)
-    return np.repeat(np.arange(len(totals)), totals)
-
-
-def per_domain(mesh, values, domain):
-    """Expand per-polygon values (npoly, 3) to the attribute domain's elements.
-
-    POINT: area-weighted average of the polygons around each vertex (smooth across the
-    faces of one mesh). CORNER: each face corner gets its polygon's value (flat).
-    """
-    loop_poly = _loop_polygons(mesh)
-    if domain == "CORNER":
-        return values[loop_poly]
-    loop_vert = np.empty(len(mesh.loops), dtype=np.int64)
-    mesh.loops.foreach_get("vertex_index", loop_vert)
     area = np.empty(len(mesh.polygons))
     mesh.polygons.foreach_get("area", area)
-    w = area[loop_poly]
-    nv = len(mesh.vertices)
-    acc = np.stack([np.bincount(loop_vert, w * values[loop_poly, c], minlength=nv)
-                    for c in range(values.shape[1])], axis=1)
-    wsum = np.bincount(loop_vert, w, minlength=nv)
-    return acc / np.where(wsum > 0, wsum, 1.0)[:, None]
+    loop_poly = np.repeat(np.arange(len(totals)), totals)
+    return np.arange(len(loop_poly)), loop_poly, area[loop_poly]
 
 
-def write_colors(ob, name, values, domain="POINT"):
-    """Store per-polygon RGB ``values`` on ``ob``'s mesh as attribute ``name``.
+def per_domain(mesh, values, domain, mapping=None):
+    """Expand per-patch values (npatch, 3) to the attribute domain's elements.
 
-    The attribute is created if needed and made active for display; attributes of
-    other names are not touched.
+    ``mapping`` holds (corner, patch, weight) triples (default: one patch per polygon,
+    weighted by its area). CORNER: each face corner gets the weighted mean of its
+    patches (flat per patch). POINT: the weighted mean over every corner of the vertex
+    (smooth across the faces of one mesh). Corners without a patch (zero-area faces)
+    take their vertex's value.
+    """
+    loops, patch, weight = polygon_mapping(mesh) if mapping is None else mapping
+    nl, nv = len(mesh.loops), len(mesh.vertices)
+    loop_vert = np.empty(nl, dtype=np.int64)
+    mesh.loops.foreach_get("vertex_index", loop_vert)
+    corner = np.stack([np.bincount(loops, weight * values[patch, c], minlength=nl)
+                       for c in range(values.shape[1])], axis=1)
+    cw = np.bincount(loops, weight, minlength=nl)
+    point = np.stack([np.bincount(loop_vert, corner[:, c], minlength=nv)
+                      for c in range(values.shape[1])], axis=1)
+    pw = np.bincount(loop_vert, cw, minlength=nv)
+    point /= np.where(pw > 0, pw, 1.0)[:, None]
+    if domain == "POINT":
+        return point
+    corner /= np.where(cw > 0, cw, 1.0)[:, None]
+    corner[cw <= 0] = point[loop_vert[cw <= 0]]
+    return corner
+
+
+def write_colors(ob, name, values, domain="POINT", mapping=None):
+    """Store per-patch RGB ``values`` on ``ob``'s mesh as attribute ``name``.
+
+    ``mapping`` as in ``per_domain`` (default: ``values`` are per polygon). The
+    attribute is created if needed and made active for display; attributes of other
+    names are not touched.
     """
     if domain not in DOMAINS:
         raise ValueError(f"domain must be one of {DOMAINS}")
@@ -64,7 +75,7 @@ def write_colors(ob, name, values, domain="POINT"):
         raise ColourAttributeError(f"{ob.name}: refusing to write non-finite colours")
     mesh = ob.data
     check_writable(ob, name, domain)
-    rgb = per_domain(mesh, values, domain)
+    rgb = per_domain(mesh, values, domain, mapping)
     rgba = np.ones((len(rgb), 4), dtype=np.float32)
     rgba[:, :3] = rgb
     attr = mesh.color_attributes.get(name) or mesh.color_attributes.new(name, "FLOAT_COLOR", domain)

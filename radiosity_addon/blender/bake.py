@@ -1,36 +1,408 @@
 """The bake itself, shared by the operators, the panel and the batch scripts.
 
-Everything is computed before anything is written, and writes are undone if one
-fails, so on error or cancel the scene is as it was.
+A bake is a ``BakeJob``: phases that touch Blender (read the scene, light it, write
+colours) run on the main thread; the heavy ones (form factors, solve) may run on a
+worker thread while the UI polls ``step``. Everything is computed before anything is
+written, and writes are undone if one fails, so on error or cancel the scene is as it
+was. The last form factors are kept in memory, keyed by the patch geometry and the
+estimator settings, so a re-solve after a material or light change skips them.
 """
 
 from __future__ import annotations
 
+import hashlib
+import threading
 import time
 
 import numpy as np
 
 from ..core import formfactors
 from ..core.ffcache import cached_form_factors
+from ..core.patches import PatchError
 from ..core.raycast import RayCaster
-from ..core.solvers import solve
+from ..core.sampling import tangent_frames
+from ..core.solvers import METHODS, SolveError, choose_method, solve
+from ..core.solvers.base import CANCELLED, Cancelled
 from ..core.system import RadiositySystem
 from . import attributes
 from .lighting import has_light, light_scene
 from .scene_read import SceneReadError, read_scene
+
+RUNNING, FINISHED = "RUNNING", "FINISHED"
+# Phases of each kind of job; the threaded ones never touch bpy.
+MODES = {
+    "bake": ("read", "form_factors", "lighting", "solve", "write"),
+    "resolve": ("read", "form_factors", "lighting", "solve", "write"),
+    "form_factors": ("read", "form_factors"),
+    "compare": ("read", "form_factors", "lighting", "compare"),
+}
+THREADED = {"form_factors", "solve", "compare"}
+# Settings that change the form factors (with the geometry, the key of the stores).
+FF_KEYS = ("estimator", "rays_per_patch", "seed", "reciprocity", "storage")
+# A history longer than this is thinned for the report (the plot needs no more).
+_HISTORY_POINTS = 400
+# Objects hit from behind by more than this fraction of probe rays get a note.
+_BACK_FRACTION = 0.75
+
+_STORE = {}  # the last form factors: key, ff, caster
 
 
 class BakeError(RuntimeError):
     """The bake stopped; the message is meant for the user."""
 
 
-def _settings_dict(settings):
-    keys = ("method", "tolerance", "max_iterations", "rays_per_patch", "attribute_name",
-            "domain", "seed")
-    return {k: getattr(settings, k) for k in keys}
+def settings_dict(settings):
+    """The settings as a plain dict; attributes ``settings`` lacks take their defaults."""
+    from .properties import RadiositySettings
+
+    props = RadiositySettings.bl_rna.properties
+    out = {}
+    for prop in props:
+        key = prop.identifier
+        if key in ("rna_type", "name", "last_report", "collection"):
+            continue
+        default = (set(prop.default_flag) if getattr(prop, "is_enum_flag", False)
+                   else getattr(prop, "default", None))
+        value = getattr(settings, key, default)
+        out[key] = sorted(value, key=list(METHODS).index) if key == "compare_methods" else value
+    out["collection"] = getattr(settings, "collection", None)
+    return out
 
 
-def bake(context, objects, settings, progress=None):
+def stored_form_factors():
+    """What the in-memory store holds: ``{"patches", "settings"}``, or None."""
+    if not _STORE:
+        return None
+    return {"patches": _STORE["ff"].n, "settings": dict(zip(FF_KEYS, _STORE["key"][1]))}
+
+
+def clear_stored_form_factors():
+    """Forget the form factors kept for re-solving."""
+    _STORE.clear()
+
+
+def _geometry_key(patches, s):
+    h = hashlib.sha1()
+    for a in (patches.vertices, patches.triangles, patches.tri_patch):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest(), tuple(s[k] for k in FF_KEYS)
+
+
+def _compute_form_factors(patches, s, caster, progress):
+    """Form factors with the estimator settings ``s``, within the memory budget."""
+    budget = int(s["memory_budget"] * 2 ** 20)
+    try:
+        if hasattr(formfactors, "compute_form_factors"):
+            return formfactors.compute_form_factors(
+                patches, estimator=s["estimator"], rays_per_patch=s["rays_per_patch"],
+                reciprocity=s["reciprocity"], storage=s["storage"], memory_budget=budget,
+                seed=s["seed"], caster=caster, progress=progress)
+        need = 4 * patches.n ** 2
+        if need > budget:
+            raise MemoryError(f"{patches.n} patches need {need / 2 ** 20:.1f} MB of form "
+                              f"factors, over the budget of {s['memory_budget']:g} MB; use "
+                              "fewer patches or raise the memory budget")
+        return formfactors.shoot(patches, s["rays_per_patch"], seed=s["seed"], caster=caster,
+                                 progress=progress)
+    except MemoryError as exc:
+        raise BakeError(str(exc) or "out of memory computing form factors: use fewer "
+                        "patches or a lower memory budget") from exc
+
+
+def facing_notes(patches, caster):
+    """Notes on objects whose surfaces are mostly seen from behind (flipped normals).
+
+    A few probe rays leave every patch along and around its normal; an object that
+    most of them reach on its back side probably has its normals pointing inwards.
+    """
+    f = tangent_frames(patches.normal)
+    s = np.sqrt(0.5)
+    dirs = np.concatenate([f[:, 2]] + [s * f[:, 2] + sign * s * f[:, axis]
+                                       for axis in (0, 1) for sign in (1, -1)])
+    origins = np.tile(patches.centroid + 4 * caster.epsilon * patches.normal, (5, 1))
+    prim = caster.intersect(origins, dirs)
+    hit = prim >= 0
+    v = patches.vertices[patches.triangles[prim[hit]]]
+    back = (np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]) * dirs[hit]).sum(axis=1) > 0
+    names = np.asarray(patches.names, dtype=object)[patches.tri_patch[prim[hit]]]
+    notes = []
+    for name in dict.fromkeys(names):
+        mine = names == name
+        if mine.sum() >= 10 and back[mine].mean() > _BACK_FRACTION:
+            notes.append(f"{name}: {100 * back[mine].mean():.0f}% of the rays reaching it hit "
+                         "its back side; its normals probably point the wrong way (Edit Mode "
+                         "> Mesh > Normals > Recalculate Outside)")
+    return notes
+
+
+def lighting_only(system, B, emission):
+    """Light arriving at each patch, H, with B = emission + rho H.
+
+    Where rho > 0 this is exact, lamps included; at rho = 0 only F B (the light from
+    other surfaces) is known.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        direct = (B - emission) / system.rho
+    return np.where(system.rho > 0, direct, system.FB(B))
+
+
+def _thin(history):
+    step = max(1, len(history) // _HISTORY_POINTS)
+    return history[::step] + ([history[-1]] if (len(history) - 1) % step else [])
+
+
+class BakeJob:
+    """One bake, ``mode`` one of ``MODES``, advanced phase by phase with ``step``.
+
+    Parameters
+    ----------
+    objects : list of mesh objects
+    settings : the scene's ``RadiositySettings`` (or anything with its attributes)
+    mode : str
+    progress : callable(phase: str, fraction: float), optional
+        Called from whichever thread does the work; may raise ``Cancelled``.
+    instancers : collection of str
+        Names of objects whose instances take part as geometry.
+    """
+
+    def __init__(self, objects, settings, mode="bake", progress=None, instancers=()):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}")
+        self.s = settings_dict(settings)
+        self.objects, self.mode, self.instancers = list(objects), mode, set(instancers)
+        self.phases = MODES[mode]
+        self.phase, self.fraction = "waiting", 0.0
+        self.seconds = {}
+        self.notes = []
+        self.report = None
+        self._say = progress
+        self._next = 0
+        self._cancel = False
+        self._thread = None
+        self._error = None
+
+    # -- driving -------------------------------------------------------------------
+    def cancel(self):
+        """Ask the job to stop at its next progress report; nothing will be written."""
+        self._cancel = True
+
+    def progress(self, phase, fraction):
+        """Record progress (any thread); raise ``Cancelled`` once ``cancel`` was called."""
+        self.phase, self.fraction = phase, float(fraction)
+        if self._say is not None:
+            self._say(phase, fraction)
+        if self._cancel:
+            raise Cancelled("bake cancelled")
+
+    def step(self, context, threaded=True):
+        """Advance the job; return ``RUNNING`` or ``FINISHED`` (then ``report`` is set).
+
+        Main-thread phases run here; with ``threaded`` the others start on a worker
+        thread and later calls poll it. Raises ``BakeError`` or ``Cancelled``.
+        """
+        if self._thread is not None:
+            if self._thread.is_alive():
+                return RUNNING
+            self._thread = None
+            if self._error is not None:
+                raise self._error
+        if self._cancel:
+            raise Cancelled("bake cancelled")
+        if self._next == len(self.phases):
+            if self.report is None:
+                self.report = self._report()
+            return FINISHED
+        name = self.phases[self._next]
+        self._next += 1
+        if threaded and name in THREADED:
+            self._thread = threading.Thread(target=self._worker, args=(name,), daemon=True,
+                                            name=f"radiosity {name}")
+            self._thread.start()
+        else:
+            self._timed(name, context)
+        return RUNNING
+
+    def run(self, context):
+        """Run every phase on this thread; return the report."""
+        while self.step(context, threaded=False) == RUNNING:
+            pass
+        return self.report
+
+    def _worker(self, name):
+        try:
+            self._timed(name, None)  # no context: a worker must not touch bpy
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            self._error = exc
+
+    def _timed(self, name, context):
+        t = time.perf_counter()
+        getattr(self, "_" + name)(context)
+        self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t
+
+    # -- phases --------------------------------------------------------------------
+    def _read(self, context):
+        self.progress("read scene", 0.0)
+        s = self.s
+        try:
+            self.scene = read_scene(context, self.objects, instancers=self.instancers,
+                                    patch_size=s["patch_size"] if s["patching"] == "SUBDIVIDE"
+                                    else None)
+        except (SceneReadError, PatchError) as exc:
+            raise BakeError(str(exc)) from exc
+        self.patches = self.scene.patches
+        self.notes += self.scene.notes
+        self.key = _geometry_key(self.patches, s)
+        if self.mode == "form_factors":
+            return
+        if not has_light(context, self.scene):
+            raise BakeError("nothing emits light: add a lamp or give a material emission "
+                            "(strength > 0) before baking")
+        linked = [p.name for p in self.scene.objects if not p.writable]
+        if linked:
+            self.notes.append(f"{', '.join(linked)}: linked from a library (read-only); they "
+                              "take part in the lighting but nothing is written to them")
+        if self.mode == "compare":
+            return
+        if len(linked) == len(self.scene.objects):
+            raise BakeError("every object to bake is linked from a library and read-only: "
+                            "make them local (Object > Relations > Make Local) to bake them")
+        for p in self.scene.objects:
+            if p.writable:
+                try:
+                    attributes.check_writable(context.scene.objects[p.name], s["attribute_name"],
+                                              s["domain"])
+                except attributes.ColourAttributeError as exc:
+                    raise BakeError(str(exc)) from exc
+
+    def _form_factors(self, _):
+        self.progress("form factors", 0.0)
+        if _STORE.get("key") == self.key:
+            self.ff, self.caster, self.ff_source = _STORE["ff"], _STORE["caster"], "memory"
+            return
+        if self.mode == "resolve":
+            raise BakeError("no stored form factors match this scene: its geometry or the "
+                            "form-factor settings changed since they were computed; use Bake "
+                            "or Compute Form Factors first")
+        patches, s = self.patches, self.s
+        self.caster = RayCaster(patches.vertices, patches.triangles)
+        self.ff, hit = cached_form_factors(
+            patches, lambda: _compute_form_factors(
+                patches, s, self.caster, lambda f: self.progress("form factors", f)),
+            cache_dir=s["cache_dir"] or None, settings={k: s[k] for k in FF_KEYS})
+        self.ff_source = "disk cache" if hit else "computed"
+        self.notes += facing_notes(patches, self.caster)
+        _STORE.clear()
+        _STORE.update(key=self.key, ff=self.ff, caster=self.caster)
+
+    def _lighting(self, context):
+        self.progress("lighting", 0.0)
+        self.lighting = light_scene(context, self.scene, caster=self.caster,
+                                    form_factors=self.ff)
+        self.notes += self.lighting.notes
+        self.system = RadiositySystem(self.ff, self.patches.rho, self.lighting.emission,
+                                      self.patches.area)
+
+    def _solve_with(self, method, phase):
+        count = [0]
+
+        def on_record(rec):
+            count[0] += 1
+            self.progress(phase, min(1.0, count[0] / max(1, self.s["max_iterations"])))
+
+        try:
+            result = solve(self.system, method, tol=self.s["tolerance"],
+                           maxiter=self.s["max_iterations"], callback=on_record)
+        except SolveError as exc:
+            raise BakeError(str(exc)) from exc
+        if result.info == CANCELLED:
+            raise Cancelled("bake cancelled")
+        if not np.isfinite(result.B).all():
+            raise BakeError(f"the solve produced non-finite values: {result.message}")
+        return result
+
+    def _solve(self, _):
+        self.progress("solve", 0.0)
+        method, self.reason = self.s["method"], "chosen in the settings"
+        if method == "auto":
+            method, self.reason = choose_method(self.system, self.s["tolerance"])
+        self.result = self._solve_with(method, "solve")
+
+    def _compare(self, _):
+        self.compared = {}
+        for method in self.s["compare_methods"] or ["jacobi"]:
+            try:
+                r = self._solve_with(method, f"compare {method}")
+            except BakeError as exc:
+                self.compared[method] = {"message": str(exc), "converged": False,
+                                         "history": []}
+                continue
+            self.compared[method] = {"message": r.message, "converged": r.converged,
+                                     "iterations": r.iterations, "seconds": r.seconds,
+                                     "history": _thin(r.history)}
+
+    def _write(self, context):
+        self.progress("write colours", 0.0)
+        s, B = self.s, self.result.B
+        values = B if s["output"] == "RADIOSITY" else lighting_only(
+            self.system, B, self.patches.emission)
+        targets = [p for p in self.scene.objects if p.writable]
+        obs = []
+        for p in targets:
+            ob = context.scene.objects.get(p.name)
+            if ob is None:
+                raise BakeError(f"{p.name} was removed during the bake; nothing was written")
+            obs.append(ob)
+        saved = attributes.snapshot(obs, s["attribute_name"])
+        try:
+            for p, ob in zip(targets, obs):
+                attributes.write_colors(ob, s["attribute_name"],
+                                        values[p.first_patch:p.first_patch + p.patches],
+                                        s["domain"], p.mapping)
+        except Exception as exc:
+            attributes.restore(obs, s["attribute_name"], saved)
+            if isinstance(exc, attributes.ColourAttributeError):
+                raise BakeError(str(exc)) from exc
+            raise
+
+    # -- report --------------------------------------------------------------------
+    def _report(self):
+        s, ff = self.s, getattr(self, "ff", None)
+        seconds = {"read_scene": self.seconds.get("read", 0.0),
+                   "form_factors": self.seconds.get("form_factors", 0.0)}
+        for phase, key in (("lighting", "lighting"), ("solve", "solve"),
+                           ("compare", "compare"), ("write", "write_colours")):
+            if phase in self.seconds:
+                seconds[key] = self.seconds[phase]
+        seconds["total"] = sum(self.seconds.values())
+        report = {
+            "mode": self.mode,
+            "settings": {k: v for k, v in s.items() if k != "collection"},
+            "patches": self.patches.n,
+            "objects": [p.name for p in self.scene.objects],
+            "instances": self.scene.instances,
+            "rays": ff.stats.get("rays", 0),
+            "form_factors": {**{k: v for k, v in ff.stats.items() if k != "seconds"},
+                             "cache_hit": self.ff_source == "disk cache",
+                             "source": self.ff_source},
+            "density": ff.stats.get("density"),
+            "memory_bytes": ff.stats.get("bytes"),
+            "seconds": seconds,
+            "notes": self.notes,
+        }
+        if self.mode == "form_factors":
+            return report
+        report["lighting"] = self.lighting.sources
+        if self.mode == "compare":
+            report["compare"] = self.compared
+            return report
+        r = self.result
+        report.update(method=r.method, method_reason=self.reason, iterations=r.iterations,
+                      converged=r.converged, message=r.message, history=r.history,
+                      output=s["output"])
+        return report
+
+
+def bake(context, objects, settings, progress=None, mode="bake", instancers=()):
     """Bake radiosity of ``objects`` into their colour attribute; return the report dict.
 
     Parameters
@@ -40,79 +412,9 @@ def bake(context, objects, settings, progress=None):
     settings : the scene's ``RadiositySettings`` (or anything with the same attributes)
     progress : callable(phase: str, fraction: float), optional
         May raise ``core.solvers.Cancelled`` to stop; nothing is written then.
+    mode : str
+        ``"bake"``, ``"resolve"``, ``"form_factors"`` or ``"compare"`` (see ``MODES``).
+    instancers : collection of str
+        Names of objects whose instances take part as geometry.
     """
-    say = progress or (lambda phase, fraction: None)
-    seconds = {}
-    t_total = t = time.perf_counter()
-    say("read scene", 0.0)
-    try:
-        scene = read_scene(context, objects)
-    except (SceneReadError, ValueError) as exc:
-        raise BakeError(str(exc)) from exc
-    patches = scene.patches
-    if not has_light(context, scene):
-        raise BakeError("nothing emits light: add a lamp or give a material emission "
-                        "(strength > 0) before baking")
-    for ob in objects:
-        try:
-            attributes.check_writable(ob, settings.attribute_name, settings.domain)
-        except attributes.ColourAttributeError as exc:
-            raise BakeError(str(exc)) from exc
-    seconds["read_scene"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    caster = RayCaster(patches.vertices, patches.triangles)
-    ff, cache_hit = cached_form_factors(
-        patches, lambda: formfactors.shoot(patches, settings.rays_per_patch, seed=settings.seed,
-                                           caster=caster,
-                                           progress=lambda f: say("form factors", f)))
-    seconds["form_factors"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    lighting = light_scene(context, scene, caster=caster, form_factors=ff)
-    seconds["lighting"] = time.perf_counter() - t
-
-    t = time.perf_counter()
-    system = RadiositySystem(ff, patches.rho, lighting.emission, patches.area)
-    last = {"n": 0}
-
-    def on_record(rec):
-        last["n"] += 1
-        say("solve", min(1.0, last["n"] / max(1, settings.max_iterations)))
-
-    result = solve(system, settings.method, tol=settings.tolerance,
-                   maxiter=settings.max_iterations, callback=on_record)
-    seconds["solve"] = time.perf_counter() - t
-    if not np.isfinite(result.B).all():
-        raise BakeError(f"the solve produced non-finite values: {result.message}")
-
-    t = time.perf_counter()
-    say("write colours", 0.0)
-    baked = [ob for ob in objects if any(p.name == ob.name for p in scene.objects)]
-    saved = attributes.snapshot(baked, settings.attribute_name)
-    try:
-        for placed in scene.objects:
-            ob = context.scene.objects[placed.name]
-            values = result.B[placed.first_patch:placed.first_patch + placed.polygons]
-            attributes.write_colors(ob, settings.attribute_name, values, settings.domain)
-    except Exception:
-        attributes.restore(baked, settings.attribute_name, saved)
-        raise
-    seconds["write_colours"] = time.perf_counter() - t
-    seconds["total"] = time.perf_counter() - t_total
-    return {
-        "settings": _settings_dict(settings),
-        "patches": patches.n,
-        "objects": [p.name for p in scene.objects],
-        "rays": ff.stats["rays"],
-        "form_factors": {**{k: v for k, v in ff.stats.items() if k != "seconds"},
-                         "cache_hit": cache_hit},
-        "lighting": lighting.sources,
-        "method": result.method,
-        "iterations": result.iterations,
-        "converged": result.converged,
-        "message": result.message,
-        "seconds": seconds,
-        "history": result.history,
-        "notes": scene.notes + lighting.notes,
-    }
+    return BakeJob(objects, settings, mode, progress, instancers).run(context)

@@ -1,7 +1,10 @@
 """Read evaluated meshes (modifiers applied, world space) into a core ``PatchSet``.
 
-One patch per polygon of the evaluated mesh. What could not be read exactly is
-collected in ``SceneData.notes`` (per object and material) rather than guessed silently.
+One patch per face of the evaluated mesh, or smaller patches cut from its triangles
+(``patching``). Instances (collection instances, geometry-node instances) take part
+as geometry that reflects and shadows, but nothing is written to them. What could not
+be read exactly is collected in ``SceneData.notes`` (per object and material) rather
+than guessed silently.
 """
 
 from __future__ import annotations
@@ -11,7 +14,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.patches import PatchSet
+from . import patching
 from .materials import read_material
+
+# Faces whose area is below this fraction of the object's squared size are degenerate.
+_DEGENERATE = 1e-14
 
 
 class SceneReadError(ValueError):
@@ -20,11 +27,23 @@ class SceneReadError(ValueError):
 
 @dataclass
 class ObjectPatches:
-    """Where one object's polygons sit in the patch arrays."""
+    """Where one object's patches sit in the patch arrays, and how they map to its corners.
+
+    ``loops``, ``patch`` and ``weight`` list (face corner, local patch, weight) triples:
+    a corner's colour is the weighted mean of its patches'. Instances have no corners.
+    """
 
     name: str
     first_patch: int
-    polygons: int
+    patches: int
+    loops: np.ndarray
+    patch: np.ndarray
+    weight: np.ndarray
+    writable: bool = True
+
+    @property
+    def mapping(self):
+        return self.loops, self.patch, self.weight
 
 
 @dataclass
@@ -32,17 +51,40 @@ class SceneData:
     patches: PatchSet
     objects: list
     notes: list = field(default_factory=list)
+    instances: int = 0
+
+
+def _usable(ob):
+    return ob.visible_get() and not ob.hide_render
+
+
+def taking_part(context, source="VISIBLE", collection=None):
+    """Mesh objects that take part, and the names of every object whose instances do.
+
+    ``source`` is ``"VISIBLE"`` (the view layer), ``"SELECTED"`` or ``"COLLECTION"``
+    (``collection``'s objects, nested ones included); hidden objects and objects
+    disabled for rendering are left out.
+    """
+    if source == "SELECTED":
+        pool = context.selected_objects
+    elif source == "COLLECTION":
+        if collection is None:
+            raise SceneReadError("the bake takes the objects of a collection, but none is set: "
+                                 "choose one in the Radiosity panel")
+        pool = collection.all_objects
+    else:
+        pool = context.view_layer.objects
+    pool = [ob for ob in pool if _usable(ob)]
+    return [ob for ob in pool if ob.type == "MESH"], {ob.name for ob in pool}
 
 
 def bakeable_objects(context, selected_only=False):
     """Mesh objects that take part: visible in the view layer and enabled for render."""
-    pool = context.selected_objects if selected_only else context.view_layer.objects
-    return [ob for ob in pool
-            if ob.type == "MESH" and ob.visible_get() and not ob.hide_render]
+    return taking_part(context, "SELECTED" if selected_only else "VISIBLE")[0]
 
 
-def _mesh_arrays(ob, depsgraph):
-    ob_eval = ob.evaluated_get(depsgraph)
+def _mesh_arrays(ob_eval, matrix):
+    """World-space arrays of an evaluated object's mesh, copied out of Blender."""
     mesh = ob_eval.to_mesh()
     try:
         mesh.calc_loop_triangles()
@@ -51,76 +93,159 @@ def _mesh_arrays(ob, depsgraph):
         mesh.vertices.foreach_get("co", co)
         tri = np.empty(nt * 3, dtype=np.int64)
         mesh.loop_triangles.foreach_get("vertices", tri)
+        tri_loops = np.empty(nt * 3, dtype=np.int64)
+        mesh.loop_triangles.foreach_get("loops", tri_loops)
         tri_poly = np.empty(nt, dtype=np.int64)
         mesh.loop_triangles.foreach_get("polygon_index", tri_poly)
         mat_index = np.empty(npoly, dtype=np.int64)
         mesh.polygons.foreach_get("material_index", mat_index)
+        totals = np.empty(npoly, dtype=np.int64)
+        mesh.polygons.foreach_get("loop_total", totals)
     finally:
         ob_eval.to_mesh_clear()
-    m = np.array(ob_eval.matrix_world, dtype=np.float64)
+    m = np.array(matrix, dtype=np.float64)
     co = co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
-    tri = tri.reshape(-1, 3)
+    tri, tri_loops = tri.reshape(-1, 3), tri_loops.reshape(-1, 3)
     if np.linalg.det(m[:3, :3]) < 0:
         # Negative scale mirrors the winding: flip it back so normals stay outward.
-        tri = tri[:, ::-1]
-    return co, tri, tri_poly, mat_index, npoly
+        tri, tri_loops = tri[:, ::-1], tri_loops[:, ::-1]
+    loop_poly = np.repeat(np.arange(npoly), totals)
+    return co, tri, tri_loops, tri_poly, mat_index, loop_poly
 
 
-def read_scene(context, objects):
+def _cut(co, tri, tri_loops, tri_poly, loop_poly, npoly, patch_size):
+    """Patches of one object: (tri_vertices, triangles, tri_patch, patch_poly, mapping, dropped).
+
+    Degenerate triangles are dropped; faces left without a triangle are counted in
+    ``dropped`` and get no patch (their corners take their vertices' colour).
+    """
+    v = co[tri]
+    area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+    size = np.ptp(co, axis=0).max() if len(co) else 0.0
+    keep = area > _DEGENERATE * size * size
+    tri, tri_loops, tri_poly, area = tri[keep], tri_loops[keep], tri_poly[keep], area[keep]
+    polys, tri_patch = np.unique(tri_poly, return_inverse=True)
+    dropped = npoly - len(polys)
+    if patch_size is None or not len(tri):
+        # One patch per face; each corner of a face carries the face's area.
+        poly_patch = np.full(npoly, -1)
+        poly_patch[polys] = np.arange(len(polys))
+        poly_area = np.bincount(tri_patch, area, minlength=len(polys))
+        loops = np.flatnonzero(poly_patch[loop_poly] >= 0)
+        patch = poly_patch[loop_poly[loops]]
+        return co, tri, tri_patch, polys, (loops, patch, poly_area[patch]), dropped
+    points, small, parent, bary = patching.subdivide(co, tri, patch_size)
+    sub = np.arange(len(small))
+    sub_area = area[parent] / np.bincount(parent, minlength=len(tri))[parent]
+    mapping = (tri_loops[parent].ravel(), np.repeat(sub, 3), (bary * sub_area[:, None]).ravel())
+    return points, small, sub, tri_poly[parent], mapping, dropped
+
+
+def _materials(ob_eval, label, cache, notes):
+    """(albedo, emission) arrays per material slot of an object, notes for what was guessed."""
+    slots = [s.material for s in ob_eval.material_slots] or [None]
+    albedo = np.empty((len(slots), 3))
+    emit = np.empty((len(slots), 3))
+    for k, mat in enumerate(slots):
+        key = mat.name_full if mat is not None else None
+        if key not in cache:
+            cache[key] = read_material(mat)
+            name = mat.name if mat is not None else "(none)"
+            notes += [f"{label} / {name}: {n}" for n in cache[key][2]]
+        albedo[k], emit[k] = cache[key][0], cache[key][1]
+    return albedo, emit
+
+
+def _linked(ob):
+    return (ob.library is not None or ob.data.library is not None
+            or getattr(ob.data, "override_library", None) is not None)
+
+
+def read_scene(context, objects, *, patch_size=None, instancers=()):
     """Read ``objects`` (mesh objects) from the evaluated depsgraph.
+
+    Parameters
+    ----------
+    context : bpy.types.Context
+    objects : list of mesh objects
+    patch_size : float, optional
+        Cut faces into patches no longer than this (world units); ``None``: one patch
+        per face.
+    instancers : collection of str
+        Names of objects whose instances take part (geometry only).
 
     Raises
     ------
     SceneReadError
-        When nothing can be baked (no meshes, no faces).
+        When nothing can be baked (no meshes, no faces, NaN colours, a modifier that
+        changes the topology, too many patches).
     """
     if not objects:
         raise SceneReadError("no mesh objects to bake: select or show some meshes")
     depsgraph = context.evaluated_depsgraph_get()
-    verts, tris, tri_patch, rho, emission, names = [], [], [], [], [], []
-    placed, notes = [], []
-    vo = po = 0
-    cache = {}
-    for ob in objects:
-        co, tri, tri_poly, mat_index, npoly = _mesh_arrays(ob, depsgraph)
-        if npoly == 0 or len(tri) == 0:
-            notes.append(f"{ob.name}: no faces, left out")
-            continue
-        if len(ob.data.polygons) != npoly:
+    parts, placed, notes, cache = [], [], [], {}
+
+    def add(ob_eval, matrix, label, original=None):
+        co, tri, tri_loops, tri_poly, mat_index, loop_poly = _mesh_arrays(ob_eval, matrix)
+        npoly = len(mat_index)
+        if original is not None and (len(original.data.polygons) != npoly
+                                     or len(original.data.loops) != len(loop_poly)):
             raise SceneReadError(
-                f"{ob.name}: its modifiers change the number of faces ({len(ob.data.polygons)} "
-                f"-> {npoly}), so colours cannot be stored on the mesh; apply the modifiers "
-                f"or disable them for the bake")
-        slots = [s.material for s in ob.material_slots] or [None]
-        albedo = np.empty((len(slots), 3))
-        emit = np.empty((len(slots), 3))
-        for k, mat in enumerate(slots):
-            key = mat.name_full if mat is not None else None
-            if key not in cache:
-                cache[key] = read_material(mat)
-                label = mat.name if mat is not None else "(none)"
-                notes += [f"{ob.name} / {label}: {n}" for n in cache[key][2]]
-            albedo[k], emit[k] = cache[key][0], cache[key][1]
-        mat_index = np.clip(mat_index, 0, len(slots) - 1)
-        verts.append(co)
-        tris.append(tri + vo)
-        tri_patch.append(tri_poly + po)
-        rho.append(albedo[mat_index])
-        emission.append(emit[mat_index])
-        names += [ob.name] * npoly
-        placed.append(ObjectPatches(ob.name, po, npoly))
-        vo += len(co)
-        po += npoly
+                f"{label}: its modifiers change the topology ({len(original.data.polygons)} "
+                f"faces -> {npoly}), so colours cannot be stored on the mesh; apply the "
+                f"modifiers or disable them for the bake")
+        try:
+            cut = _cut(co, tri, tri_loops, tri_poly, loop_poly, npoly, patch_size)
+        except ValueError as exc:
+            raise SceneReadError(f"{label}: {exc}") from exc
+        points, small, tri_patch, patch_poly, mapping, dropped = cut
+        if len(small) == 0:
+            notes.append(f"{label}: no faces with area, left out")
+            return
+        if dropped:
+            notes.append(f"{label}: {dropped} zero-area face(s) left out of the solve; their "
+                         "corners take the colour of their vertices")
+        albedo, emit = _materials(ob_eval, label, cache, notes)
+        mats = np.clip(mat_index[patch_poly], 0, len(albedo) - 1)
+        first = sum(len(p[3]) for p in parts)
+        parts.append((points, small, tri_patch + first, albedo[mats], emit[mats], label))
+        if original is not None:
+            placed.append(ObjectPatches(original.name, first, len(mats), *mapping,
+                                        writable=not _linked(original)))
+
+    for ob in objects:
+        add(ob.evaluated_get(depsgraph), ob.evaluated_get(depsgraph).matrix_world, ob.name, ob)
+    instances = 0
+    if instancers:
+        for inst in depsgraph.object_instances:
+            if (inst.is_instance and inst.object.type == "MESH"
+                    and inst.parent.original.name in instancers):
+                add(inst.object, inst.matrix_world.copy(),
+                    f"{inst.parent.original.name} (instance of {inst.object.name})")
+                instances += 1
+        if instances:
+            notes.append(f"{instances} instance(s) take part as geometry; colours are written "
+                         "to real objects only")
     if not placed:
         raise SceneReadError("the objects to bake have no faces")
-    rho = np.concatenate(rho)
-    bad = ~np.isfinite(rho).all(axis=1) | ~np.isfinite(np.concatenate(emission)).all(axis=1)
+    return SceneData(_patch_set(parts, notes), placed, notes, instances)
+
+
+def _patch_set(parts, notes):
+    """One ``PatchSet`` from the objects' parts; checks colours, clamps albedo."""
+    names = [label for p in parts for label in [p[5]] * len(p[3])]
+    rho = np.concatenate([p[3] for p in parts])
+    emission = np.concatenate([p[4] for p in parts])
+    bad = ~np.isfinite(rho).all(axis=1) | ~np.isfinite(emission).all(axis=1)
     if bad.any():
-        raise SceneReadError(f"{names[np.flatnonzero(bad)[0]]}: a material colour is NaN or inf")
+        raise SceneReadError(f"{names[np.flatnonzero(bad)[0]]}: a material colour is NaN or "
+                             "inf; fix the material's colour values")
     if (rho >= 1).any():
         notes.append(f"{int((rho >= 1).any(axis=1).sum())} patch(es) have albedo >= 1; "
                      "clamped to 0.999 (a surface cannot reflect more than it receives)")
         rho = np.minimum(rho, 0.999)
-    patches = PatchSet(np.concatenate(verts), np.concatenate(tris), np.concatenate(tri_patch),
-                       np.clip(rho, 0, None), np.clip(np.concatenate(emission), 0, None), names)
-    return SceneData(patches, placed, notes)
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts])
+    return PatchSet(np.concatenate([p[0] for p in parts]),
+                    np.concatenate([p[1] + o for p, o in zip(parts, offsets)]),
+                    np.concatenate([p[2] for p in parts]), np.clip(rho, 0, None),
+                    np.clip(emission, 0, None), names)

@@ -1,0 +1,38 @@
+"""Operator: remove the baked attribute, the display material and the stored form factors."""
+
+from __future__ import annotations
+
+import bpy
+
+from .. import display
+from ..bake import clear_stored_form_factors
+from ..scene_read import SceneReadError, taking_part
+
+
+class RADIOSITY_OT_clear(bpy.types.Operator):
+    """Remove the baked colour attribute from the objects taking part and forget the form factors"""
+
+    bl_idname = "radiosity.clear"
+    bl_label = "Clear"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        settings = context.scene.radiosity
+        try:
+            objects = taking_part(context, settings.source, settings.collection)[0]
+        except SceneReadError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        display.hide(objects)
+        removed = 0
+        for ob in objects:
+            attr = ob.data.color_attributes.get(settings.attribute_name)
+            # Only our own kind of attribute: one of another type is the user's.
+            if attr is not None and attr.data_type == "FLOAT_COLOR" and ob.data.library is None:
+                ob.data.color_attributes.remove(attr)
+                removed += 1
+        clear_stored_form_factors()
+        settings.last_report = ""
+        self.report({"INFO"}, f"Radiosity: removed '{settings.attribute_name}' from {removed} "
+                              "object(s)")
+        return {"FINISHED"}

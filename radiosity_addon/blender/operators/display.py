@@ -1,0 +1,38 @@
+"""Operator: show the baked attribute through the display material, or the own materials."""
+
+from __future__ import annotations
+
+import bpy
+
+from .. import display
+from ..scene_read import SceneReadError, taking_part
+
+
+def shown(objects):
+    return any(display.is_shown(ob) for ob in objects)
+
+
+class RADIOSITY_OT_toggle_display(bpy.types.Operator):
+    """Switch the objects taking part between the baked colours and their own materials"""
+
+    bl_idname = "radiosity.toggle_display"
+    bl_label = "Show Baked Colours"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        settings = context.scene.radiosity
+        try:
+            objects = taking_part(context, settings.source, settings.collection)[0]
+        except SceneReadError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        if shown(objects):
+            display.hide(objects)
+            return {"FINISHED"}
+        baked = [ob for ob in objects if settings.attribute_name in ob.data.color_attributes]
+        if not baked:
+            self.report({"ERROR"}, f"no object has a '{settings.attribute_name}' attribute yet: "
+                                   "bake first")
+            return {"CANCELLED"}
+        display.show(baked, settings.attribute_name, settings.exposure)
+        return {"FINISHED"}
