@@ -36,9 +36,9 @@ LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 @dataclass
 class Daylight:
-    """The light of one frame: a SUN ``Lamp`` (or None) and a sky (NBINS, 3) radiance (or None)."""
+    """The light of one frame: ``Lamp`` s (the sun, and any other) and a sky (NBINS, 3) or None."""
 
-    sun: object = None
+    lamps: list = field(default_factory=list)
     sky: np.ndarray = None
 
 
@@ -122,10 +122,10 @@ class FrameSolver:
         self.samples, self.seed = samples, seed
 
     def direct(self, light) -> np.ndarray:
-        """Irradiance (n, 3) straight from the sun and the sky of ``light`` (a Daylight)."""
+        """Irradiance (n, 3) straight from the lamps and the sky of ``light`` (a Daylight)."""
         H = np.zeros((self.patches.n, 3))
-        if light.sun is not None:
-            H += direct_irradiance(self.patches, self.caster, [light.sun],
+        if light.lamps:
+            H += direct_irradiance(self.patches, self.caster, light.lamps,
                                    samples=self.samples, seed=self.seed)
         if light.sky is not None:
             H += sky_irradiance(self.ff, light.sky)

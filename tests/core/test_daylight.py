@@ -36,7 +36,7 @@ def test_unobstructed_floor_has_daylight_factor_100_and_cosine_sun():
     solver = daylight.FrameSolver(patches, ff, caster, method="direct")
     df = solver.daylight_factor()
     np.testing.assert_allclose(df, 100.0, rtol=0.02)
-    res = solver.solve([daylight.Daylight(sun=_sun(30.0))])
+    res = solver.solve([daylight.Daylight([_sun(30.0)])])
     np.testing.assert_allclose(res.irradiance[0], 50.0, rtol=1e-6)  # 100 sin 30
     np.testing.assert_allclose(res.lux[0], 683 * 50.0, rtol=1e-6)
 
@@ -54,7 +54,7 @@ def test_room_daylight_factor_falls_with_depth(room):
 def test_sun_through_the_window_lights_a_patch_of_floor(room):
     patches, caster, ff = room
     solver = daylight.FrameSolver(patches, ff, caster, method="direct")
-    res = solver.solve([daylight.Daylight(sun=_sun(35.0)),
+    res = solver.solve([daylight.Daylight([_sun(35.0)]),
                         daylight.Daylight(sky=sky.cie_overcast(100.0))])
     floor = np.array([nm == "Floor" for nm in patches.names])
     sunlit = res.lux[0][floor]
@@ -66,7 +66,7 @@ def test_sun_through_the_window_lights_a_patch_of_floor(room):
 
 def test_block_and_sequential_solves_agree(room):
     patches, caster, ff = room
-    lights = [daylight.Daylight(sun=_sun(e), sky=sky.cie_clear(
+    lights = [daylight.Daylight([_sun(e)], sky=sky.cie_clear(
         -_sun(e).direction, 20.0)) for e in (10.0, 30.0, 50.0)]
     block = daylight.FrameSolver(patches, ff, caster, method="direct").solve(lights)
     seq = daylight.FrameSolver(patches, ff, caster, method="gauss_seidel",
@@ -107,3 +107,32 @@ def test_false_colour_scale_and_legend(tmp_path):
     img = read_png(path)
     assert img.shape[:2] == (360, 120)
     assert len(np.unique(img[40:340, 20, :3].reshape(-1, 3), axis=0)) > 50  # a smooth bar
+
+
+def test_frame_cache_merges_chunks_and_drops_other_keys(tmp_path):
+    import threading
+
+    from radiosity_addon.core import frame_cache
+
+    path = tmp_path / "anim.npz"
+    values = {f: np.full((4, 3), float(f)) for f in range(1, 9)}
+
+    def chunk(a, b, key="k"):
+        fr = list(range(a, b + 1))
+        frame_cache.store(path, {"key": key}, fr, {"radiance": [values[f] for f in fr]},
+                          static={"df": np.arange(4.0)})
+
+    threads = [threading.Thread(target=chunk, args=ab) for ab in ((1, 3), (4, 6), (7, 8))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    res = frame_cache.load(path)
+    assert list(res.frames) == list(range(1, 9))
+    for f in range(1, 9):
+        np.testing.assert_array_equal(res.arrays["radiance"][res.index(f)], values[f])
+    np.testing.assert_array_equal(res.static["df"], np.arange(4.0))
+    assert res.index(42) is None
+    assert not [p for p in tmp_path.iterdir() if p.name != "anim.npz"]  # no lock, no temp
+    chunk(2, 2, key="other scene")
+    assert list(frame_cache.load(path).frames) == [2]
