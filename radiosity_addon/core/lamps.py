@@ -14,8 +14,8 @@ derivations are in ``docs/units.md``):
   (so it emits P watts), A = size * size_y (times pi/4 for disks and ellipses);
   ``normalize`` off drops the 1/A. (Cycles before 4.x used P / (4 A): Blender 5.0 is
   the target, and measured, see ``docs/units.md``.)
-- SUN of strength S W/m^2: irradiance S on a surface facing it (exactly
-  ``2 S / (1 + cos(angle/2))`` for a disc of angular diameter ``angle``, as Cycles).
+- SUN of strength S W/m^2: irradiance S on a surface facing it; a disc of angular
+  diameter ``angle`` has radiance ``S / (pi sin^2(angle / 2))``, which gives the same S.
 
 ``direct_irradiance`` estimates, for every patch, the irradiance H (W/m^2) that reaches
 it straight from the lamps: stratified points on the patch (``sampling.RaySampler``),
@@ -29,12 +29,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .sampling import RaySampler, r4_points, tangent_frames
+from .sampling import RaySampler, tangent_frames
 
 KINDS = ("POINT", "SPOT", "AREA", "SUN")
 SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
 # Rays per batch of patches: bounded working memory on big scenes.
 _BATCH_RAYS = 1 << 18
+# Plastic number: its 2-D Kronecker set spreads the points on a lamp evenly.
+_PLASTIC = 1.324717957244746
 
 
 @dataclass
@@ -162,7 +164,7 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
     sampler = RaySampler(patches, N, caster.shift, caster.epsilon)
     pos_shift = rng.random((n, 4))
     light_shift = rng.random((len(lamps), n, 2))
-    template = r4_points(N)[:, 2:4]
+    template = _light_points(N)
     normals = tangent_frames(patches.normal)[:, 2]
     step = max(1, _BATCH_RAYS // N)
     for p0 in range(0, n, step):
@@ -183,6 +185,12 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
             contrib[live[seen]] = weight[live[seen]] * cos_x[live[seen]]
             H[p0:p1] += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
     return H
+
+
+def _light_points(count):
+    """(count, 2) Kronecker points on the unit square for the light samples of one patch."""
+    alpha = np.array([1 / _PLASTIC, 1 / _PLASTIC ** 2])
+    return (np.arange(1, count + 1)[:, None] * alpha) % 1.0
 
 
 def _light_sample(lamp, x, u):
