@@ -184,6 +184,39 @@ def summarise(runs):
                 to_tol=reached, repeats=len(ok))
 
 
+def step_costs(system, reps=2000, rounds=5):
+    """Microseconds for the pieces of a step of iteration, fastest of ``rounds``.
+
+    ``matvec_per_row``: one row of a dense F @ B (a general method's step);
+    ``shot_update``: P += rho F_i: S, the saxpy of one PR / Feda shot;
+    ``shot_search``: the argmax over unshot power that picks the patch;
+    ``ambient_sum``: the sum over unshot power Feda adds to every shot.
+    """
+    n = system.n
+    B = system.E.copy() + 0.1
+    P = system.E * system.area[:, None] + 1e-3
+    S = P[0].copy()
+    row, rho = system.F.row, system.rho
+
+    def timed(fn, count):
+        best = np.inf
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            for _ in range(count):
+                fn()
+            best = min(best, (time.perf_counter() - t0) / count)
+        return 1e6 * best
+
+    def shot():
+        P[:] += rho * (row(7)[:, None] * S)
+
+    return {"n": n,
+            "matvec_per_row": timed(lambda: system.F.matmul(B), max(1, reps // 20)) / n,
+            "shot_update": timed(shot, reps),
+            "shot_search": timed(lambda: int(np.abs(P).sum(axis=1).argmax()), reps),
+            "ambient_sum": timed(lambda: float(P.sum()), reps)}
+
+
 def run_all(cases, methods, tol, repeats):
     """Every method on every case, ``repeats`` rounds, so a burst of load elsewhere on the
     machine spreads over all cases and methods instead of spoiling one of them."""
@@ -194,7 +227,7 @@ def run_all(cases, methods, tol, repeats):
                 runs[c["case"]][m].append(solve_once(c["system"], c["reference"], m, tol))
     for c in cases:
         c["methods"] = {m: summarise(rs) for m, rs in runs[c["case"]].items()}
-        c.update(tol=tol, repeats=repeats)
+        c.update(tol=tol, repeats=repeats, step_costs=step_costs(c["system"]))
     return cases
 
 
@@ -203,20 +236,26 @@ def run_all(cases, methods, tol, repeats):
 
 
 def plot_case(res, out):
-    """Error against seconds and against steps, per measure; the case's eigenvalues."""
+    """Error against seconds (log-log) and against steps, per measure; the eigenvalues.
+
+    Errors are drawn no lower than 1e-9 of the largest one: the direct solve's
+    (rounding level, ~1e-16) would otherwise squash every other line.
+    """
     case, written = res["case"], []
     methods = {m: r for m, r in res["methods"].items() if "history" in r}
     for key, label in MEASURES.items():
+        value = error_of if key == "max_rA" else (lambda h: h.get(key, np.nan))
+        ys = {m: np.array([value(h) for h in r["history"]]) for m, r in methods.items()}
+        top = max((np.nanmax(y) for y in ys.values() if np.isfinite(y).any()), default=1.0)
         for axis in ("seconds", "steps"):
-            value = error_of if key == "max_rA" else (lambda h: h.get(key, np.nan))
-            series = [(m, [h[axis] for h in r["history"]], [value(h) for h in r["history"]])
+            series = [(m, [h[axis] for h in r["history"]], np.maximum(ys[m], 1e-9 * top))
                       for m, r in methods.items()]
             if key == "max_rA":
-                xs = [x for _, xx, _ in series for x in xx] or [0.0]
+                xs = [x for _, xx, _ in series for x in xx if x > 0] or [1.0]
                 series.append((f"tol {REPORT_TOL:g}", [min(xs), max(xs)], [REPORT_TOL] * 2))
             path = out / f"case_{case}_{key}_{axis}.png"
             save_line_plot(path, series, title=f"case {case}: {label} against {axis}",
-                           xlabel=axis, ylabel=label, logy=True)
+                           xlabel=axis, ylabel=label, logy=True, logx=axis == "seconds")
             written.append(path.name)
     spec = res["spectrum"]
     eigs = spec["eigenvalues"]
@@ -315,6 +354,13 @@ def tables_markdown(results, tables, command):
             f"{s['visible_pair_density']:.1%} | {s['lambda_min']:.4f} | {s['lambda_max']:.4f} | "
             f"[{g[0]:.3f}, {g[1]:.3f}] | [{s['rho_avg_bounds'][0]:.2f}, {s['rho_avg_bounds'][1]:.2f}]"
             f" | {s['skew']:.2g} | {f['rays_per_patch']} rays/patch, {f['seconds']:.2f} s |")
+    lines += ["", "### Cost of the pieces of a step (microseconds, fastest of 5 rounds)", "",
+              "| case | mat-vec, per row | shot update (saxpy) | shot search (argmax) "
+              "| Feda's ambient sum |", "|---|---|---|---|---|"]
+    for r in results:
+        c = r["step_costs"]
+        lines.append(f"| {r['case']} | {c['matvec_per_row']:.3g} | {c['shot_update']:.3g} | "
+                     f"{c['shot_search']:.3g} | {c['ambient_sum']:.3g} |")
     return "\n".join(lines) + "\n"
 
 
