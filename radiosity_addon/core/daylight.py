@@ -60,6 +60,10 @@ class FrameResults:
         Method, iterations, converged and message of each solve (one for a block).
     histories : list of list
         The solver histories, one per solve.
+    solved : list of int
+        Positions (in the lights given) of the frames the arrays hold.
+    failed : dict
+        Position -> message of frames whose light could not be computed.
     """
 
     radiance: np.ndarray
@@ -68,6 +72,8 @@ class FrameResults:
     seconds: dict = field(default_factory=dict)
     solves: list = field(default_factory=list)
     histories: list = field(default_factory=list)
+    solved: list = field(default_factory=list)
+    failed: dict = field(default_factory=dict)
 
 
 def sky_irradiance(ff, sky) -> np.ndarray:
@@ -137,15 +143,26 @@ class FrameSolver:
         """E = Le + rho H / pi for direct irradiance ``H`` (n, 3)."""
         return self.patches.emission + self.patches.rho * H / np.pi
 
-    def solve(self, lights, mode="block") -> FrameResults:
-        """Solve every Daylight in ``lights``; ``mode`` "block" or "sequential" (warm-started)."""
+    def solve(self, lights, mode="block", *, skip_failed=False) -> FrameResults:
+        """Solve every Daylight in ``lights``; ``mode`` "block" or "sequential" (warm-started).
+
+        With ``skip_failed`` a frame whose light cannot be computed (an exception from
+        the lamps or the sky) is left out and reported in ``failed``; the others are solved.
+        """
         if mode not in ("block", "sequential"):
             raise ValueError(f"mode must be 'block' or 'sequential', not {mode!r}")
         seconds = {"emission": [], "solve": []}
-        direct = []
-        for light in lights:
+        direct, solved, failed = [], [], {}
+        for i, light in enumerate(lights):
             t = time.perf_counter()
-            direct.append(self.direct(light))
+            try:
+                direct.append(self.direct(light))
+            except Exception as exc:  # noqa: BLE001 - reported per frame
+                if not skip_failed:
+                    raise
+                failed[i] = f"{type(exc).__name__}: {exc}"
+                continue
+            solved.append(i)
             seconds["emission"].append(time.perf_counter() - t)
         E = [self.emission(H) for H in direct]
         solves, histories = [], []
@@ -168,7 +185,7 @@ class FrameSolver:
             radiance = np.array(radiance).reshape(len(E), self.patches.n, 3)
         irradiance = np.array(direct).reshape(radiance.shape) + self._indirect(radiance)
         return FrameResults(radiance, irradiance, illuminance(irradiance), seconds, solves,
-                            histories)
+                            histories, solved, failed)
 
     def daylight_factor(self) -> np.ndarray:
         """Daylight factor (%) of every patch under the CIE overcast sky (no sun)."""

@@ -136,3 +136,16 @@ def test_frame_cache_merges_chunks_and_drops_other_keys(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name != "anim.npz"]  # no lock, no temp
     chunk(2, 2, key="other scene")
     assert list(frame_cache.load(path).frames) == [2]
+
+
+def test_a_failing_frame_is_skipped_and_reported(room):
+    patches, caster, ff = room
+    bad = np.full((sky.skydirs.NBINS, 3), np.nan)
+    lights = [daylight.Daylight(sky=sky.cie_overcast(10.0)), daylight.Daylight(sky=bad),
+              daylight.Daylight(sky=sky.cie_overcast(20.0))]
+    solver = daylight.FrameSolver(patches, ff, caster, method="direct")
+    with pytest.raises(ValueError, match="non-finite"):
+        solver.solve(lights)
+    res = solver.solve(lights, skip_failed=True)
+    assert res.solved == [0, 2] and list(res.failed) == [1]
+    np.testing.assert_allclose(res.radiance[1], 2 * res.radiance[0], rtol=1e-9)
