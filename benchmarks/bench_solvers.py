@@ -1,0 +1,197 @@
+"""Solver benchmark: per-iteration cost against one mat-vec, and time to tolerance.
+
+Writes ``solvers.json`` (and ``solvers_history_<case>.png`` when ``core.plot`` is
+available) to ``--out``. The machine is shared, so every cost is a ratio to mat-vecs
+timed in the same loop, interleaved with the method's runs, and the medians of those
+ratios are reported.
+
+Sections of the JSON:
+
+- ``matvec``: F @ B for the (n, 3) radiosities of the standard scene, as the system
+  computes it (one mat-vec per column) and as one skinny product;
+- ``cost``: per method, seconds per iteration (per n shots for progressive and feda,
+  the whole solve for direct) and its ratio to the mat-vec;
+- ``to_tolerance``: per case A-F and relative tolerance, each method's seconds,
+  iterations, steps and outcome;
+- ``crossover``: direct against the fastest iterative method as n grows (the
+  ``method="auto"`` rule).
+
+Run: ``make bench-solvers`` or ``python benchmarks/bench_solvers.py --out out/bench``
+(``--quick`` for a smaller, faster run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from radiosity_addon.core.formfactors import shoot  # noqa: E402
+from radiosity_addon.core.scene_sphere_room import CASES, sphere_in_room  # noqa: E402
+from radiosity_addon.core.solvers import METHODS, choose_method  # noqa: E402
+from radiosity_addon.core.system import RadiositySystem  # noqa: E402
+
+SHOOTING = ("progressive", "feda")
+# Channel factors on the grey rho of a case: three genuinely different columns.
+COLOUR = np.array([1.06, 1.0, 0.94])
+
+
+def scene_system(case, grid, rays, sphere_patches=128):
+    """The case's system with coloured rho (n, 3) and white light."""
+    patches, meta = sphere_in_room(case, grid, sphere_patches)
+    F = shoot(patches, rays, seed=1).matrix
+    rho = np.minimum(patches.rho[:, :1] * COLOUR, 0.999)
+    E = np.repeat(patches.emission[:, :1], 3, axis=1)
+    return (lambda: RadiositySystem(F, rho, E, patches.area)), meta
+
+
+def median_time(fn, reps):
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def matvec_times(system, reps):
+    B = np.random.default_rng(0).random((system.n, 3))
+    return {"per_column_ms": 1e3 * median_time(lambda: system.FB(B), reps),
+            "one_product_ms": 1e3 * median_time(lambda: system.F.matmul(B), reps)}
+
+
+def per_iteration(make, name, iters, rounds):
+    """Median over rounds of (seconds per iteration) / (seconds per mat-vec)."""
+    ratios, seconds = [], []
+    for _ in range(rounds):
+        system = make()
+        B = np.random.default_rng(0).random((system.n, 3))
+        mv = median_time(lambda: system.FB(B), 9)
+        if name == "direct":
+            res = METHODS[name](system)
+            per = res.seconds
+        else:
+            shots = name in SHOOTING
+            res = METHODS[name](system, tol=1e-300, maxiter=iters * (system.n if shots else 1),
+                                fallback=None)
+            h = res.history
+            per = (h[-1]["seconds"] - h[1]["seconds"]) / (h[-1]["steps"] - h[1]["steps"])
+            per *= system.n  # per sweep of n steps (n shots)
+        ratios.append(per / mv)
+        seconds.append(per)
+    return {"seconds": float(np.median(seconds)), "ratio": float(np.median(ratios)),
+            "ratios": [round(r, 3) for r in ratios]}
+
+
+def to_tolerance(make, tols, reference):
+    out = {}
+    for tol in tols:
+        row = {}
+        for name, fn in METHODS.items():
+            res = fn(make(), tol=tol, reference=reference, fallback=None)
+            row[name] = {"seconds": res.seconds, "iterations": res.iterations,
+                         "steps": res.steps, "converged": res.converged, "info": res.info,
+                         "matvecs": res.matvecs, "message": res.message}
+        out[f"{tol:g}"] = row
+    return out
+
+
+def crossover(grids, rays, rho_levels, tol):
+    """Direct against GS, CG and Chebyshev (estimated bounds) as n grows."""
+    rows = []
+    for grid in grids:
+        patches, _ = sphere_in_room("A", grid, 128)
+        F = shoot(patches, rays, seed=1).matrix
+        for rho in rho_levels:
+            make = lambda: RadiositySystem(F, np.full((patches.n, 3), rho) * COLOUR,  # noqa
+                                           np.repeat(patches.emission[:, :1], 3, 1),
+                                           patches.area)
+            row = {"n": patches.n, "rho": rho}
+            for name in ("direct", "gauss_seidel", "cg", "chebyshev_est"):
+                res = METHODS[name](make(), tol=tol, fallback=None)
+                row[name] = {"seconds": res.seconds, "converged": res.converged,
+                             "iterations": res.iterations}
+            row["auto"] = choose_method(make(), tol)[0]
+            rows.append(row)
+            print(f"  n={row['n']} rho={rho}: " + ", ".join(
+                f"{k} {row[k]['seconds']:.3f}s" for k in ("direct", "gauss_seidel", "cg",
+                                                          "chebyshev_est")), flush=True)
+    return rows
+
+
+def plot_histories(path, make, reference, tol):
+    try:
+        from radiosity_addon.core.plot import save_line_plot
+    except ImportError:
+        return None
+    series = []
+    for name, fn in METHODS.items():
+        res = fn(make(), tol=tol, reference=reference, fallback=None)
+        h = res.history
+        series.append((name, [r["seconds"] for r in h], [max(r["max_rA"], 1e-300) for r in h]))
+    save_line_plot(path, series, title="max |r A| against solver time", xlabel="seconds",
+                   ylabel="max |r_i A_i|", logy=True)
+    return path
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--quick", action="store_true", help="smaller scene and fewer rounds")
+    ap.add_argument("--rays", type=int, default=1000)
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    grid = 8 if args.quick else 12
+    rounds = 3 if args.quick else 5
+    t0 = time.perf_counter()
+    result = {"command": "python benchmarks/bench_solvers.py" + (" --quick" if args.quick
+                                                                    else ""),
+              "grid": grid, "rays": args.rays, "threads": os.cpu_count()}
+
+    print("standard scene: case D", flush=True)
+    make, meta = scene_system("D", grid, args.rays)
+    system = make()
+    result["scene"] = {"case": "D", "n": system.n, "density": system.F.density,
+                       "rho_avg": system.rho_avg().tolist()}
+    result["matvec"] = matvec_times(system, 31)
+    print(f"  n={system.n} mat-vec {result['matvec']}", flush=True)
+    result["cost"] = {}
+    for name in METHODS:
+        result["cost"][name] = per_iteration(make, name, 6 if name in SHOOTING else 25, rounds)
+        print(f"  {name:14s} {result['cost'][name]['ratio']:.2f} x mat-vec per iteration",
+              flush=True)
+
+    result["to_tolerance"] = {}
+    tols = (1e-1, 1e-3, 1e-6)
+    for case in CASES:
+        make, meta = scene_system(case, grid, args.rays)
+        reference = METHODS["direct"](make()).B
+        result["to_tolerance"][case] = {"n": make().n, "rho_avg": meta["rho_avg"],
+                                        "density": make().F.density,
+                                        "results": to_tolerance(make, tols, reference)}
+        best = {f"{t:g}": min((r["seconds"], m) for m, r in
+                              result["to_tolerance"][case]["results"][f"{t:g}"].items()
+                              if r["converged"] and m != "direct")[1] for t in tols}
+        print(f"  case {case}: fastest iterative per tolerance {best}", flush=True)
+        if case == "D":
+            result["plot"] = plot_histories(os.path.join(args.out, "solvers_history_D.png"),
+                                            make, reference, 1e-6)
+
+    print("crossover (auto rule)", flush=True)
+    grids = (6, 9, 12) if args.quick else (6, 9, 12, 15, 18)
+    result["crossover"] = crossover(grids, 256, (0.5, 0.9), 1e-6)
+    result["seconds"] = time.perf_counter() - t0
+    path = os.path.join(args.out, "solvers.json")
+    with open(path, "w") as f:
+        json.dump(result, f, indent=1)
+    print(f"wrote {path} in {result['seconds']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
