@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import properties
+from . import handlers, properties
 from .operators import classes as _operator_classes
 from .panel import classes as _panel_classes
 
@@ -15,9 +15,11 @@ def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     properties.register_properties()
+    handlers.register()
 
 
 def unregister():
+    handlers.unregister()
     properties.unregister_properties()
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

@@ -55,6 +55,7 @@ class FileLock:
         self.path, self.timeout, self.stale, self.poll = os.fspath(path), timeout, stale, poll
 
     def __enter__(self):
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
         start = time.monotonic()
         while True:
             try:

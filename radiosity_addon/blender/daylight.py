@@ -1,0 +1,343 @@
+"""Blender side of the daylight animation bake.
+
+Form factors are computed (or taken from the disk cache) once, by the ordinary bake
+pipeline (``bake.BakeJob`` in ``form_factors`` mode). Then, per frame, the scene is
+moved to that frame with ``scene.frame_set`` (keyframes, drivers and other add-ons
+that move the sun are evaluated) and its lamps and sky are read; only the emission
+side changes. All frames are solved as one block, or one after the other with warm
+starts (``core.daylight``), and stored in one results file (``core.frame_cache``) that
+the ``frame_change_post`` handler (``handlers``) plays back.
+
+Attributes written (``A`` the bake's attribute name): ``A`` the radiance (as a bake),
+``A_lux`` the illuminance in lux (in R, G and B), ``A_lux_fc`` its false colour, and,
+once for the animation, ``A_df`` the daylight factor in percent and ``A_df_fc`` its
+false colour. Legends go next to the results file as PNG images.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import bpy
+import numpy as np
+
+from ..core import daylight as core_daylight
+from ..core import falsecolour, frame_cache, sun_position
+from ..core import sky as skymodels
+from ..core.ffcache import cache_key
+from ..core import window_room
+from . import attributes, handlers, lighting
+from .bake import FF_KEYS, BakeError, BakeJob
+from .builtin_scenes import _mesh_object, _principled
+
+SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE")
+# Horizontal illuminance of the overcast sky when none is given: the 10 klx design sky.
+OVERCAST_LUX = 10000.0
+
+
+@dataclass
+class DaylightSettings:
+    """What the animation bake needs besides the scene's ``RadiositySettings``.
+
+    Attributes
+    ----------
+    frame_start, frame_end : int or None
+        Frames to bake (inclusive); default the scene's frame range.
+    sky : {"WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE"}
+        The world colour as a uniform sky, or a CIE sky model.
+    sky_lux : float
+        Horizontal illuminance (lux) of a CIE sky, sky only; 0: 10 klx overcast, or the
+        typical clear-sky value for the sun's elevation (``sky.clear_day_illuminance``).
+    sky_colour : (3,) float
+        Colour of a CIE sky (its luminance is set by ``sky_lux``).
+    ground_albedo : float
+        A diffuse ground below the horizon of a CIE sky, lit by the sky and the sun.
+    work_plane : str
+        Object whose illuminance min / mean / max are reported per frame.
+    solve_mode : {"block", "sequential"}
+    shadow_samples : int
+        Shadow-ray points per patch for the lamps.
+    results_path : str
+        Results file; default ``<blend name>_daylight.npz`` next to the .blend.
+    daylight_factor : bool
+        Also solve under the CIE overcast sky for the daylight factor.
+    lux_range, df_range : (float, float)
+        Ends of the false-colour scales (lux on a log scale, percent on a linear one).
+    """
+
+    frame_start: int = None
+    frame_end: int = None
+    sky: str = "WORLD"
+    sky_lux: float = 0.0
+    sky_colour: tuple = (1.0, 1.0, 1.0)
+    ground_albedo: float = 0.0
+    work_plane: str = ""
+    solve_mode: str = "block"
+    shadow_samples: int = 16
+    results_path: str = ""
+    daylight_factor: bool = True
+    lux_range: tuple = (10.0, 100000.0)
+    df_range: tuple = (0.0, 10.0)
+
+    def __post_init__(self):
+        if self.sky not in SKIES:
+            raise ValueError(f"sky must be one of {', '.join(SKIES)}, not {self.sky!r}")
+        if self.solve_mode not in ("block", "sequential"):
+            raise ValueError("solve_mode must be 'block' or 'sequential'")
+
+
+def default_results_path(scene_path=None):
+    """``<blend>_daylight.npz`` next to the saved .blend (or in the temp folder)."""
+    path = scene_path if scene_path is not None else bpy.data.filepath
+    if not path:
+        return os.path.join(bpy.app.tempdir or "/tmp", "radiosity_daylight.npz")
+    return os.path.splitext(path)[0] + "_daylight.npz"
+
+
+def animate_sun(sun_object, latitude, longitude, date, hours, frames, *, utc_offset=0.0,
+                north_offset=0.0, clear_day=False):
+    """Keyframe ``sun_object``'s rotation to follow the sun from ``hours[0]`` to ``hours[1]``.
+
+    ``date`` is a ``datetime.date``, ``hours`` local clock hours (e.g. (7, 19)) spread
+    evenly over ``frames`` (first, last); positions from ``core.sun_position``. With
+    ``clear_day`` the lamp's strength is keyed too, to the clear-day direct normal
+    illuminance (``sky.clear_day_illuminance``) / 683 W/m^2.
+    Returns the (frame, azimuth, elevation) keyed.
+    """
+    from mathutils import Vector
+
+    f0, f1 = frames
+    tz = dt.timezone(dt.timedelta(hours=utc_offset))
+    start = dt.datetime.combine(date, dt.time(), tzinfo=tz)
+    keyed = []
+    for f in range(f0, f1 + 1):
+        hour = hours[0] + (hours[1] - hours[0]) * (f - f0) / max(1, f1 - f0)
+        p = sun_position.solar_position(start + dt.timedelta(hours=hour), latitude, longitude)
+        towards = sun_position.direction(p.azimuth, p.elevation, north_offset)
+        sun_object.rotation_mode = "XYZ"
+        sun_object.rotation_euler = Vector((-towards).tolist()).to_track_quat("-Z", "Y").to_euler()
+        sun_object.keyframe_insert("rotation_euler", frame=f)
+        if clear_day:
+            direct, _ = skymodels.clear_day_illuminance(p.elevation)
+            sun_object.data.energy = direct / core_daylight.LUMINOUS_EFFICACY
+            sun_object.data.keyframe_insert("energy", frame=f)
+        keyed.append((f, p.azimuth, p.elevation))
+    return keyed
+
+
+def build_window_room(context, patch_size=0.25, *, sun_strength=3.0):
+    """Add the window room (``core.window_room``), a sun lamp and a camera; return (meshes, sun)."""
+    collection = bpy.data.collections.new("Window Room")
+    context.scene.collection.children.link(collection)
+    objects, materials = [], {}
+    for so in window_room.window_room(patch_size):
+        if so.base_color not in materials:
+            materials[so.base_color] = _principled(f"Room {so.name}", so.base_color)
+        ob = _mesh_object(collection, so.name, so.vertices, so.faces)
+        ob.data.materials.append(materials[so.base_color])
+        objects.append(ob)
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = sun_strength
+    sun.data.angle = 0.0
+    sun.location = (2.0, -4.0, 5.0)
+    collection.objects.link(sun)
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    cam.data.lens = 14.0
+    cam.location = (3.6, 5.8, 2.6)
+    cam.rotation_euler = (math.radians(72), 0.0, math.radians(150))
+    collection.objects.link(cam)
+    context.scene.camera = cam
+    return objects, sun
+
+
+def _sky(context, ds, lamps, notes):
+    """(NBINS, 3) sky radiance of the current frame, or None."""
+    if ds.sky == "NONE":
+        return None
+    if ds.sky == "WORLD":
+        L = lighting.world_radiance(context, notes)
+        return skymodels.uniform(L) if (L > 0).any() else None
+    suns = [lp for lp in lamps if lp.kind == "SUN"]
+    towards = -suns[0].direction if suns else None
+    if ds.sky == "CIE_CLEAR":
+        if towards is None:
+            return None  # night, or no sun lamp: a clear sky without its sun is dark
+        lux = ds.sky_lux or skymodels.clear_day_illuminance(
+            math.degrees(math.asin(np.clip(towards[2], -1, 1))))[1]
+        sky = skymodels.cie_clear(towards, lux / core_daylight.LUMINOUS_EFFICACY,
+                                  ds.sky_colour)
+    else:
+        lux = ds.sky_lux or OVERCAST_LUX
+        sky = skymodels.cie_overcast(lux / core_daylight.LUMINOUS_EFFICACY, ds.sky_colour)
+    if ds.ground_albedo > 0:
+        horizontal = skymodels.horizontal_irradiance(sky)
+        for sun in suns:
+            horizontal = horizontal + sun.color * sun.power * max(0.0, -sun.direction[2])
+        sky = skymodels.with_ground(sky, ds.ground_albedo, horizontal)
+    return sky
+
+
+def frame_light(context, ds, notes):
+    """The lamps (all of them, the sun included) and the sky at the current frame."""
+    lamps = lighting.scene_lamps(context, notes)
+    if ds.sky.startswith("CIE"):
+        # A CIE sky has a horizon: the earth hides a sun below it.
+        lamps = [lp for lp in lamps if lp.kind != "SUN" or lp.direction[2] < 0]
+    return core_daylight.Daylight(lamps, _sky(context, ds, lamps, notes))
+
+
+def _results_key(patches, s, ds):
+    """Key of the results: geometry, materials, form-factor, solve and daylight settings."""
+    light = {k: v for k, v in asdict(ds).items()
+             if k not in ("frame_start", "frame_end", "results_path", "work_plane")}
+    settings = {"ff": {k: s[k] for k in FF_KEYS}, "daylight": light,
+                "solve": {k: s[k] for k in ("method", "tolerance", "max_iterations")},
+                "write": {k: s[k] for k in ("attribute_name", "domain")},
+                "rho": _digest(patches.rho), "le": _digest(patches.emission)}
+    return cache_key(patches, settings)
+
+
+def _digest(a):
+    return hashlib.sha256(np.ascontiguousarray(a, dtype=np.float64).tobytes()).hexdigest()
+
+
+def bake_daylight(context, objects, settings, ds, progress=None):
+    """Bake the daylight animation of ``objects``; return the report dict.
+
+    Frames whose light cannot be read or computed are reported in
+    ``report["failed_frames"]``; every other frame is solved and stored.
+    """
+    say = progress or (lambda phase, fraction: None)
+    scene = context.scene
+    t0 = time.perf_counter()
+    job = BakeJob(objects, settings, "form_factors", progress)
+    job.run(context)
+    s, patches, data = job.s, job.patches, job.scene
+    names = [s["attribute_name"] + x for x in ("", "_lux", "_lux_fc", "_df", "_df_fc")]
+    targets = [p for p in data.objects if p.writable]
+    for p in targets:
+        for name in names:
+            try:
+                attributes.check_writable(scene.objects[p.name], name, s["domain"])
+            except attributes.ColourAttributeError as exc:
+                raise BakeError(str(exc)) from exc
+    seconds = {"read_scene": job.seconds.get("read", 0.0),
+               "form_factors": job.seconds.get("form_factors", 0.0)}
+
+    t = time.perf_counter()
+    first = scene.frame_start if ds.frame_start is None else ds.frame_start
+    last = scene.frame_end if ds.frame_end is None else ds.frame_end
+    frames = list(range(first, last + 1))
+    if not frames:
+        raise BakeError(f"no frames to bake: frame range {first}-{last} is empty")
+    current, notes, lights, failed = scene.frame_current, [], [], {}
+    try:
+        for k, f in enumerate(frames):
+            say("read frames", k / len(frames))
+            scene.frame_set(f)
+            try:
+                lights.append(frame_light(context, ds, notes))
+            except Exception as exc:  # noqa: BLE001 - one frame fails, the others go on
+                failed[f] = f"{type(exc).__name__}: {exc}"
+                lights.append(None)
+    finally:
+        scene.frame_set(current)
+    seconds["read_frames"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    say("solve frames", 0.0)
+    solver = core_daylight.FrameSolver(patches, job.ff, job.caster, method=s["method"],
+                                       tol=s["tolerance"], maxiter=s["max_iterations"],
+                                       samples=ds.shadow_samples, seed=s["seed"])
+    readable = [i for i, lt in enumerate(lights) if lt is not None]
+    res = solver.solve([lights[i] for i in readable], ds.solve_mode, skip_failed=True)
+    for i, msg in res.failed.items():
+        failed[frames[readable[i]]] = msg
+    done = [frames[readable[i]] for i in res.solved]
+    seconds["frames"] = time.perf_counter() - t
+    df = solver.daylight_factor() if ds.daylight_factor else None
+    seconds["daylight_factor"] = time.perf_counter() - t - seconds["frames"]
+
+    t = time.perf_counter()
+    say("store", 0.0)
+    path = bpy.path.abspath(ds.results_path) if ds.results_path else default_results_path()
+    lo, hi = ds.lux_range
+    meta = {"key": _results_key(patches, s, ds), "attribute": s["attribute_name"],
+            "domain": s["domain"], "units": {"radiance": "W m^-2 sr^-1", "lux": "lx"},
+            "lux_range": [lo, hi], "df_range": list(ds.df_range),
+            "objects": [[p.name, p.first_patch, p.patches] for p in targets]}
+    static = {}
+    for k, p in enumerate(targets):
+        for part, a in zip(("loops", "patch", "weight"), p.mapping):
+            static[f"map{k}.{part}"] = a
+    if df is not None:
+        static["df"] = df.astype(np.float32)
+    if done:
+        fc = falsecolour.colours(res.lux, lo, hi, log=True)
+        frame_cache.store(path, meta, done, {
+            "radiance": res.radiance.astype(np.float32), "lux": res.lux.astype(np.float32),
+            "lux_fc": fc.astype(np.float32)}, static)
+    stem = os.path.splitext(path)[0]
+    falsecolour.save_legend(stem + "_lux_legend.png", lo, hi, title="lux", log=True)
+    if df is not None:
+        falsecolour.save_legend(stem + "_df_legend.png", *ds.df_range, title="DF %")
+    scene[handlers.PROPERTY] = bpy.path.relpath(path) if bpy.data.filepath else path
+    stored = handlers.results(path)
+    if stored is not None and df is not None:
+        handlers.write_values(scene, stored, {
+            "_df": df, "_df_fc": falsecolour.colours(df, *ds.df_range)})
+    handlers.apply_frame(scene)
+    seconds["store"] = time.perf_counter() - t
+    seconds["total"] = time.perf_counter() - t0
+    return _report(job, ds, frames, done, failed, res, df, seconds, path, notes)
+
+
+def _work_plane(data, name):
+    for p in data.objects:
+        if p.name == name:
+            return slice(p.first_patch, p.first_patch + p.patches)
+    raise BakeError(f"work plane '{name}' is not among the baked objects")
+
+
+def _report(job, ds, frames, done, failed, res, df, seconds, path, notes):
+    patches = job.patches
+    plane = _work_plane(job.scene, ds.work_plane) if ds.work_plane else None
+    per_frame = []
+    for k, f in enumerate(done):
+        entry = {"frame": f, "emission_seconds": res.seconds["emission"][k]}
+        if res.seconds["solve"]:
+            entry["solve_seconds"] = res.seconds["solve"][k]
+            entry["solve"] = res.solves[k]
+        if plane is not None:
+            entry["work_plane_lux"] = core_daylight.plane_stats(res.lux[k][plane],
+                                                                patches.area[plane])
+        per_frame.append(entry)
+    report = {
+        "mode": "daylight",
+        "settings": {k: v for k, v in job.s.items() if k != "collection"},
+        "daylight": asdict(ds),
+        "patches": patches.n,
+        "objects": [p.name for p in job.scene.objects],
+        "form_factors": {**{k: v for k, v in job.ff.stats.items() if k != "seconds"},
+                         "cache_hit": job.ff_source == "disk cache", "source": job.ff_source},
+        "frames": frames,
+        "solved_frames": done,
+        "failed_frames": {str(f): m for f, m in failed.items()},
+        "per_frame": per_frame,
+        "solves": res.solves,
+        "histories": res.histories,
+        "seconds": {**seconds, "block_solve": res.seconds.get("block_solve")},
+        "results_path": path,
+        "notes": job.notes + sorted(set(notes)),
+    }
+    if df is not None:
+        report["daylight_factor"] = {"all": core_daylight.plane_stats(df, patches.area)}
+        if plane is not None:
+            report["daylight_factor"]["work_plane"] = core_daylight.plane_stats(
+                df[plane], patches.area[plane])
+    return report
