@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
 
 
@@ -17,17 +19,35 @@ def _input(node, *names):
     return None
 
 
+def _srgb_to_linear(c):
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def image_average(image):
+    """Average linear RGB of an image's pixels, or None if it has none (missing file)."""
+    if image.size[0] == 0 or image.size[1] == 0:
+        return None
+    px = np.empty(image.size[0] * image.size[1] * image.channels, dtype=np.float32)
+    image.pixels.foreach_get(px)
+    rgb = px.reshape(-1, image.channels)[:, :3].astype(np.float64)
+    # Byte images hold their colour space's values; shading works in linear RGB.
+    if not image.is_float and image.colorspace_settings.name == "sRGB":
+        rgb = _srgb_to_linear(rgb)
+    return tuple(float(c) for c in rgb.mean(axis=0))
+
+
 def _colour_of(sock, notes, what):
     """A socket's colour: its default, or the average colour of a linked image texture."""
     if not sock.is_linked:
         return _rgb(sock.default_value)
     src = sock.links[0].from_node
-    if src.type == "TEX_IMAGE" and src.image is not None and src.image.size[0] > 0:
-        import numpy as np
-
-        px = np.empty(src.image.size[0] * src.image.size[1] * src.image.channels, dtype=np.float32)
-        src.image.pixels.foreach_get(px)
-        return tuple(float(c) for c in px.reshape(-1, src.image.channels)[:, :3].mean(axis=0))
+    if src.type == "TEX_IMAGE":
+        average = image_average(src.image) if src.image is not None else None
+        if average is not None:
+            return average
+        notes.append(f"{what} comes from an image texture without pixels (no image, or its "
+                     "file is missing); its unlinked value was used")
+        return _rgb(sock.default_value)
     notes.append(f"{what} is driven by a '{src.type}' node that cannot be read; "
                  f"its unlinked value was used")
     return _rgb(sock.default_value)
