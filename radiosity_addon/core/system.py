@@ -20,7 +20,7 @@ class RadiositySystem:
     ----------
     F : FormFactors, a matrix of ``matrix.py``, or an (n, n) ndarray
         Form factors; ``self.F`` is always the ``matrix.py`` interface.
-    rho : (n, c) or (n,) float
+    rho : (n, c), (n,) or scalar float
         Reflectivity per patch and column, in [0, 1].
     E : (n, c) or (n,) float
         Emitted radiosity per patch and column.
@@ -45,7 +45,7 @@ class RadiositySystem:
         self.E = _columns(E, "E")
         self.area = np.asarray(area, dtype=np.float64).reshape(-1)
         n = len(self.area)
-        rho = _columns(rho, "rho")
+        rho = _columns(np.full(n, rho) if np.ndim(rho) == 0 else rho, "rho")
         if self.E.shape[0] != n or rho.shape[0] != n or self.F.n != n:
             raise ValueError(f"F {self.F.shape}, rho {rho.shape} and E {self.E.shape} "
                              f"must all have {n} rows")

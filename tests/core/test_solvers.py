@@ -1,0 +1,188 @@
+"""Every solver on every case of the catalogue (tests/core/cases.py), and the contract
+they share: finite results, "converged" only when the tolerance is met (on the float64
+residual), agreement with the direct solution within what the tolerance allows, and a
+reason whenever a method stops short."""
+
+import functools
+
+import numpy as np
+import pytest
+
+from radiosity_addon.core.solvers import (CANCELLED, CONVERGED, DIVERGED, MAXITER, METHODS,
+                                          Cancelled, SolveError, choose_method, solve)
+from radiosity_addon.core.solvers.chebyshev import lanczos_bounds
+from radiosity_addon.core.system import RadiositySystem
+
+from cases import SOLVER_CASES, room
+
+TOL = 1e-6
+# Shots allowed to progressive refinement and Feda in the catalogue (time budget).
+SHOT_BUDGET = 30000
+# Progressive refinement needs ~ln(1/tol) / (1 - rho) sweeps of n shots: beyond the
+# budget at rho >= 0.99; it must then say so.
+OVER_BUDGET = {("rho 0.99", "progressive"), ("rho 0.999", "progressive"),
+               ("row sums 1.02, normalised", "progressive")}
+
+
+def run(system, method, **kw):
+    if method in ("progressive", "feda"):
+        kw.setdefault("maxiter", SHOT_BUDGET)
+    return solve(system, method, **kw)
+
+
+@functools.lru_cache(maxsize=None)
+def reference(case):
+    return METHODS["direct"](SOLVER_CASES[case][0]()).B
+
+
+def threshold(system, tol=TOL):
+    return tol * np.max(np.abs(system.E) * system.area[:, None])
+
+
+def assert_meets(system, B, thr):
+    """The float64 residual of B meets thr."""
+    r = system.residual(B, precise=True)
+    assert np.max(np.abs(r) * system.area[:, None]) <= thr * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("case", list(SOLVER_CASES))
+def test_catalogue(case, method):
+    build, expect = SOLVER_CASES[case]
+    system = build()
+    if expect != "solve":
+        with pytest.raises(SolveError, match=expect):
+            run(system, method, tol=TOL)
+        return
+    res = run(system, method, tol=TOL)
+    assert np.isfinite(res.B).all() and res.B.shape == system.E.shape
+    assert res.message
+    if (case, method) in OVER_BUDGET:
+        assert res.info == MAXITER and "iteration limit" in res.message
+        return
+    assert res.converged and res.info == CONVERGED, res.message
+    thr = threshold(system)
+    assert_meets(system, res.B, thr)
+    # e = G^-1 r, and the columns of diag(A) rho F diag(A)^-1 sum to at most rho s:
+    # sum |e_i A_i| <= n max |r_i A_i| / (1 - max rho_i s_i).
+    ref = reference(case)
+    bound = system.n * thr / (1 - np.max(system.rho * system.row_sums()[:, None]))
+    assert np.abs((res.B - ref) * system.area[:, None]).sum(axis=0).max() <= 1.01 * bound
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_absolute_tolerance(method):
+    system = SOLVER_CASES["rho 0.9 (colour)"][0]()
+    res = run(system, method, tol=1e-4, tol_mode="absolute")
+    assert res.converged
+    assert_meets(system, res.B, 1e-4)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_cancel_through_callback(method):
+    def cancel(record):
+        raise Cancelled
+
+    res = run(SOLVER_CASES["rho 0.9 (colour)"][0](), method, callback=cancel)
+    assert res.info == CANCELLED and not res.converged
+    assert np.isfinite(res.B).all() and "cancelled" in res.message
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_warm_start_from_solution(method):
+    system = SOLVER_CASES["rho 0.9 (colour)"][0]()
+    res = run(system, method, x0=reference("rho 0.9 (colour)"))
+    assert res.converged and res.iterations <= 1
+
+
+def test_chebyshev_underestimated_eigenvalue_falls_back():
+    make = SOLVER_CASES["rho 0.9 (colour)"][0]
+    res = solve(make(), "chebyshev", bounds=(0.1, 0.4))
+    assert res.converged and res.fallback == "gauss_seidel"
+    assert "diverged" in res.message and "fell back to gauss_seidel" in res.message
+    assert [r.get("method") for r in res.history].count("gauss_seidel") > 0
+    alone = solve(make(), "chebyshev", bounds=(0.1, 0.4), fallback=None)
+    assert alone.info == DIVERGED and alone.fallback is None
+    assert np.isfinite(alone.B).all()
+
+
+def test_lanczos_bounds_enclose_spectrum():
+    system = SOLVER_CASES["rho 0.99"][0]()
+    a, b = lanczos_bounds(system)
+    F = system.F.to_dense().astype(np.float64)
+    for c in range(system.channels):
+        ev = np.linalg.eigvals(np.eye(system.n) - system.rho[:, c, None] * F).real
+        assert a[c] <= ev.min() * (1 + 1e-6) and b[c] >= ev.max() * (1 - 1e-3)
+
+
+def test_proportional_columns_solved_once():
+    F, area, light, _ = room()
+    E = np.zeros((len(area), 3))
+    E[light] = [3.0, 2.0, 1.0]
+    grey = RadiositySystem(F.astype(np.float32), 0.7, E, area)
+    res = solve(grey, "cg")
+    assert res.columns_solved == 1 and "3 columns solved as 1" in res.message
+    direct = METHODS["direct"](RadiositySystem(F.astype(np.float32), 0.7, E, area)).B
+    assert np.allclose(res.B, direct, rtol=1e-4, atol=1e-9)
+    assert solve(grey, "cg", reduce=False).columns_solved == 3
+    coloured = RadiositySystem(F.astype(np.float32),
+                               np.broadcast_to([0.7, 0.6, 0.5], E.shape), E, area)
+    assert solve(coloured, "cg").columns_solved == 3
+
+
+def test_normalise_rows_reports_and_folds_into_rho():
+    system = SOLVER_CASES["row sums 1.02, normalised"][0]()
+    assert system.rows_normalised == system.n
+    assert np.allclose(system.rho * system.row_sums()[:, None], system.rho_material)
+    assert np.allclose(system.rho_material, 0.99)
+
+
+def test_history_records_and_counting():
+    system = SOLVER_CASES["rho 0.9 (colour)"][0]()
+    ref = reference("rho 0.9 (colour)")
+    n = system.n
+    for method in ("jacobi", "gauss_seidel", "cg", "chebyshev"):
+        h = run(system, method, reference=ref).history
+        assert {"seconds", "steps", "max_rA", "l2", "rms", "gortler"} <= set(h[0])
+        assert all(r["steps"] % n == 0 for r in h)
+        assert np.all(np.diff([r["seconds"] for r in h]) >= 0)
+    h = run(system, "progressive", reference=ref).history
+    assert [r["steps"] for r in h[:3]] == [0, n // 10, 2 * (n // 10)]
+    h = run(system, "progressive", record_every=5).history
+    assert h[1]["steps"] == 5
+
+
+def test_choose_method_reasons():
+    system = SOLVER_CASES["rho 0.9 (colour)"][0]()
+    name, reason = choose_method(system, 1e-6)
+    assert name in METHODS and reason.startswith(name + ":")
+    res = solve(system, "auto")
+    assert res.converged and res.message.startswith("auto chose " + name)
+
+
+def test_csr_storage_matches_dense():
+    sparse = pytest.importorskip("radiosity_addon.core.sparse")
+    system = SOLVER_CASES["black patches"][0]()
+    F = sparse.CSRMatrix.from_dense(system.F.to_dense())
+    ref = reference("black patches")
+    for method in METHODS:
+        csr = RadiositySystem(F, system.rho, system.E, system.area)
+        res = run(csr, method)
+        assert res.converged, (method, res.message)
+        assert np.allclose(res.B, ref, rtol=1e-4, atol=1e-6)
+
+
+def test_invalid_input_is_refused():
+    F, area, light, _ = room()
+    E = light.astype(float)
+    with pytest.raises(ValueError):
+        RadiositySystem(F, 1.2, E, area)
+    with pytest.raises(ValueError):
+        RadiositySystem(F, 0.5, np.where(light, np.nan, 0.0), area)
+    system = RadiositySystem(F, 0.5, E, area)
+    with pytest.raises(ValueError):
+        solve(system, "sor", w=2.0)
+    with pytest.raises(ValueError):
+        solve(system, "no such method")
+    with pytest.raises(SolveError, match="direct solve refused"):
+        solve(system, "direct", max_n=10)
