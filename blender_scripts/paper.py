@@ -135,6 +135,13 @@ def prepare_case(case, args):
     spec = spectrum.analyse(F, rho[:, 0], area)
     spec["seconds"] = time.perf_counter() - t0
     spec["visible_pair_density"] = visible_pair_density(patches)
+    # With one rho everywhere Gerschgorin's bounds are the report's 1 -/+ rho_avg; a
+    # darker sphere (walls solved for the same rho_avg) shows how the two differ.
+    dark = sphere_in_room(case, args.grid, args.sphere_patches,
+                          sphere_rho=meta["rho_avg"] / 2)[0].rho[:, 0]
+    spec["dark_sphere"] = {k: v for k, v in spectrum.analyse(F, dark, area).items()
+                           if k != "eigenvalues"}
+    spec["dark_sphere"]["sphere_rho"] = meta["rho_avg"] / 2
     scene = {k: v for k, v in meta.items() if k not in ("faces", "surface")}
     scene.update(n=patches.n, max_EA=float(np.max(E[:, 0] * area)),
                  total_area=float(area.sum()))
@@ -181,6 +188,8 @@ def summarise(runs):
                                  "steps": first["steps"], "iterations": first["iteration"]}
     return dict(best, history=thin(best["history"]), records=len(best["history"]),
                 us_per_step=1e6 * best["seconds"] / max(1, best["steps"]),
+                # The first record comes before the first step: the method's set-up.
+                setup_seconds=min(r["history"][0]["seconds"] for r in ok if r["history"]),
                 to_tol=reached, repeats=len(ok))
 
 
@@ -227,7 +236,9 @@ def run_all(cases, methods, tol, repeats):
                 runs[c["case"]][m].append(solve_once(c["system"], c["reference"], m, tol))
     for c in cases:
         c["methods"] = {m: summarise(rs) for m, rs in runs[c["case"]].items()}
-        c.update(tol=tol, repeats=repeats, step_costs=step_costs(c["system"]))
+        auto = solvers.choose_method(c["system"], REPORT_TOL, "absolute")
+        c.update(tol=tol, repeats=repeats, step_costs=step_costs(c["system"]),
+                 auto={"method": auto[0], "reason": auto[1], "tol": REPORT_TOL})
     return cases
 
 
@@ -330,18 +341,28 @@ def tables_markdown(results, tables, command):
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     lines += [f"### Steps and iterations to {REPORT_TOL:g}", "",
-              "| case | method | ms | steps | iterations | us per step (whole run) | status |",
-              "|---|---|---|---|---|---|---|"]
+              "Set-up: time before the first step (block inverses, Lanczos, ambient start). "
+              "Per step: the whole run's time over its steps.", "",
+              "| case | method | ms | steps | iterations | set-up ms | us per step | status |",
+              "|---|---|---|---|---|---|---|---|"]
     for res in results:
         c = res["case"]
         for row in tables[f"{REPORT_TOL:g}"][c]:
             m = res["methods"][row["method"]]
-            per_step = f"{m['us_per_step']:.3g}" if "us_per_step" in m else ""
+            cost = (f"{m['setup_seconds'] * 1e3:.3g} | {m['us_per_step']:.3g}"
+                    if "us_per_step" in m else " | ")
             if row["seconds"] is None:
-                lines.append(f"| {c} | {row['method']} | | | | {per_step} | {row['status']} |")
+                lines.append(f"| {c} | {row['method']} | | | | {cost} | {row['status']} |")
             else:
                 lines.append(f"| {c} | {row['method']} | {row['seconds'] * 1e3:.3g} | "
-                             f"{row['steps']} | {row['iterations']} | {per_step} | |")
+                             f"{row['steps']} | {row['iterations']} | {cost} | |")
+    lines += ["", f"### What `method=\"auto\"` picks at {REPORT_TOL:g} (absolute)", "",
+              "| case | auto | its rank at this tolerance | reason |", "|---|---|---|---|"]
+    for res in results:
+        ranked = [row["method"] for row in tables[f"{REPORT_TOL:g}"][res["case"]]]
+        pick = res["auto"]["method"]
+        rank = f"{ranked.index(pick) + 1} of {len(ranked)}" if pick in ranked else "not run"
+        lines.append(f"| {res['case']} | {pick} | {rank} | {res['auto']['reason']} |")
     lines += ["", "### Cases", "",
               "| case | n | rho_avg | density of G | visible pairs | lambda_min | lambda_max "
               "| Gerschgorin | 1 -/+ rho_avg | skew bound | form factors |",
@@ -354,6 +375,15 @@ def tables_markdown(results, tables, command):
             f"{s['visible_pair_density']:.1%} | {s['lambda_min']:.4f} | {s['lambda_max']:.4f} | "
             f"[{g[0]:.3f}, {g[1]:.3f}] | [{s['rho_avg_bounds'][0]:.2f}, {s['rho_avg_bounds'][1]:.2f}]"
             f" | {s['skew']:.2g} | {f['rays_per_patch']} rays/patch, {f['seconds']:.2f} s |")
+    lines += ["", "### Bounds when rho varies: sphere at rho_avg / 2, walls solved for rho_avg",
+              "", "| case | sphere rho | wall rho | lambda_min | lambda_max | Gerschgorin "
+              "| 1 -/+ rho_avg | 1 -/+ rho_max |", "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        d = r["spectrum"]["dark_sphere"]
+        g, a, m = d["gerschgorin"]["both"], d["rho_avg_bounds"], d["rho_max_bounds"]
+        lines.append(f"| {r['case']} | {d['sphere_rho']:.3f} | {d['rho_max']:.3f} | "
+                     f"{d['lambda_min']:.4f} | {d['lambda_max']:.4f} | [{g[0]:.3f}, {g[1]:.3f}] | "
+                     f"[{a[0]:.3f}, {a[1]:.3f}] | [{m[0]:.3f}, {m[1]:.3f}] |")
     lines += ["", "### Cost of the pieces of a step (microseconds, fastest of 5 rounds)", "",
               "| case | mat-vec, per row | shot update (saxpy) | shot search (argmax) "
               "| Feda's ambient sum |", "|---|---|---|---|---|"]
