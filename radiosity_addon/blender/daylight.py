@@ -206,16 +206,20 @@ def _digest(a):
     return hashlib.sha256(np.ascontiguousarray(a, dtype=np.float64).tobytes()).hexdigest()
 
 
-def bake_daylight(context, objects, settings, ds, progress=None):
+def bake_daylight(context, objects, settings, ds, progress=None, instancers=(),
+                  blend_path=None):
     """Bake the daylight animation of ``objects``; return the report dict.
 
     Frames whose light cannot be read or computed are reported in
     ``report["failed_frames"]``; every other frame is solved and stored.
+    ``blend_path`` is the .blend the scene will be saved as (default: the open one):
+    the results file is found relative to it, and placed next to it by default.
     """
     say = progress or (lambda phase, fraction: None)
     scene = context.scene
     t0 = time.perf_counter()
-    job = BakeJob(objects, settings, "form_factors", progress)
+    blend_path = bpy.data.filepath if blend_path is None else blend_path
+    job = BakeJob(objects, settings, "form_factors", progress, instancers)
     job.run(context)
     s, patches, data = job.s, job.patches, job.scene
     names = [s["attribute_name"] + x for x in ("", "_lux", "_lux_fc", "_df", "_df_fc")]
@@ -265,7 +269,8 @@ def bake_daylight(context, objects, settings, ds, progress=None):
 
     t = time.perf_counter()
     say("store", 0.0)
-    path = bpy.path.abspath(ds.results_path) if ds.results_path else default_results_path()
+    path = (bpy.path.abspath(ds.results_path) if ds.results_path
+            else default_results_path(blend_path))
     lo, hi = ds.lux_range
     meta = {"key": _results_key(patches, s, ds), "attribute": s["attribute_name"],
             "domain": s["domain"], "units": {"radiance": "W m^-2 sr^-1", "lux": "lx"},
@@ -286,15 +291,25 @@ def bake_daylight(context, objects, settings, ds, progress=None):
     falsecolour.save_legend(stem + "_lux_legend.png", lo, hi, title="lux", log=True)
     if df is not None:
         falsecolour.save_legend(stem + "_df_legend.png", *ds.df_range, title="DF %")
-    scene[handlers.PROPERTY] = bpy.path.relpath(path) if bpy.data.filepath else path
+    attach(scene, path, blend_path)
     stored = handlers.results(path)
-    if stored is not None and df is not None:
-        handlers.write_values(scene, stored, {
-            "_df": df, "_df_fc": falsecolour.colours(df, *ds.df_range)})
-    handlers.apply_frame(scene)
+    if stored is not None:
+        if df is not None:
+            handlers.write_values(scene, stored, {
+                "_df": df, "_df_fc": falsecolour.colours(df, *ds.df_range)})
+        handlers.show_frame(scene, stored, scene.frame_current)
     seconds["store"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t0
     return _report(job, ds, frames, done, failed, res, df, seconds, path, notes)
+
+
+def attach(scene, path, blend_path=None):
+    """Make ``scene`` play back the results at ``path`` (relative to ``blend_path`` if saved)."""
+    blend_path = bpy.data.filepath if blend_path is None else blend_path
+    if blend_path:
+        rel = os.path.relpath(os.path.abspath(path), os.path.dirname(os.path.abspath(blend_path)))
+        path = "//" + rel.replace(os.sep, "/")
+    scene[handlers.PROPERTY] = path
 
 
 def _work_plane(data, name):

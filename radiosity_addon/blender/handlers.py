@@ -81,9 +81,13 @@ def apply_frame(scene, frame=None) -> bool:
     if not path:
         return False
     res = results(path)
-    if res is None:
-        return False
-    i = res.index(scene.frame_current if frame is None else frame)
+    return res is not None and show_frame(scene, res, scene.frame_current if frame is None
+                                          else frame)
+
+
+def show_frame(scene, res, frame) -> bool:
+    """Write the colours of ``frame`` from results ``res``; True if that frame was baked."""
+    i = res.index(frame)
     if i is None:
         return False
     write_values(scene, res, {suffix: res.arrays[name][i] for name, suffix in PER_FRAME

@@ -1,0 +1,223 @@
+"""Batch bake: radiosity of a .blend, or its daylight animation, without the UI.
+
+    blender -b scene.blend --python blender_scripts/bake.py -- [options]
+    python blender_scripts/bake.py scene.blend [options]        (with the bpy module)
+
+The input is never overwritten unless --in-place is given: by default the result is
+saved as <input>_baked.blend (or --output). Progress lines go to stderr; the exit code
+is 0 on success, 1 with one line "bake.py: error: ..." on failure (2 for bad options).
+With --daylight the frames (--frames A-B, default the scene's range) are baked into one
+results file that the add-on's frame handler plays back; farm chunks of one animation
+share --cache (form factors) and --results (frames). See docs/batch.md, docs/daylight.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import load_addon, script_args  # noqa: E402
+
+SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE")
+
+
+class Failure(Exception):
+    """A failure to report in one line."""
+
+
+def _frames(text):
+    try:
+        a, _, b = text.partition("-")
+        first, last = int(a), int(b or a)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected A-B or A, got {text!r}") from None
+    if last < first:
+        raise argparse.ArgumentTypeError(f"frame range {text} is empty")
+    return first, last
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="bake.py", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog="\n".join(__doc__.splitlines()[2:]))
+    p.add_argument("blend", nargs="?", help="the .blend to bake (omit when Blender opened it)")
+    g = p.add_argument_group("solve")
+    g.add_argument("--method", help="solver: auto or one of the add-on's methods")
+    g.add_argument("--tol", type=float, help="relative tolerance of max |r A|")
+    g.add_argument("--max-iter", type=int, help="iteration limit")
+    g = p.add_argument_group("form factors")
+    g.add_argument("--rays", type=int, help="rays per patch")
+    g.add_argument("--estimator", help="auto, shooting or quadrature")
+    g.add_argument("--seed", type=int)
+    g.add_argument("--patch-size", type=float,
+                   help="subdivide faces into patches of this size (metres) for the solve")
+    g.add_argument("--cache", metavar="DIR", help="form-factor cache folder (shared by chunks)")
+    g = p.add_argument_group("objects and output")
+    pick = g.add_mutually_exclusive_group()
+    pick.add_argument("--objects", help="comma-separated mesh object names")
+    pick.add_argument("--collection", help="bake the visible meshes of this collection")
+    g.add_argument("--attribute", help="colour attribute name")
+    g.add_argument("--domain", choices=("POINT", "CORNER"))
+    out = g.add_mutually_exclusive_group()
+    out.add_argument("--output", metavar="OUT.blend", help="save the result here")
+    out.add_argument("--in-place", action="store_true", help="overwrite the input .blend")
+    out.add_argument("--no-save", action="store_true", help="save no .blend")
+    g.add_argument("--report", metavar="REPORT.json", help="write the JSON report here")
+    g = p.add_argument_group("daylight animation")
+    g.add_argument("--daylight", action="store_true", help="bake the frames of the animation")
+    g.add_argument("--frames", type=_frames, metavar="A-B", help="frames to bake (a chunk)")
+    g.add_argument("--sky", choices=SKIES, default="WORLD")
+    g.add_argument("--sky-lux", type=float, default=0.0,
+                   help="horizontal illuminance of a CIE sky (0: typical value)")
+    g.add_argument("--ground-albedo", type=float, default=0.0)
+    g.add_argument("--work-plane", default="", help="object whose lux statistics are reported")
+    g.add_argument("--solve-mode", choices=("block", "sequential"), default="block")
+    g.add_argument("--shadow-samples", type=int, default=16)
+    g.add_argument("--results", metavar="FILE.npz",
+                   help="results file of the frames (shared by chunks)")
+    g.add_argument("--no-daylight-factor", action="store_true")
+    return p
+
+
+# Command-line option -> scene.radiosity property.
+_SETTINGS = {"method": "method", "tol": "tolerance", "max_iter": "max_iterations",
+             "rays": "rays_per_patch", "estimator": "estimator", "seed": "seed",
+             "attribute": "attribute_name", "domain": "domain", "patch_size": "patch_size"}
+
+
+def _apply_settings(settings, args):
+    for opt, prop in _SETTINGS.items():
+        value = getattr(args, opt)
+        if value is None:
+            continue
+        if not hasattr(settings, prop):
+            raise Failure(f"this version of the add-on has no '{prop}' setting (--{opt})")
+        try:
+            setattr(settings, prop, value)
+        except (TypeError, ValueError) as exc:
+            raise Failure(f"--{opt.replace('_', '-')} {value}: {exc}") from None
+    if args.patch_size is not None:
+        settings.patching = "SUBDIVIDE"
+    if args.cache:
+        settings.cache_dir = os.path.abspath(args.cache)
+
+
+def _objects(context, args):
+    import bpy
+    from radiosity_addon.blender.scene_read import taking_part
+
+    if args.objects:
+        names = [n.strip() for n in args.objects.split(",") if n.strip()]
+        missing = [n for n in names if n not in bpy.data.objects]
+        if missing:
+            raise Failure(f"no object named {', '.join(missing)} in {bpy.data.filepath}")
+        obs = [bpy.data.objects[n] for n in names]
+        return [ob for ob in obs if ob.type == "MESH"], {ob.name for ob in obs}
+    if args.collection:
+        coll = bpy.data.collections.get(args.collection)
+        if coll is None:
+            raise Failure(f"no collection named {args.collection}")
+        return taking_part(context, "COLLECTION", coll)
+    return taking_part(context, "VISIBLE")
+
+
+def _output_path(args, blend):
+    if args.no_save:
+        return None
+    if args.in_place:
+        return blend
+    path = args.output or os.path.splitext(blend)[0] + "_baked.blend"
+    if os.path.abspath(path) == os.path.abspath(blend):
+        raise Failure("--output is the input .blend: pass --in-place to overwrite it")
+    return os.path.abspath(path)
+
+
+class Progress:
+    """Progress lines on stderr: each phase, then every 10 %."""
+
+    def __init__(self):
+        self.last = (None, -1)
+
+    def __call__(self, phase, fraction):
+        step = int(fraction * 10)
+        if (phase, step) != self.last:
+            self.last = (phase, step)
+            print(f"bake.py: {phase} {100 * fraction:3.0f}%", file=sys.stderr, flush=True)
+
+
+def run(args):
+    import bpy
+
+    if args.blend:
+        if not os.path.exists(args.blend):
+            raise Failure(f"{args.blend}: no such file")
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
+    blend = bpy.data.filepath
+    if not blend:
+        raise Failure("no .blend given: pass one, or run as blender -b scene.blend --python ...")
+    load_addon()
+    from radiosity_addon.blender import bake as bake_module
+    from radiosity_addon.blender import daylight
+
+    context = bpy.context
+    settings = context.scene.radiosity
+    _apply_settings(settings, args)
+    objects, instancers = _objects(context, args)
+    out = _output_path(args, blend)
+    progress = Progress()
+    t = time.perf_counter()
+    try:
+        if args.daylight:
+            first, last = args.frames or (None, None)
+            ds = daylight.DaylightSettings(
+                frame_start=first, frame_end=last, sky=args.sky, sky_lux=args.sky_lux,
+                ground_albedo=args.ground_albedo, work_plane=args.work_plane,
+                solve_mode=args.solve_mode, shadow_samples=args.shadow_samples,
+                results_path=os.path.abspath(args.results) if args.results else "",
+                daylight_factor=not args.no_daylight_factor)
+            report = daylight.bake_daylight(context, objects, settings, ds, progress,
+                                            instancers, blend_path=out or blend)
+        else:
+            report = bake_module.bake(context, objects, settings, progress,
+                                      instancers=instancers)
+    except bake_module.BakeError as exc:
+        raise Failure(str(exc)) from None
+    report["input"], report["output"] = blend, out
+    report["seconds"]["batch_total"] = time.perf_counter() - t
+    if out:
+        bpy.ops.wm.save_as_mainfile(filepath=out, copy=out != blend)
+    if args.report:
+        os.makedirs(os.path.dirname(os.path.abspath(args.report)), exist_ok=True)
+        with open(args.report, "w") as fh:
+            json.dump(report, fh, indent=1, default=str)
+    failed = report.get("failed_frames")
+    if failed:
+        raise Failure(f"{len(failed)} frame(s) failed ({', '.join(failed)}): "
+                      f"{next(iter(failed.values()))}; the others are stored")
+    done = report.get("solved_frames")
+    what = (f"{len(done)} frame(s) {done[0]}-{done[-1]}" if done else
+            f"{report.get('method')}, {report.get('message', '')}")
+    print(f"bake.py: {report['patches']} patches, {what}, "
+          f"{report['seconds']['batch_total']:.2f} s" + (f"; saved {out}" if out else ""),
+          file=sys.stderr)
+
+
+def main(argv=None):
+    args = parser().parse_args(script_args(argv))
+    try:
+        run(args)
+    except Failure as exc:
+        print(f"bake.py: error: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - one clear line, not a traceback
+        print(f"bake.py: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
