@@ -122,3 +122,28 @@ def throughput(patches, rays_per_patch, repeats=5):
             "raw_rays_per_s": count / raw_s, "pipeline_rays_per_s": count / pipe_s,
             "ratio": raw_s / pipe_s,
             "pair_ratios": [r / p for r, p in zip(times["raw"], times["pipeline"])]}
+
+
+# Analytic face-to-face form factors of a cube (PAPER.md section 6).
+CUBE_OPPOSITE, CUBE_ADJACENT = 0.19982, 0.20004
+
+
+def cube_face_errors(patches, ff):
+    """Face-level form factors of a ``cube_scene`` against the analytic values.
+
+    Returns a dict: ``row_sum_err`` (max over faces of |face row sum - 1|),
+    ``opposite_err`` and ``adjacent_err`` (max relative error over face pairs).
+    """
+    axis = np.argmax(np.abs(patches.normal), axis=1)
+    face = 2 * axis + (patches.normal[np.arange(patches.n), axis] > 0)
+    # Face-level factors: area-weighted average over the source face's patches.
+    onehot = (face[:, None] == np.arange(6)[None]).astype(np.float64)
+    to_face = np.asarray(ff.matmul(onehot.astype(np.float32)), dtype=np.float64)  # (n, 6)
+    A = patches.area
+    Ff = (onehot * A[:, None]).T @ to_face / (onehot.T @ A)[:, None]  # (6, 6)
+    fa = np.arange(6) // 2
+    opposite = (fa[:, None] == fa[None]) & ~np.eye(6, dtype=bool)
+    adjacent = fa[:, None] != fa[None]
+    return {"row_sum_err": float(np.abs(Ff.sum(axis=1) - 1).max()),
+            "opposite_err": float(np.abs(Ff[opposite] / CUBE_OPPOSITE - 1).max()),
+            "adjacent_err": float(np.abs(Ff[adjacent] / CUBE_ADJACENT - 1).max())}

@@ -13,6 +13,7 @@ computation that would not fit the memory budget.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -28,9 +29,14 @@ from .sparse import CSRMatrix
 # a batch's arrays stay in a core's L2 cache (measured: 2^16 beats 2^14 and 2^18).
 _BATCH_RAYS = 1 << 16
 # Bytes of working memory per ray in flight (origins, directions, temporaries).
-_BYTES_PER_RAY = 96
+_BYTES_PER_RAY = 256
 # Below this many patches dense storage is always chosen (16 MB at float32).
 _SMALL_N = 2048
+# "auto" uses quadrature up to this many patches (about a second here, see the docs).
+_QUADRATURE_MAX_N = 300
+# Bytes per stored CSR entry while it is built (batch parts, then the concatenation),
+# and while reciprocity transposes and adds (COO keys, sort order, two copies).
+_CSR_BUILD_BYTES, _CSR_RECIPROCITY_BYTES = 16, 64
 
 
 class FormFactorMemoryError(MemoryError):
@@ -74,6 +80,163 @@ class FormFactors:
     def matmul(self, x):
         """F @ x for x of shape (n,) or (n, c)."""
         return self.matrix.matmul(x)
+
+
+def compute_form_factors(patches, *, estimator="auto", rays_per_patch=256, reciprocity=False,
+                         storage="auto", memory_budget=2 ** 31, seed=0, caster=None,
+                         progress=None):
+    """Form factors of ``patches``: the one entry point of the Blender glue and the scripts.
+
+    Parameters
+    ----------
+    patches : PatchSet
+    estimator : {"auto", "shooting", "quadrature"}
+        ``"auto"``: quadrature up to 300 patches (accurate, costs (points per patch)^2
+        rays per pair), shooting beyond.
+    rays_per_patch : int
+        Rays per patch for shooting.
+    reciprocity : bool
+        Replace A_i F_ij and A_j F_ji by their mean (``apply_reciprocity``).
+    storage : {"auto", "dense", "csr"}
+        ``"auto"``: dense up to 2048 patches or while CSR would not save half the
+        memory, CSR beyond. Quadrature is always dense.
+    memory_budget : int
+        Bytes the computation may use; above it ``FormFactorMemoryError`` is raised
+        before anything large is allocated.
+    seed, caster, progress
+        As for ``shoot``.
+
+    Returns
+    -------
+    FormFactors
+        ``stats`` also holds ``estimator_reason``, ``storage_reason`` and
+        ``estimated_bytes``.
+    """
+    n, N = patches.n, int(rays_per_patch)
+    if estimator == "auto":
+        estimator = "quadrature" if n <= _QUADRATURE_MAX_N else "shooting"
+        why_est = (f"n={n} <= {_QUADRATURE_MAX_N}: quadrature is affordable" if
+                   estimator == "quadrature" else f"n={n} > {_QUADRATURE_MAX_N}: shooting")
+    elif estimator in ("shooting", "quadrature"):
+        why_est = "requested"
+    else:
+        raise ValueError(f"estimator must be 'auto', 'shooting' or 'quadrature', not {estimator!r}")
+    storage, why_storage, need = plan_storage(n, N, estimator=estimator, storage=storage,
+                                              reciprocity=reciprocity,
+                                              memory_budget=memory_budget)
+    if estimator == "quadrature":
+        from .quadrature import quadrature
+
+        ff = quadrature(patches, caster=caster, progress=progress)
+    else:
+        ff = shoot(patches, N, seed=seed, caster=caster, progress=progress, storage=storage)
+    if reciprocity:
+        ff = apply_reciprocity(ff, patches.area)
+    ff.stats.update(estimator_reason=why_est, storage_reason=why_storage,
+                    estimated_bytes=need, reciprocity=bool(reciprocity))
+    return ff
+
+
+def estimate_bytes(n, rays_per_patch, *, estimator="shooting", storage="dense",
+                   reciprocity=False, threads=None):
+    """Peak bytes a form-factor computation is expected to use (an upper bound for CSR)."""
+    threads = threads or os.cpu_count() or 1
+    if estimator == "quadrature":
+        from .quadrature import working_bytes
+
+        return 12 * n * n + working_bytes()
+    work = 2 * threads * _BATCH_RAYS * _BYTES_PER_RAY
+    if storage == "dense":
+        return 4 * n * n + 4 * n * skydirs.NBINS + work
+    # Shooting stores at most one entry per ray, and a row has at most n columns.
+    nnz = n * min(rays_per_patch, n) + n * min(rays_per_patch, skydirs.NBINS)
+    extra = _CSR_RECIPROCITY_BYTES * n * min(rays_per_patch, n) if reciprocity else 0
+    return _CSR_BUILD_BYTES * nnz + 8 * n + extra + work
+
+
+def plan_storage(n, rays_per_patch, *, estimator="shooting", storage="auto",
+                 reciprocity=False, memory_budget=2 ** 31):
+    """Choose the storage and check the memory budget, before anything is computed.
+
+    Returns
+    -------
+    (storage, reason, estimated_bytes)
+
+    Raises
+    ------
+    FormFactorMemoryError
+        When no allowed storage fits ``memory_budget``; the message says what to change.
+    """
+    if storage not in ("auto", "dense", "csr"):
+        raise ValueError(f"storage must be 'auto', 'dense' or 'csr', not {storage!r}")
+    if estimator == "quadrature" and storage == "csr":
+        raise ValueError("quadrature computes every pair: it stores dense only")
+    need = {s: estimate_bytes(n, rays_per_patch, estimator=estimator, storage=s,
+                              reciprocity=reciprocity) for s in ("dense", "csr")}
+    if storage != "auto":
+        order, reason = [storage], "requested"
+    elif estimator == "quadrature":
+        order, reason = ["dense"], "quadrature is dense"
+    elif n <= _SMALL_N:
+        order, reason = ["dense", "csr"], f"n={n} <= {_SMALL_N}: dense is small"
+    elif need["csr"] < need["dense"] / 2:
+        order, reason = ["csr", "dense"], (f"at most {rays_per_patch} entries per row of "
+                                           f"{n}: CSR needs under half the memory")
+    else:
+        order, reason = ["dense", "csr"], "rows may be dense: dense is no larger"
+    for s in order:
+        if need[s] <= memory_budget:
+            if s != order[0]:
+                reason = f"{order[0]} would exceed the memory budget"
+            return s, reason, need[s]
+    raise FormFactorMemoryError(_memory_message(n, rays_per_patch, estimator, order, need,
+                                                memory_budget))
+
+
+def _memory_message(n, N, estimator, tried, need, budget):
+    gb = lambda b: f"{b / 2 ** 30:.2f} GB"  # noqa: E731 - local formatting helper
+    got = " or ".join(f"{gb(need[s])} with {s} storage" for s in tried)
+    hints = ["use fewer patches (a larger patch size or coarser meshes)"]
+    if estimator == "quadrature":
+        hints.append("use the shooting estimator (it can store the matrix sparse)")
+    elif "csr" not in tried:
+        hints.append(f"use sparse storage (storage='csr' needs about {gb(need['csr'])})")
+    else:
+        hints.append("shoot fewer rays per patch (sparse rows hold at most one entry per ray)")
+    hints.append(f"raise the memory budget above {gb(min(need[s] for s in tried))}")
+    return (f"form factors of {n} patches ({estimator}, {N} rays per patch) need about "
+            f"{got}, more than the memory budget of {gb(budget)}: " + "; or ".join(hints) + ".")
+
+
+def apply_reciprocity(ff, area):
+    """FormFactors whose A_i F_ij and A_j F_ji are replaced by their mean.
+
+    Both estimates of the same exchanged power count equally; for shooting they are
+    independent, so the noise of each factor drops by about sqrt(2). Row sums move by
+    the difference of the two estimates; ``sky`` is kept.
+    """
+    area = np.asarray(area, dtype=np.float64)
+    M = ff.matrix
+    if M.storage == "csr":
+        K = M.scale_rows(area)
+        M = K.add(K.transpose()).scale_rows(0.5 / area)
+    else:
+        M = DenseMatrix(_symmetrize_dense(np.array(M.to_dense(), dtype=np.float32), area))
+    stats = _storage_stats(M, dict(ff.stats))
+    return FormFactors(M, ff.sky, ff.rays_per_patch, ff.estimator, stats, ff.sky_bins)
+
+
+def _symmetrize_dense(F, area, block=1024):
+    """In place: F_ij = (A_i F_ij + A_j F_ji) / (2 A_i), block pair by block pair."""
+    n = len(F)
+    for i in range(0, n, block):
+        I = slice(i, min(n, i + block))
+        for j in range(i, n, block):
+            J = slice(j, min(n, j + block))
+            mean = 0.5 * (area[I, None] * F[I, J] + (area[J, None] * F[J, I]).T)
+            F[I, J] = mean / area[I, None]
+            F[J, I] = (mean / area[None, J]).T
+    return F
 
 
 def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,

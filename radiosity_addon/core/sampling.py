@@ -1,8 +1,11 @@
 """Stratified ray origins on patches and cosine-distributed directions, fast.
 
-Every patch gets the same Kronecker (R4) point set of N points with its own random
+Every patch gets the same 4-D point set of N points with its own random
 Cranley-Patterson shift: the rays of one patch are stratified over its area and
-hemisphere (error falls faster than 1/sqrt(N)), while patches stay independent.
+hemisphere (error falls faster than 1/sqrt(N)), while patches stay independent. The
+point set is *padded*: a 2-D Kronecker set for the position, a 2-D Fibonacci lattice
+for the direction (as even as 2-D sets get), paired by a fixed random permutation.
+On the closed-cube study this beat one 4-D Kronecker (R4) set by 1.2-1.5x.
 
 Speed (FACTS.md: generating rays must cost less than Embree tracing them): nothing is
 done per ray that can be done per patch or per triangle.
@@ -23,11 +26,26 @@ import numpy as np
 # Generalised golden ratio for 4 dimensions: root of x^5 = x + 1.
 _PHI4 = 1.1673039782614187
 _ALPHA = np.array([_PHI4 ** -(d + 1) for d in range(4)]) % 1.0
+# Plastic number (root of x^3 = x + 1): the best-spread 2-D Kronecker sequence.
+_PLASTIC = 1.324717957244746
+_GOLDEN = (1.0 + 5.0 ** 0.5) / 2.0
 
 
 def r4_points(count):
-    """(count, 4) Kronecker points k * alpha mod 1, k = 1..count."""
+    """(count, 4) Kronecker (R4) points k * alpha mod 1, k = 1..count."""
     return (np.arange(1, count + 1, dtype=np.float64)[:, None] * _ALPHA) % 1.0
+
+
+def padded_points(count):
+    """(count, 4) points: 2-D Kronecker (position) beside a 2-D Fibonacci lattice (direction).
+
+    The lattice (k + 1/2) / N, frac(k / golden) spreads cosine-mapped directions like a
+    Vogel spiral; a fixed permutation pairs it with positions.
+    """
+    k = np.arange(count, dtype=np.float64)
+    pos = ((k[:, None] + 1.0) * np.array([1.0 / _PLASTIC, 1.0 / _PLASTIC ** 2])) % 1.0
+    lattice = np.stack([(k + 0.5) / count, (k / _GOLDEN + 0.5) % 1.0], axis=1)
+    return np.concatenate([pos, lattice[np.random.default_rng(12345).permutation(count)]], axis=1)
 
 
 def tangent_frames(normals):
@@ -88,7 +106,7 @@ class RaySampler:
             [v0 + epsilon * normal, e1, e2, (hi - frac)[None],
              1.0 / np.maximum(frac, 1e-300)[None]]).astype(np.float32)
         self.frames = tangent_frames(patches.normal)
-        base = r4_points(N)
+        base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
         self.u1 = base[:, 0]
         phi = 2.0 * np.pi * base[:, 3]
