@@ -259,8 +259,8 @@ class BakeJob:
                             "(strength > 0) before baking")
         linked = [p.name for p in self.scene.objects if not p.writable]
         if linked:
-            self.notes.append(f"{', '.join(linked)}: linked from a library (read-only): taking part "
-                              "in the lighting, but nothing is written to it")
+            self.notes.append(f"{', '.join(linked)}: linked from a library (read-only): "
+                              "taking part in the lighting, but nothing is written to it")
         if self.mode == "compare":
             return
         if len(linked) == len(self.scene.objects):

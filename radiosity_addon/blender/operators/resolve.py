@@ -1,5 +1,8 @@
-"""Operator: light and solve again with the stored form factors (after a material or
-light change), then write."""
+"""Operator: light and solve again with the stored form factors, then write.
+
+For a material or light change: the geometry is the same, so the form factors kept
+in memory by the last bake (or by Compute Form Factors) are reused.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +12,7 @@ from .running import JobOperator
 
 
 class RADIOSITY_OT_resolve(JobOperator, bpy.types.Operator):
-    """Reuse the stored form factors: light, solve and write again (after material or light changes)"""
+    """Light, solve and write again with the stored form factors (after material or light edits)"""
 
     bl_idname = "radiosity.resolve"
     bl_label = "Re-solve"
