@@ -1,0 +1,164 @@
+"""Form factors: analytic cases, closed boxes, reciprocity, occlusion, storage, memory."""
+
+import numpy as np
+import pytest
+
+from benchmarks.bench_formfactors import (CUBE_ADJACENT, CUBE_OPPOSITE, cube_face_errors,
+                                          cube_scene, patch_set, quad_grid)
+from radiosity_addon.core import skydirs
+from radiosity_addon.core.formfactors import (FormFactorMemoryError, apply_reciprocity,
+                                              compute_form_factors, plan_storage, shoot)
+from radiosity_addon.core.quadrature import quadrature
+from radiosity_addon.core.solvers.base import Cancelled
+
+# Unit squares: z = 0 facing up, and the one they see.
+FLOOR = quad_grid((0, 0, 0), (1, 0, 0), (0, 1, 0), 1, 1)
+CEILING = quad_grid((0, 0, 1), (0, 1, 0), (1, 0, 0), 1, 1)  # faces down
+WALL = quad_grid((0, 0, 0), (0, 1, 0), (0, 0, 1), 1, 1)  # x = 0, faces +x
+
+
+def f01(ff):
+    return float(ff.matrix.row(0)[1])
+
+
+@pytest.mark.parametrize("other, exact", [(CEILING, CUBE_OPPOSITE), (WALL, CUBE_ADJACENT)])
+def test_unit_squares_match_the_analytic_values(other, exact):
+    scene = patch_set([FLOOR, other])
+    assert f01(quadrature(scene, rule=6)) == pytest.approx(exact, rel=2e-4)
+    assert f01(quadrature(scene, rule=3)) == pytest.approx(exact, rel=1e-2)
+    # Shooting: within 3 standard deviations of its measured spread at 4096 rays.
+    assert f01(shoot(scene, 4096, seed=3)) == pytest.approx(exact, abs=0.015)
+
+
+def test_shooting_is_unbiased_and_beats_independent_sampling():
+    scene = patch_set([FLOOR, CEILING])
+    est = np.array([f01(shoot(scene, 1024, seed=s)) for s in range(24)])
+    assert est.mean() == pytest.approx(CUBE_OPPOSITE, abs=3 * est.std() / np.sqrt(24))
+    assert est.std() < np.sqrt(CUBE_OPPOSITE * (1 - CUBE_OPPOSITE) / 1024)
+
+
+def test_a_patch_inside_a_closed_box_sums_to_one():
+    cube = cube_scene(4)
+    ff = shoot(cube, 256)
+    np.testing.assert_allclose(ff.row_sums(), 1.0, atol=1e-6)
+    assert ff.sky.max() == 0 and ff.stats["back_hits"] == 0
+    assert np.allclose(ff.matrix.diagonal(), 0)
+    np.testing.assert_allclose(quadrature(cube).row_sums(), 1.0, atol=1e-4)
+
+
+def test_no_leaks_or_self_hits_far_from_the_origin_and_at_large_scale():
+    far = cube_scene(3, side=1000.0, offset=(1e6, -3e6, 2e5))
+    ff = shoot(far, 512)
+    np.testing.assert_allclose(ff.row_sums(), 1.0, atol=1e-6)
+    small = cube_scene(3, side=1e-3, offset=(10.0, 10.0, 10.0))
+    np.testing.assert_allclose(shoot(small, 512).row_sums(), 1.0, atol=1e-6)
+
+
+def test_cube_face_factors_match_the_analytic_values():
+    cube = cube_scene(4)
+    err = cube_face_errors(cube, quadrature(cube))
+    assert max(err.values()) < 2e-4
+    err = cube_face_errors(cube, shoot(cube, 1000))
+    assert err["row_sum_err"] < 1e-6 and max(err.values()) < 0.02
+
+
+def test_reciprocity():
+    scene = patch_set([quad_grid((0, 0, 0), (2, 0, 0), (0, 1, 0), 2, 1),
+                       quad_grid((0, 0, 0.5), (0, 1, 0), (1, 0, 0), 1, 1),
+                       quad_grid((0, 0, 0), (0, 1, 0), (0, 0, 1), 1, 2)])
+    A = scene.area
+    K = A[:, None] * quadrature(scene, rule=6).matrix.to_dense()
+    np.testing.assert_allclose(K, K.T, rtol=2e-3, atol=1e-6)
+    ff = shoot(scene, 2000)
+    for sym in (apply_reciprocity(ff, A),
+                compute_form_factors(scene, estimator="shooting", rays_per_patch=2000,
+                                     reciprocity=True, storage="csr")):
+        K = A[:, None] * sym.matrix.to_dense()
+        np.testing.assert_allclose(K, K.T, rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(sym.sky, ff.sky)
+
+
+def test_a_blocker_removes_exactly_what_it_hides():
+    # The ceiling is two halves; a blocker just below covers the x < 1/2 half.
+    halves = quad_grid((0, 0, 1), (0, 1, 0), (1, 0, 0), 1, 2)
+    open_scene = patch_set([FLOOR, halves])
+    blocker = quad_grid((-0.1, -0.1, 0.99), (0, 1.2, 0), (0.62, 0, 0), 1, 1)
+    blocked_scene = patch_set([FLOOR, halves, blocker])
+    for estimate in (lambda s: quadrature(s, rule=6), lambda s: shoot(s, 8192, seed=1)):
+        before = estimate(open_scene).matrix.row(0)
+        after = estimate(blocked_scene).matrix.row(0)
+        assert before[1] == pytest.approx(before[2], rel=0.05)  # symmetric halves
+        assert after[1] == 0.0  # the hidden half
+        assert after[2] == pytest.approx(before[2], rel=0.05)  # the blocker's edge clips a sliver
+        assert after[1] + after[2] == pytest.approx(0.5 * (before[1] + before[2]), rel=0.05)
+
+
+def test_sparse_and_dense_storage_give_the_same_products():
+    cube = cube_scene(5)
+    dense = shoot(cube, 300, seed=2, storage="dense")
+    csr = shoot(cube, 300, seed=2, storage="csr")
+    assert csr.matrix.storage == "csr" and csr.stats["storage"] == "csr"
+    np.testing.assert_array_equal(csr.matrix.to_dense(), dense.matrix.to_dense())
+    x = np.random.default_rng(0).random((cube.n, 3))
+    np.testing.assert_allclose(csr.matmul(x), dense.matmul(x), rtol=1e-5)
+    np.testing.assert_allclose(csr.row_sums(), dense.row_sums(), rtol=1e-6)
+    np.testing.assert_array_equal(csr.sky_bins.to_dense(), dense.sky_bins)
+    assert csr.stats["density"] == pytest.approx(dense.stats["density"])
+
+
+def test_sky_is_split_by_direction_bins():
+    ff = shoot(patch_set([FLOOR, CEILING]), 1024)
+    np.testing.assert_allclose(ff.sky_bins.sum(axis=1), ff.sky, rtol=1e-5)
+    assert ff.sky[0] == pytest.approx(1 - CUBE_OPPOSITE, abs=0.02)
+    up = skydirs.bin_directions()[:, 2] > 0
+    assert ff.sky_bins[0, ~up].sum() == 0 and ff.sky_bins[1, up].sum() == 0
+
+
+def test_memory_refusal_comes_before_any_allocation(monkeypatch):
+    import radiosity_addon.core.formfactors as formfactors
+
+    def boom(*a, **k):
+        raise AssertionError("computed despite the memory budget")
+
+    monkeypatch.setattr(formfactors, "shoot", boom)
+    cube = cube_scene(4)
+    with pytest.raises(FormFactorMemoryError, match="fewer patches.*memory budget"):
+        compute_form_factors(cube, estimator="shooting", storage="dense", memory_budget=1000)
+    with pytest.raises(FormFactorMemoryError, match="sparse storage"):
+        plan_storage(200_000, 256, storage="dense", memory_budget=2 ** 31)
+    assert issubclass(FormFactorMemoryError, MemoryError)
+
+
+def test_storage_and_estimator_choice():
+    assert plan_storage(1000, 256)[0] == "dense"
+    assert plan_storage(50_000, 256)[0] == "csr"
+    assert plan_storage(50_000, 256, memory_budget=2 ** 40, storage="dense")[0] == "dense"
+    assert compute_form_factors(cube_scene(3)).estimator == "quadrature"
+    ff = compute_form_factors(cube_scene(8), rays_per_patch=64)
+    assert ff.estimator == "shooting" and ff.stats["storage"] == "dense"
+    assert {"estimator_reason", "storage_reason", "estimated_bytes"} <= set(ff.stats)
+
+
+def test_progress_reaches_one_and_cancel_propagates():
+    cube = cube_scene(8)
+    seen = []
+    shoot(cube, 1024, progress=seen.append)
+    assert len(seen) > 1 and seen[-1] == 1.0 and seen == sorted(seen)
+
+    def cancel(fraction):
+        raise Cancelled()
+
+    with pytest.raises(Cancelled):
+        shoot(cube, 1024, progress=cancel)
+    with pytest.raises(Cancelled):
+        quadrature(cube_scene(3), progress=cancel)
+
+
+def test_rejects_bad_arguments():
+    scene = patch_set([FLOOR, CEILING])
+    with pytest.raises(ValueError):
+        shoot(scene, 0)
+    with pytest.raises(ValueError):
+        compute_form_factors(scene, estimator="magic")
+    with pytest.raises(ValueError):
+        compute_form_factors(scene, estimator="quadrature", storage="csr")
