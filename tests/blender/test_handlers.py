@@ -1,0 +1,80 @@
+"""The persistent frame_change_post handler: registration, playback, save and reload."""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+import pytest
+from daylight_scene import window_room_animation
+
+from radiosity_addon.blender import attributes, daylight, handlers
+
+
+def _ours():
+    return [h for h in bpy.app.handlers.frame_change_post if handlers._ours(h)]
+
+
+def _colours(ob, name):
+    attr = ob.data.color_attributes[name]
+    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
+    attr.data.foreach_get("color", rgba)
+    return rgba.reshape(-1, 4)[:, :3]
+
+
+def _expected(res, name, frame, array="radiance"):
+    """What the handler should write on object ``name`` at ``frame``."""
+    k = next(i for i, o in enumerate(res.meta["objects"]) if o[0] == name)
+    _, first, count = res.meta["objects"][k]
+    ob = bpy.data.objects[name]
+    values = res.arrays[array][res.index(frame)][first:first + count].astype(np.float64)
+    if values.ndim == 1:
+        values = np.repeat(values[:, None], 3, axis=1)
+    return attributes.per_domain(ob.data, values, res.meta["domain"],
+                                 handlers.object_mapping(res, k))
+
+
+def test_registered_once_and_removed(empty_scene):
+    assert len(_ours()) == 1  # by the add-on's register()
+    handlers.register()
+    handlers.register()
+    assert len(_ours()) == 1
+    handlers.unregister()
+    assert _ours() == []
+    handlers.register()
+    assert len(_ours()) == 1
+
+
+def test_scene_without_results_is_left_alone(empty_scene):
+    assert handlers.apply_frame(empty_scene) is False
+    empty_scene.frame_set(3)  # the handler runs and does nothing
+
+
+def test_playback_survives_save_and_reload(empty_scene, tmp_path):
+    objects, _ = window_room_animation()
+    blend = str(tmp_path / "room.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    ds = daylight.DaylightSettings(sky="CIE_CLEAR", daylight_factor=False)
+    report = daylight.bake_daylight(bpy.context, objects, empty_scene.radiosity, ds)
+    assert report["solved_frames"] == [1, 2, 3, 4]
+    assert empty_scene[handlers.PROPERTY] == "//room_daylight.npz"
+    bpy.ops.wm.save_mainfile()
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    scene = bpy.context.scene
+    assert len(_ours()) == 1
+    res = handlers.results(handlers.results_path(scene))
+    floor = bpy.data.objects["Floor"]
+    seen = {}
+    for frame in (3, 1, 3):
+        scene.frame_set(frame)
+        got = _colours(floor, "Radiosity")
+        np.testing.assert_allclose(got, _expected(res, "Floor", frame), rtol=1e-5, atol=1e-6)
+        seen.setdefault(frame, got)
+        np.testing.assert_array_equal(got, seen[frame])
+    assert not np.allclose(seen[1], seen[3])
+    np.testing.assert_allclose(_colours(floor, "Radiosity_lux"),
+                               _expected(res, "Floor", 3, "lux"), rtol=1e-5, atol=1e-2)
+    # A frame outside the bake keeps the colours of the last baked one shown.
+    scene.frame_set(40)
+    np.testing.assert_array_equal(_colours(floor, "Radiosity"), seen[3])
