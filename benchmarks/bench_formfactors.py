@@ -1,16 +1,31 @@
 """Form-factor benchmark: pipeline throughput against raw Embree, and the cube accuracy study.
 
-Run ``python benchmarks/bench_formfactors.py --out out/bench`` (``make bench-formfactors``);
-writes ``formfactors.json``.
+Writes ``formfactors.json`` (and ``formfactors_accuracy.png``) to ``--out``:
+
+- ``throughput``: ``shoot()`` (generation + tracing + accumulation) against Embree
+  alone tracing the very same rays on the same threads, on a room with boxes of tens
+  of thousands of triangles, in one run (``ratio`` = pipeline / raw);
+- ``accuracy``: the closed cube of PAPER.md section 6 (216, 486, 1014 patches) for
+  shooting, shooting with reciprocity and quadrature: each face's row sum and the
+  face-to-face factors against the analytic values, relative errors, spread over seeds.
+
+Run: ``make bench-formfactors`` or ``python benchmarks/bench_formfactors.py --out out/bench``
+(``--quick`` for a smaller, faster run). The scene builders here are also used by the tests.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import sys
 import time
 
 import numpy as np
 
-from radiosity_addon.core.patches import PatchSet
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from radiosity_addon.core.patches import PatchSet  # noqa: E402
 
 
 def quad_grid(origin, eu, ev, div_u, div_v, group=1):
@@ -132,7 +147,8 @@ def cube_face_errors(patches, ff):
     """Face-level form factors of a ``cube_scene`` against the analytic values.
 
     Returns a dict: ``row_sum_err`` (max over faces of |face row sum - 1|),
-    ``opposite_err`` and ``adjacent_err`` (max relative error over face pairs).
+    ``opposite_err`` and ``adjacent_err`` (max relative error over face pairs),
+    ``face_row_sums`` (6,), and the mean ``opposite`` and ``adjacent`` factors.
     """
     axis = np.argmax(np.abs(patches.normal), axis=1)
     face = 2 * axis + (patches.normal[np.arange(patches.n), axis] > 0)
@@ -146,4 +162,108 @@ def cube_face_errors(patches, ff):
     adjacent = fa[:, None] != fa[None]
     return {"row_sum_err": float(np.abs(Ff.sum(axis=1) - 1).max()),
             "opposite_err": float(np.abs(Ff[opposite] / CUBE_OPPOSITE - 1).max()),
-            "adjacent_err": float(np.abs(Ff[adjacent] / CUBE_ADJACENT - 1).max())}
+            "adjacent_err": float(np.abs(Ff[adjacent] / CUBE_ADJACENT - 1).max()),
+            "face_row_sums": Ff.sum(axis=1).tolist(),
+            "opposite": float(Ff[opposite].mean()), "adjacent": float(Ff[adjacent].mean())}
+
+
+def cube_study(divisions=(6, 9, 13), rays=(250, 1000, 4000), seeds=5, quadrature_rule=3):
+    """The accuracy table: one row per (patches, estimator, rays per patch)."""
+    from radiosity_addon.core.formfactors import apply_reciprocity, shoot
+    from radiosity_addon.core.quadrature import quadrature
+
+    rows = []
+    for div in divisions:
+        cube = cube_scene(div)
+        for N in rays:
+            plain, recip = [], []
+            for seed in range(seeds):
+                ff = shoot(cube, N, seed=seed)
+                plain.append(_face_table(cube, ff))
+                recip.append(_face_table(cube, apply_reciprocity(ff, cube.area)))
+            rows.append(_summary(cube.n, "shooting", N, plain))
+            rows.append(_summary(cube.n, "shooting+reciprocity", N, recip))
+        ff = quadrature(cube, rule=quadrature_rule)
+        row = _summary(cube.n, "quadrature", ff.rays_per_patch, [_face_table(cube, ff)])
+        row["seconds"] = ff.stats["seconds"]
+        rows.append(row)
+    return rows
+
+
+def _face_table(cube, ff):
+    face = cube_face_errors(cube, ff)
+    return dict(face, seconds=ff.stats["seconds"])
+
+
+def _summary(n, estimator, N, runs):
+    keys = ("row_sum_err", "opposite_err", "adjacent_err")
+    out = {"patches": n, "estimator": estimator, "rays_per_patch": N, "seeds": len(runs)}
+    for k in keys:
+        v = np.array([r[k] for r in runs])
+        out[k] = float(v.mean())
+        out[k + "_std"] = float(v.std())
+    out["face_row_sums"] = np.mean([r["face_row_sums"] for r in runs], axis=0).tolist()
+    out["opposite"] = float(np.mean([r["opposite"] for r in runs]))
+    out["adjacent"] = float(np.mean([r["adjacent"] for r in runs]))
+    out["seconds"] = float(np.mean([r["seconds"] for r in runs]))
+    return out
+
+
+def _plot(path, rows):
+    try:
+        from radiosity_addon.core.plot import save_line_plot
+    except ImportError:  # pragma: no cover - the plot module is optional here
+        return None
+    series = []
+    for n in sorted({r["patches"] for r in rows}):
+        for est in ("shooting", "shooting+reciprocity"):
+            pts = [r for r in rows if r["patches"] == n and r["estimator"] == est]
+            series.append((f"{est} n={n}", [r["rays_per_patch"] for r in pts],
+                           [100 * max(r["opposite_err"], r["adjacent_err"]) for r in pts]))
+    save_line_plot(path, series, title="cube face-to-face error (max over pairs)",
+                   xlabel="rays per patch", ylabel="relative error, %", logy=True)
+    return path
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--quick", action="store_true", help="smaller scenes, fewer seeds")
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    if args.quick:
+        tp = throughput(room_scene(div=32, group=4), 512, repeats=3)
+        acc = cube_study(divisions=(6,), rays=(250, 1000), seeds=2)
+    else:
+        tp = throughput(room_scene(), 1024, repeats=7)
+        acc = cube_study()
+    result = {"pipeline_rays_per_s": tp["pipeline_rays_per_s"],
+              "raw_rays_per_s": tp["raw_rays_per_s"], "ratio": tp["ratio"],
+              "scene": {"triangles": tp["triangles"], "patches": tp["patches"]},
+              "rays": tp["rays"], "rays_per_patch": tp["rays_per_patch"],
+              "throughput": tp, "accuracy": acc,
+              "analytic": {"opposite": CUBE_OPPOSITE, "adjacent": CUBE_ADJACENT},
+              "seconds": time.perf_counter() - t0,
+              "command": "python benchmarks/bench_formfactors.py --out " + args.out
+                         + (" --quick" if args.quick else "")}
+    plot = _plot(os.path.join(args.out, "formfactors_accuracy.png"), acc)
+    if plot:
+        result["plot"] = plot
+    path = os.path.join(args.out, "formfactors.json")
+    with open(path, "w") as f:
+        json.dump(result, f, indent=1)
+    print(f"throughput: pipeline {tp['pipeline_rays_per_s'] / 1e6:.2f} Mrays/s, raw "
+          f"{tp['raw_rays_per_s'] / 1e6:.2f} Mrays/s, ratio {tp['ratio']:.3f} "
+          f"({tp['rays']} rays, {tp['triangles']} triangles, {tp['threads']} threads)")
+    for r in acc:
+        print(f"n={r['patches']:5d} {r['estimator']:21s} N={r['rays_per_patch']:5d}  "
+              f"row sums {100 * r['row_sum_err']:.4f}%  opposite {100 * r['opposite_err']:.3f}"
+              f"+-{100 * r['opposite_err_std']:.3f}%  adjacent {100 * r['adjacent_err']:.3f}"
+              f"+-{100 * r['adjacent_err_std']:.3f}%")
+    print(f"wrote {path}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

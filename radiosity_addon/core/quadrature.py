@@ -121,7 +121,7 @@ def quadrature(patches, *, rule=3, caster=None, progress=None):
     -------
     FormFactors
         Dense; ``sky`` is 1 - row sum (what no patch covers), ``rays_per_patch`` the
-        visibility rays per facing patch pair.
+        mean number of visibility rays per patch pair that see each other.
     """
     from .formfactors import FormFactors
 
@@ -155,11 +155,11 @@ def quadrature(patches, *, rule=3, caster=None, progress=None):
             progress(e / len(x))
     F /= patches.area[:, None]
     M = DenseMatrix(F.astype(np.float32))
-    q = len(_RULES[rule][1])
+    pairs = max(1, np.count_nonzero(F))
     stats = {"rays": rays, "seconds": time.perf_counter() - t0, "rule": rule,
              "storage": M.storage, "bytes": M.nbytes, "density": M.density}
     sky = np.clip(1.0 - M.row_sums(), 0.0, None)
-    return FormFactors(M, sky, q * q, "quadrature", stats)
+    return FormFactors(M, sky, int(round(rays / pairs)), "quadrature", stats)
 
 
 def _visible_fraction(caster, xs, facing, ys, wy, owner, n):

@@ -57,9 +57,9 @@ def test_no_leaks_or_self_hits_far_from_the_origin_and_at_large_scale():
 def test_cube_face_factors_match_the_analytic_values():
     cube = cube_scene(4)
     err = cube_face_errors(cube, quadrature(cube))
-    assert max(err.values()) < 2e-4
+    assert max(err[k] for k in ("row_sum_err", "opposite_err", "adjacent_err")) < 2e-4
     err = cube_face_errors(cube, shoot(cube, 1000))
-    assert err["row_sum_err"] < 1e-6 and max(err.values()) < 0.02
+    assert err["row_sum_err"] < 1e-6 and max(err["opposite_err"], err["adjacent_err"]) < 0.02
 
 
 def test_reciprocity():
