@@ -65,6 +65,8 @@ def taking_part(context, source="VISIBLE", collection=None):
     (``collection``'s objects, nested ones included); hidden objects and objects
     disabled for rendering are left out.
     """
+    # Objects linked by a script since the last update have no view-layer base yet.
+    context.view_layer.update()
     if source == "SELECTED":
         pool = context.selected_objects
     elif source == "COLLECTION":
