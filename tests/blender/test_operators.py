@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -14,6 +15,7 @@ import radiosity_addon
 from radiosity_addon.blender import display
 from radiosity_addon.blender.bake import BakeJob, stored_form_factors
 from radiosity_addon.blender.materials import read_material
+from radiosity_addon.blender.operators import running
 
 
 def _report(scene):
@@ -201,3 +203,68 @@ def test_subdivided_patches(cornell, build):
     assert fine["patches"] > 3 * faces["patches"]
     assert len(build.colours(floor)) == len(floor.data.vertices)
     assert np.allclose(build.colours(floor).mean(axis=0), coarse, rtol=0.15)
+
+
+class _WindowManager:
+    """Records the window-manager calls the modal makes."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __getattr__(self, name):
+        return lambda *args, **kw: self.calls.append(name)
+
+
+class _Context:
+    """bpy.context, with a recording window manager and no workspace or screen."""
+
+    def __init__(self):
+        self.window_manager, self.workspace, self.screen = _WindowManager(), None, None
+
+    def __getattr__(self, name):
+        return getattr(bpy.context, name)
+
+
+class _Modal(running.JobOperator):
+    """The job operators' modal code on a plain object (as ``invoke`` leaves it)."""
+
+    def __init__(self, objects, settings):
+        self.messages = []
+        self._run = BakeJob(objects, settings)
+        self._timer = object()
+        running._ACTIVE["job"] = self._run
+
+    def report(self, level, message):
+        self.messages.append((set(level), message))
+
+
+def _tick(op, context, kind="TIMER"):
+    return op.modal(context, SimpleNamespace(type=kind, value="PRESS"))
+
+
+def test_modal_runs_the_job_on_timer_events(cornell):
+    scene, objects = cornell
+    op, context = _Modal(objects, scene.radiosity), _Context()
+    assert _tick(op, context, "MOUSEMOVE") == {"PASS_THROUGH"}
+    for _ in range(10000):
+        state = _tick(op, context)
+        if state != {"RUNNING_MODAL"}:
+            break
+        time.sleep(0.002)
+    assert state == {"FINISHED"}
+    assert "progress_update" in context.window_manager.calls
+    assert context.window_manager.calls[-2:] == ["event_timer_remove", "progress_end"]
+    assert running.running_job() is None
+    assert json.loads(scene.radiosity.last_report)["converged"]
+    assert all("Radiosity" in ob.data.color_attributes for ob in objects)
+
+
+def test_modal_escape_cancels(cornell):
+    scene, objects = cornell
+    op, context = _Modal(objects, scene.radiosity), _Context()
+    assert _tick(op, context) == {"RUNNING_MODAL"}  # the scene is read
+    assert _tick(op, context, "ESC") == {"RUNNING_MODAL"}
+    assert _tick(op, context) == {"CANCELLED"}
+    assert op.messages == [({"ERROR"}, "Radiosity: cancelled, nothing was written")]
+    assert running.running_job() is None and scene.radiosity.last_report == ""
+    assert not any("Radiosity" in ob.data.color_attributes for ob in objects)

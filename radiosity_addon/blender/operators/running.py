@@ -136,6 +136,11 @@ class JobOperator:
         _ACTIVE.clear()
         _redraw(context)
 
+    def cancel(self, context):
+        """Blender ends the modal (file load, window closed): stop the worker too."""
+        self._run.cancel()
+        self._stop(context)
+
     def modal(self, context, event):
         if event.type == "ESC" and event.value == "PRESS":
             self._run.cancel()
