@@ -76,6 +76,30 @@ class FrameResults:
     failed: dict = field(default_factory=dict)
 
 
+def clear_day(latitude, longitude, times, *, north_offset=0.0, sky_colour=(1.0, 1.0, 1.0)):
+    """Daylight of a clear day at each of ``times`` (aware datetimes): sun lamp and CIE clear sky.
+
+    Sun strength and sky illuminance follow ``sky.clear_day_illuminance``; with the sun
+    below the horizon the frame is dark. Returns a list of Daylight.
+    """
+    from .lamps import Lamp
+    from .sun_position import direction, solar_position
+
+    lights = []
+    for when in times:
+        p = solar_position(when, latitude, longitude)
+        towards = direction(p.azimuth, p.elevation, north_offset)
+        direct, diffuse = skymodels.clear_day_illuminance(p.elevation)
+        if direct <= 0:
+            lights.append(Daylight())
+            continue
+        sun = Lamp(kind="SUN", color=(1.0, 1.0, 1.0), power=direct / LUMINOUS_EFFICACY,
+                   direction=-towards)
+        lights.append(Daylight([sun], skymodels.cie_clear(towards, diffuse / LUMINOUS_EFFICACY,
+                                                          sky_colour)))
+    return lights
+
+
 def sky_irradiance(ff, sky) -> np.ndarray:
     """Irradiance (n, 3) from a sky of radiance ``sky`` (NBINS, 3) through the escaped rays.
 
