@@ -39,3 +39,8 @@ bench-animation: $(STAMP)
 .PHONY: paper
 paper: $(STAMP)
 	$(PY) blender_scripts/paper.py --out docs/results/paper --cache $(OUT)/paper_cache
+
+# The daylight example (docs/daylight.md): renders every frame to $(OUT)/daylight/.
+.PHONY: daylight
+daylight: $(STAMP)
+	$(PY) blender_scripts/daylight.py --out $(OUT)

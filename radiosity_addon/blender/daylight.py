@@ -146,10 +146,13 @@ def build_window_room(context, patch_size=0.25, *, sun_strength=3.0):
     sun.data.angle = 0.0
     sun.location = (2.0, -4.0, 5.0)
     collection.objects.link(sun)
+    from mathutils import Vector
+
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     cam.data.lens = 14.0
-    cam.location = (3.6, 5.8, 2.6)
-    cam.rotation_euler = (math.radians(72), 0.0, math.radians(150))
+    cam.location = (3.7, 5.8, 2.6)
+    cam.rotation_euler = (Vector((1.6, 0.0, 0.6)) - cam.location).to_track_quat(
+        "-Z", "Y").to_euler()
     collection.objects.link(cam)
     context.scene.camera = cam
     return objects, sun
