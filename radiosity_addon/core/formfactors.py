@@ -289,8 +289,11 @@ class _Shooter:
     def __init__(self, patches, N, seed, caster, storage):
         self.n, self.N, self.storage = patches.n, N, storage
         self.caster = caster
-        self.sampler = RaySampler(patches, N, caster.shift, caster.epsilon)
-        self.shifts = np.random.default_rng(seed).random((patches.n, 4))
+        # The elevation shift first: a patch's rays then do not depend on n.
+        rng = np.random.default_rng(seed)
+        elevation = rng.random()
+        self.shifts = rng.random((patches.n, 4))
+        self.sampler = RaySampler(patches, N, caster.shift, caster.epsilon, elevation)
         # Dense counting (one bincount over P * (n + 2) keys) while n is not much more
         # than N; beyond, sorting the keys of the rays costs less than clearing rows.
         self.dense_keys = self.n + 2 <= 8 * N
@@ -317,7 +320,7 @@ class _Shooter:
         o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1])
         prim = self.caster.trace_local(o, d)
         hit = np.take(self.hit_table, prim, axis=0)
-        normal, dt = hit.view(np.float32), d.T  # d.T: contiguous components
+        normal, dt = hit.view(np.float32), d.T
         facing = normal[:, 0] * dt[0]
         facing += normal[:, 1] * dt[1]
         facing += normal[:, 2] * dt[2]

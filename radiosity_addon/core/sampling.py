@@ -79,7 +79,7 @@ class RaySampler:
         Origins are lifted this far along their triangle's normal (no self-hits).
     """
 
-    def __init__(self, patches, rays_per_patch, centre, epsilon):
+    def __init__(self, patches, rays_per_patch, centre, epsilon, elevation_shift=0.0):
         self.n = patches.n
         self.N = N = int(rays_per_patch)
         tp = patches.tri_patch
@@ -109,16 +109,24 @@ class RaySampler:
         base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
         self.u1 = base[:, 0]
+        # Twice in a row; in the first copy u1 - 1, so that slice + shift needs no mod.
+        self.template = np.stack([np.r_[base[:, 0] - 1.0, base[:, 0]],
+                                  np.tile(base[:, 1], 2)]).astype(np.float32)
+        # Local cosine-distributed directions (Malley), the same for every patch: one
+        # elevation shift per sampler, the azimuth shift a per-patch frame rotation.
+        u3 = (base[:, 2] + elevation_shift) % 1.0
         phi = 2.0 * np.pi * base[:, 3]
-        cols = np.stack([base[:, 0], base[:, 1], base[:, 2], np.cos(phi), np.sin(phi)])
-        self.template = np.concatenate([cols, cols], axis=1).astype(np.float32)
+        r = np.sqrt(u3)
+        local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1.0 - u3)], axis=1)
+        self.local = np.tile(local, (2, 1)).astype(np.float32)
 
     def rays(self, p0, p1, shifts):
         """Origins and directions (M, 3) float32 of patches p0..p1-1, patch-major.
 
-        Both are transposed views of C-contiguous (3, M) arrays (``.T`` gives those).
-
-        ``shifts`` (p1 - p0, 4) in [0, 1) are the patches' Cranley-Patterson shifts.
+        ``shifts`` (p1 - p0, 4) in [0, 1) are the patches' Cranley-Patterson shifts of
+        position (columns 0, 1) and azimuth (column 3); column 2 is unused (the
+        elevation shift is the sampler's). Origins are a transposed view of a
+        C-contiguous (3, M) array, directions are C-contiguous.
         """
         N, P = self.N, p1 - p0
         s = np.asarray(shifts, dtype=np.float64)
@@ -132,37 +140,33 @@ class RaySampler:
         counts = np.diff(np.r_[0, cum])
         counts[self.tri_first[p0:p1] - t0] = cum[self.tri_first[p0:p1] - t0]
         cols = np.repeat(self.table[:, t0:t1], counts, axis=1)  # (11, M)
+        c0 = np.minimum(c0, N)
         window = np.lib.stride_tricks.sliding_window_view(self.template, N, axis=1)
-        u1, u2, u3, cphi, sphi = window[:, np.minimum(c0, N)]  # each (P, N)
+        u1, u2 = window[:, c0]  # each (P, N), in increasing shifted u1
         s32 = s.astype(np.float32)
-        u1 = _shift(u1, s32[:, 0]).reshape(-1)
-        u2 = _shift(u2, s32[:, 1]).reshape(-1)
-        u3 = _shift(u3, s32[:, 2])
+        u1 += s32[:, 0, None]
+        u2 = _shift(u2, s32[:, 1])
         # Square-root warp of the unit square onto the triangle (area-uniform).
-        a = (u1 - cols[9]) * cols[10]
-        np.sqrt(np.minimum(np.maximum(a, 0.0, out=a), 1.0, out=a), out=a)
-        b = a * u2
+        a = u1.reshape(-1)
+        a -= cols[9]
+        a *= cols[10]
+        np.sqrt(np.maximum(a, 0.0, out=a), out=a)
+        b = a * u2.reshape(-1)
         a -= b
-        # Component-major (3, M) arrays: every NumPy loop runs over contiguous rays,
-        # and Embree reads the transposed views without a copy.
+        # Component-major (3, M): every NumPy loop runs over contiguous rays, and Embree
+        # reads the transposed view without a copy.
         origins = cols[3:6] * a
         origins += cols[0:3]
         origins += cols[6:9] * b
-        # Azimuth shift = rotation of the tangent frame; then Malley's method.
-        ang = 2.0 * np.pi * s[:, 3]
+        # Directions: the shared local set, in each patch's ray order, times its frame
+        # rotated by the azimuth shift (one small matrix product per patch).
+        ang = 2.0 * np.pi * s[:, 3, None]
         f = self.frames[p0:p1]
-        t = (np.cos(ang)[:, None] * f[:, 0] + np.sin(ang)[:, None] * f[:, 1]).astype(np.float32)
-        bt = (np.cos(ang)[:, None] * f[:, 1] - np.sin(ang)[:, None] * f[:, 0]).astype(np.float32)
-        nz = f[:, 2].astype(np.float32)
-        r = np.sqrt(u3)
-        x, y = r * cphi, r * sphi
-        z = np.sqrt(np.subtract(1.0, u3, out=u3), out=u3)
-        dirs = np.empty((3, P, N), dtype=np.float32)
-        for k in range(3):
-            np.multiply(x, t[:, k, None], out=dirs[k])
-            dirs[k] += y * bt[:, k, None]
-            dirs[k] += z * nz[:, k, None]
-        return origins.T, dirs.reshape(3, -1).T
+        frame = np.stack([np.cos(ang) * f[:, 0] + np.sin(ang) * f[:, 1],
+                          np.cos(ang) * f[:, 1] - np.sin(ang) * f[:, 0], f[:, 2]], axis=1)
+        rows = np.lib.stride_tricks.sliding_window_view(self.local, N, axis=0)[c0]
+        dirs = np.matmul(rows.transpose(0, 2, 1), frame.astype(np.float32))
+        return origins.T, dirs.reshape(-1, 3)
 
 
 def _shift(u, s):

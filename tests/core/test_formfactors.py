@@ -82,15 +82,16 @@ def test_a_blocker_removes_exactly_what_it_hides():
     # The ceiling is two halves; a blocker just below covers the x < 1/2 half.
     halves = quad_grid((0, 0, 1), (0, 1, 0), (1, 0, 0), 1, 2)
     open_scene = patch_set([FLOOR, halves])
-    blocker = quad_grid((-0.1, -0.1, 0.99), (0, 1.2, 0), (0.62, 0, 0), 1, 1)
+    # Just below the ceiling, a blocker to x = 0.502 hides x < 1/2 from all the floor.
+    blocker = quad_grid((-0.1, -0.1, 0.999), (0, 1.2, 0), (0.602, 0, 0), 1, 1)
     blocked_scene = patch_set([FLOOR, halves, blocker])
     for estimate in (lambda s: quadrature(s, rule=6), lambda s: shoot(s, 8192, seed=1)):
         before = estimate(open_scene).matrix.row(0)
         after = estimate(blocked_scene).matrix.row(0)
         assert before[1] == pytest.approx(before[2], rel=0.05)  # symmetric halves
         assert after[1] == 0.0  # the hidden half
-        assert after[2] == pytest.approx(before[2], rel=0.05)  # the blocker's edge clips a sliver
-        assert after[1] + after[2] == pytest.approx(0.5 * (before[1] + before[2]), rel=0.05)
+        assert after[2] == pytest.approx(before[2], rel=0.01)  # its edge clips a sliver
+        assert after[1] + after[2] == pytest.approx(0.5 * CUBE_OPPOSITE, rel=0.05)
 
 
 def test_sparse_and_dense_storage_give_the_same_products():
