@@ -18,6 +18,7 @@ import numpy as np
 
 from ..core import formfactors
 from ..core.ffcache import cached_form_factors
+from ..core.history import max_unshot_power
 from ..core.patches import PatchError
 from ..core.raycast import RayCaster
 from ..core.sampling import tangent_frames
@@ -303,15 +304,20 @@ class BakeJob:
                                       self.patches.area)
 
     def _solve_with(self, method, phase):
-        count = [0]
+        # Progress: how far the residual has come down, in decades, towards the target.
+        target = self.s["tolerance"] * max_unshot_power(self.system.E, self.system.area)
+        start = {}
 
         def on_record(rec):
-            count[0] += 1
-            self.progress(phase, min(1.0, count[0] / max(1, self.s["max_iterations"])))
+            err = rec["max_rA"]
+            start.setdefault("err", err)
+            span = np.log(start["err"] / target) if start["err"] > target > 0 else 0.0
+            done = np.log(start["err"] / err) / span if span > 0 and err > 0 else 1.0
+            self.progress(phase, float(np.clip(done, 0.0, 1.0)))
 
         try:
             result = solve(self.system, method, tol=self.s["tolerance"],
-                           maxiter=self.s["max_iterations"], callback=on_record)
+                           maxiter=self.s["max_iterations"] or None, callback=on_record)
         except SolveError as exc:
             raise BakeError(str(exc)) from exc
         if result.info == CANCELLED:

@@ -29,8 +29,8 @@ def plot_series(report):
 
 def plot_pixels(report, size=SIZE):
     """The plot of ``report`` as an (h, w, 4) uint8 array, row 0 at the top."""
-    title = ("Methods compared" if "compare" in report
-             else f"{report.get('method', '')}, {report.get('patches', 0)} patches")
+    what = "methods compared" if "compare" in report else report.get("method", "")
+    title = f"{what}, {report.get('patches', 0)} patches"
     return line_plot(plot_series(report), title=title, xlabel="seconds",
                      ylabel="max |r A|", logy=True, size=size)
 

@@ -76,7 +76,9 @@ class RadiositySettings(bpy.types.PropertyGroup):
                              precision=6, description=(
                                  "Stop when max |r_i A_i| falls below this fraction of the "
                                  "largest emitted power"))
-    max_iterations: IntProperty(name="Max Iterations", default=500, min=1)
+    max_iterations: IntProperty(name="Max Iterations", default=0, min=0,
+                                description="Iteration (or shot) limit; 0: the method's own, "
+                                            "which grows with the number of patches")
     compare_methods: EnumProperty(name="Compare", items=_COMPARE_ITEMS,
                                   default=_COMPARE_DEFAULT, options={"ENUM_FLAG"},
                                   description="Methods solved one after another by Compare")
