@@ -198,6 +198,10 @@ def run(args):
     if failed:
         raise Failure(f"{len(failed)} frame(s) failed ({', '.join(failed)}): "
                       f"{next(iter(failed.values()))}; the others are stored")
+    if args.daylight and not report["converged"]:
+        print("bake.py: warning: a solve did not converge: "
+              + next(sv["message"] for sv in report["solves"] if not sv["converged"]),
+              file=sys.stderr)
     done = report.get("solved_frames")
     what = (f"{len(done)} frame(s) {done[0]}-{done[-1]}" if done else
             f"{report.get('method')}, {report.get('message', '')}")

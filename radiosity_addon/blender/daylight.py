@@ -259,7 +259,8 @@ def bake_daylight(context, objects, settings, ds, progress=None, instancers=(),
     t = time.perf_counter()
     say("solve frames", 0.0)
     solver = core_daylight.FrameSolver(patches, job.ff, job.caster, method=s["method"],
-                                       tol=s["tolerance"], maxiter=s["max_iterations"],
+                                       tol=s["tolerance"],
+                                       maxiter=s["max_iterations"] or None,  # 0: the method's
                                        samples=ds.shadow_samples, seed=s["seed"])
     readable = [i for i, lt in enumerate(lights) if lt is not None]
     res = solver.solve([lights[i] for i in readable], ds.solve_mode, skip_failed=True)
@@ -348,6 +349,7 @@ def _report(job, ds, frames, done, failed, res, df, seconds, path, notes):
         "failed_frames": {str(f): m for f, m in failed.items()},
         "per_frame": per_frame,
         "solves": res.solves,
+        "converged": all(sv["converged"] for sv in res.solves),
         "histories": res.histories,
         "seconds": {**seconds, "block_solve": res.seconds.get("block_solve")},
         "results_path": path,

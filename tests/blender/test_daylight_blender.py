@@ -26,6 +26,13 @@ def _bake(scene, objects, path, frames=(None, None), **kw):
     return daylight.bake_daylight(bpy.context, objects, scene.radiosity, ds)
 
 
+def test_iterative_block_solve_converges_with_the_default_iteration_limit(room, tmp_path):
+    scene, objects, _ = room
+    scene.radiosity.method, scene.radiosity.tolerance = "cg", 1e-3
+    report = _bake(scene, objects, tmp_path / "cg.npz", daylight_factor=False)
+    assert report["converged"] and report["solves"][0]["iterations"] > 0
+
+
 def test_sun_is_read_as_keyed_and_as_driven(room):
     import datetime as dt
 
@@ -60,6 +67,7 @@ def test_two_chunks_give_the_results_of_one_run(room, tmp_path):
         np.testing.assert_allclose(b.arrays[name], a.arrays[name], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(b.static["df"], a.static["df"], rtol=1e-6)
     assert first["solved_frames"] == [1, 2] and second["solved_frames"] == [3, 4]
+    assert one["converged"] and first["converged"] and second["converged"]
     # The report: per-frame work-plane statistics, the daylight factor, seconds.
     stats = [f["work_plane_lux"] for f in one["per_frame"]]
     assert all(s["min"] <= s["mean"] <= s["max"] for s in stats)
