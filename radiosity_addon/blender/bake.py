@@ -91,23 +91,15 @@ def _geometry_key(patches, s):
 
 def _compute_form_factors(patches, s, caster, progress):
     """Form factors with the estimator settings ``s``, within the memory budget."""
-    budget = int(s["memory_budget"] * 2 ** 20)
     try:
-        if hasattr(formfactors, "compute_form_factors"):
-            return formfactors.compute_form_factors(
-                patches, estimator=s["estimator"], rays_per_patch=s["rays_per_patch"],
-                reciprocity=s["reciprocity"], storage=s["storage"], memory_budget=budget,
-                seed=s["seed"], caster=caster, progress=progress)
-        need = 4 * patches.n ** 2
-        if need > budget:
-            raise MemoryError(f"{patches.n} patches need {need / 2 ** 20:.1f} MB of form "
-                              f"factors, over the budget of {s['memory_budget']:g} MB; use "
-                              "fewer patches or raise the memory budget")
-        return formfactors.shoot(patches, s["rays_per_patch"], seed=s["seed"], caster=caster,
-                                 progress=progress)
-    except MemoryError as exc:
+        return formfactors.compute_form_factors(
+            patches, estimator=s["estimator"], rays_per_patch=s["rays_per_patch"],
+            reciprocity=s["reciprocity"], storage=s["storage"],
+            memory_budget=int(s["memory_budget"] * 2 ** 20), seed=s["seed"], caster=caster,
+            progress=progress)
+    except MemoryError as exc:  # FormFactorMemoryError says what to change; others do not
         raise BakeError(str(exc) or "out of memory computing form factors: use fewer "
-                        "patches or a lower memory budget") from exc
+                        "patches or raise the memory budget") from exc
 
 
 def facing_notes(patches, caster):

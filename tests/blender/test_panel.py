@@ -7,7 +7,6 @@ from types import SimpleNamespace
 
 import bpy
 import numpy as np
-import pytest
 
 from radiosity_addon.blender import panel, preview
 from radiosity_addon.blender.bake import BakeJob
