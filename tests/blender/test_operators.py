@@ -268,3 +268,21 @@ def test_modal_escape_cancels(cornell):
     assert op.messages == [({"ERROR"}, "Radiosity: cancelled, nothing was written")]
     assert running.running_job() is None and scene.radiosity.last_report == ""
     assert not any("Radiosity" in ob.data.color_attributes for ob in objects)
+
+
+def test_modal_ends_cleanly_on_an_unexpected_error(cornell):
+    scene, objects = cornell
+    op, context = _Modal(objects, scene.radiosity), _Context()
+
+    def broken(_):
+        raise ValueError("boom")
+
+    op._run._lighting = broken
+    for _ in range(10000):
+        state = _tick(op, context)
+        if state != {"RUNNING_MODAL"}:
+            break
+        time.sleep(0.002)
+    assert state == {"CANCELLED"}
+    assert op.messages == [({"ERROR"}, "Radiosity failed: ValueError: boom")]
+    assert running.running_job() is None and "progress_end" in context.window_manager.calls

@@ -153,6 +153,9 @@ class JobOperator:
         except (BakeError, Cancelled) as exc:
             self._stop(context)
             return self._failed(exc)
+        except Exception as exc:  # a bug: still end the modal, or no job could start again
+            self._stop(context)
+            return self._failed(RuntimeError(f"Radiosity failed: {type(exc).__name__}: {exc}"))
         context.window_manager.progress_update(job.fraction)
         if context.workspace is not None:
             context.workspace.status_text_set(
