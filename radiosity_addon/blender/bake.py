@@ -40,7 +40,7 @@ MODES = {
 THREADED = {"form_factors", "solve", "compare"}
 # Settings that change the form factors (with the geometry, the key of the stores).
 FF_KEYS = ("estimator", "rays_per_patch", "seed", "reciprocity", "storage")
-# A history longer than this is thinned for the report (the plot needs no more).
+# Histories longer than this are thinned where they are stored (the plot needs no more).
 _HISTORY_POINTS = 400
 # Objects hit from behind by more than this fraction of probe rays get a note.
 _BACK_FRACTION = 0.75
@@ -139,7 +139,8 @@ def lighting_only(system, B, emission):
     return np.where(system.rho > 0, direct, system.FB(B))
 
 
-def _thin(history):
+def thin_history(history):
+    """At most about ``_HISTORY_POINTS`` evenly spaced records, the last one kept."""
     step = max(1, len(history) // _HISTORY_POINTS)
     return history[::step] + ([history[-1]] if (len(history) - 1) % step else [])
 
@@ -336,7 +337,7 @@ class BakeJob:
                 continue
             self.compared[method] = {"message": r.message, "converged": r.converged,
                                      "iterations": r.iterations, "seconds": r.seconds,
-                                     "history": _thin(r.history)}
+                                     "history": thin_history(r.history)}
 
     def _write(self, context):
         self.progress("write colours", 0.0)

@@ -140,3 +140,13 @@ def test_form_factors_only_keeps_the_plot(cornell):
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     assert preview.update_plot({"mode": "form_factors", "patches": 10}) is None
     assert bpy.data.images.get(preview.IMAGE_NAME) is not None
+
+
+def test_long_histories_are_thinned_where_stored():
+    from radiosity_addon.blender.bake import thin_history
+
+    history = [{"iteration": k} for k in range(1001)]
+    thinned = thin_history(history)
+    assert 300 < len(thinned) <= 402
+    assert thinned[0] == history[0] and thinned[-1] == history[-1]
+    assert thin_history(history[:5]) == history[:5]

@@ -16,7 +16,7 @@ import numpy as np
 
 from ...core.solvers.base import Cancelled
 from .. import preview
-from ..bake import FINISHED, BakeError, BakeJob
+from ..bake import FINISHED, BakeError, BakeJob, thin_history
 from ..scene_read import SceneReadError, taking_part
 
 # Seconds between two polls of a running job.
@@ -51,7 +51,9 @@ def _json_value(value):
 
 
 def store_report(context, report):
-    """Keep ``report`` on the scene (JSON) and redraw the panel's plot from it."""
+    """Keep ``report`` on the scene (JSON, history thinned) and redraw the panel's plot."""
+    if report.get("history"):
+        report = dict(report, history=thin_history(report["history"]))
     context.scene.radiosity.last_report = json.dumps(report, default=_json_value)
     preview.update_plot(report)
 
