@@ -141,7 +141,7 @@ def lighting_only(system, B, emission):
 
 def thin_history(history):
     """At most about ``_HISTORY_POINTS`` evenly spaced records, the last one kept."""
-    step = max(1, len(history) // _HISTORY_POINTS)
+    step = max(1, -(-len(history) // _HISTORY_POINTS))  # ceiling division
     return history[::step] + ([history[-1]] if (len(history) - 1) % step else [])
 
 
