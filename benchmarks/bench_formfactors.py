@@ -99,12 +99,10 @@ def throughput(patches, rays_per_patch, repeats=5):
     """Pipeline (``shoot``) against raw Embree on the same rays, all cores, one run.
 
     The raw run traces the exact rays the pipeline generates, pre-built in the same
-    batches and traced by the same threads, so the ratio isolates what generation and
-    accumulation cost. Runs alternate; each side keeps its best time (the machine is
+    batches and traced by the same worker threads (``RayCaster.map``), so the ratio
+    isolates what generation and accumulation cost. Runs alternate; each side keeps its best time (the machine is
     shared, and the best time is the least disturbed one).
     """
-    from concurrent.futures import ThreadPoolExecutor
-
     from radiosity_addon.core import formfactors
     from radiosity_addon.core.raycast import RayCaster
 
@@ -117,8 +115,8 @@ def throughput(patches, rays_per_patch, repeats=5):
 
     def raw():
         t = time.perf_counter()
-        with ThreadPoolExecutor(caster.threads) as pool:
-            list(pool.map(lambda od: caster.trace_local(*od), rays))
+        for _ in caster.map(lambda od: caster.trace_local(*od), rays):
+            pass
         return time.perf_counter() - t
 
     def pipeline():

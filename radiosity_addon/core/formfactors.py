@@ -278,9 +278,10 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     M, sky_bins = shooter.finish(parts)
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
                      sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)
-    stats = {"rays": n * N, "seconds": time.perf_counter() - t0,
-             "threads": caster.threads, "back_hits": shooter.back_hits / max(1, n * N)}
-    return FormFactors(M, sky, N, "shooting", _storage_stats(M, stats), sky_bins)
+    stats = {"rays": n * N, "seconds": time.perf_counter() - t0, "threads": caster.threads,
+             "back_hits": shooter.back_hits / max(1, n * N), "storage": M.storage,
+             "bytes": M.nbytes, "density": shooter.nnz / max(1, n * n)}
+    return FormFactors(M, sky, N, "shooting", stats, sky_bins)
 
 
 class _Shooter:
@@ -337,8 +338,9 @@ class _Shooter:
             if self.F is not None:
                 self.F[p0:p1] = counts[:, :n] * scale
                 self.bins[p0:p1] = sky * scale
-                return back, None
-            return back, (_rows_from_dense(counts[:, :n], scale), _rows_from_dense(sky, scale))
+                return back, np.count_nonzero(counts[:, :n]), None
+            rows = _rows_from_dense(counts[:, :n], scale)
+            return back, len(rows[1]), (rows, _rows_from_dense(sky, scale))
         key.sort()
         starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
         r, c = np.divmod(key[starts], n + 2)
@@ -346,15 +348,16 @@ class _Shooter:
         keep = c < n
         back = int(cnt[c == n + 1].sum())
         rows = (np.bincount(r[keep], minlength=P), c[keep], cnt[keep] * scale)
-        return back, (rows, _rows_from_dense(sky, scale))
+        return back, len(rows[1]), (rows, _rows_from_dense(sky, scale))
 
     def finish(self, parts):
         """The matrix and the sky bins from the batches' results, in batch order."""
         self.back_hits = sum(p[0] for p in parts)
+        self.nnz = sum(p[1] for p in parts)
         if self.storage == "dense":
             return DenseMatrix(self.F), self.bins
-        return (_csr_from_parts([p[1][0] for p in parts], (self.n, self.n)),
-                _csr_from_parts([p[1][1] for p in parts], (self.n, skydirs.NBINS)))
+        return (_csr_from_parts([p[2][0] for p in parts], (self.n, self.n)),
+                _csr_from_parts([p[2][1] for p in parts], (self.n, skydirs.NBINS)))
 
 
 def _rows_from_dense(counts, scale):

@@ -9,8 +9,9 @@ GIL, so batches are split over threads.
 from __future__ import annotations
 
 import os
+import threading
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from itertools import islice
 
 import numpy as np
@@ -24,6 +25,16 @@ except ImportError as exc:  # pragma: no cover - only without the wheel
 
 # Below this many rays a thread pool costs more than it saves.
 _MIN_RAYS_PER_THREAD = 20000
+# Worker pools by size, started once: starting threads costs milliseconds per call.
+_POOLS = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(threads):
+    with _POOLS_LOCK:
+        if threads not in _POOLS:
+            _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="raycast")
+        return _POOLS[threads]
 
 
 class RayCaster:
@@ -70,8 +81,9 @@ class RayCaster:
     def trace_local(self, origins, directions, query="INTERSECT", dists=None):
         """One Embree call on the calling thread, for rays already in scene coordinates.
 
-        ``origins`` and ``directions`` are C-contiguous float32 (m, 3), origins with
-        ``shift`` already subtracted; call ``commit()`` first when threads share the scene.
+        ``origins`` and ``directions`` are float32 (m, 3) arrays or views with any
+        strides (embreex reads them element by element), origins with ``shift``
+        already subtracted; call ``commit()`` first when threads share the scene.
         """
         return self._scene.run(origins, directions, dists=dists, query=query)
 
@@ -79,20 +91,22 @@ class RayCaster:
         """Yield ``fn(item)`` for each item in order, computed on ``threads`` threads.
 
         ``fn`` should spend its time in Embree and NumPy, which release the GIL. At most
-        ``2 * threads`` items are in flight; closing the generator cancels the rest.
+        ``2 * threads`` items are in flight; closing the generator (say, because the
+        consumer raised) cancels the rest and waits for the running ones.
         """
         self.commit()
+        pool = _pool(self.threads)
         items = iter(items)
-        with ThreadPoolExecutor(self.threads) as pool:
-            pending = deque(pool.submit(fn, it) for it in islice(items, 2 * self.threads))
-            try:
-                while pending:
-                    result = pending.popleft().result()
-                    pending.extend(pool.submit(fn, it) for it in islice(items, 1))
-                    yield result
-            finally:
-                for f in pending:
-                    f.cancel()
+        pending = deque(pool.submit(fn, it) for it in islice(items, 2 * self.threads))
+        try:
+            while pending:
+                result = pending.popleft().result()
+                pending.extend(pool.submit(fn, it) for it in islice(items, 1))
+                yield result
+        finally:
+            for f in pending:
+                f.cancel()
+            wait(pending)
 
     def intersect(self, origins, directions) -> np.ndarray:
         """Index of the first triangle hit by each ray, -1 for a miss."""
@@ -127,5 +141,4 @@ class RayCaster:
                                    dists=None if dists is None else dists[s:e],
                                    query=query)
 
-        with ThreadPoolExecutor(chunks) as pool:
-            return np.concatenate(list(pool.map(part, range(chunks))))
+        return np.concatenate(list(_pool(chunks).map(part, range(chunks))))
