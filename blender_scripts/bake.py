@@ -8,7 +8,8 @@ saved as <input>_baked.blend (or --output). Progress lines go to stderr; the exi
 is 0 on success, 1 with one line "bake.py: error: ..." on failure (2 for bad options).
 With --daylight the frames (--frames A-B, default the scene's range) are baked into one
 results file that the add-on's frame handler plays back; farm chunks of one animation
-share --cache (form factors) and --results (frames). See docs/batch.md, docs/daylight.md.
+share --cache (form factors) and --results (frames); --attach then points the saved
+scene at the results. See docs/batch.md and docs/daylight.md.
 """
 
 from __future__ import annotations
@@ -80,6 +81,9 @@ def parser():
     g.add_argument("--results", metavar="FILE.npz",
                    help="results file of the frames (shared by chunks)")
     g.add_argument("--no-daylight-factor", action="store_true")
+    g.add_argument("--attach", action="store_true",
+                   help="bake nothing: point the scene at --results (the frames baked by the "
+                        "chunks) and save it, for playback and rendering")
     return p
 
 
@@ -168,6 +172,8 @@ def run(args):
     _apply_settings(settings, args)
     objects, instancers = _objects(context, args)
     out = _output_path(args, blend)
+    if args.attach:
+        return _attach(args, context.scene, out)
     progress = Progress()
     t = time.perf_counter()
     try:
@@ -208,6 +214,24 @@ def run(args):
     print(f"bake.py: {report['patches']} patches, {what}, "
           f"{report['seconds']['batch_total']:.2f} s" + (f"; saved {out}" if out else ""),
           file=sys.stderr)
+
+
+def _attach(args, scene, out):
+    import bpy
+    from radiosity_addon.blender import daylight, handlers
+
+    if not args.results or not os.path.exists(args.results):
+        raise Failure("--attach needs --results FILE.npz, an existing results file")
+    if not out:
+        raise Failure("--attach saves the scene: give --output or --in-place")
+    daylight.attach(scene, os.path.abspath(args.results), out)
+    res = handlers.results(os.path.abspath(args.results))
+    if res is None:
+        raise Failure(f"{args.results}: not a readable results file")
+    handlers.show_frame(scene, res, scene.frame_current)
+    bpy.ops.wm.save_as_mainfile(filepath=out, copy=out != bpy.data.filepath)
+    print(f"bake.py: {out} plays back frames {res.frames.min()}-{res.frames.max()} of "
+          f"{args.results}", file=sys.stderr)
 
 
 def main(argv=None):

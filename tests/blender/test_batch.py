@@ -92,3 +92,9 @@ def test_daylight_chunks_in_two_processes_match_one_run(empty_scene, tmp_path):
     a, b = frame_cache.load(tmp_path / "one.npz"), frame_cache.load(tmp_path / "chunks.npz")
     assert list(b.frames) == [1, 2, 3, 4]
     np.testing.assert_allclose(b.arrays["radiance"], a.arrays["radiance"], rtol=1e-6)
+    lit = tmp_path / "room_lit.blend"
+    out = _run(blend, "--daylight", "--attach", "--results", tmp_path / "chunks.npz",
+               "--output", lit)
+    assert out.returncode == 0, out.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(lit))
+    assert bpy.context.scene["radiosity_daylight"] == "//chunks.npz"
