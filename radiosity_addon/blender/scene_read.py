@@ -216,7 +216,8 @@ def read_scene(context, objects, *, patch_size=None, instancers=()):
                                         writable=not _linked(original)))
 
     for ob in objects:
-        add(ob.evaluated_get(depsgraph), ob.evaluated_get(depsgraph).matrix_world, ob.name, ob)
+        ob_eval = ob.evaluated_get(depsgraph)
+        add(ob_eval, ob_eval.matrix_world, ob.name, ob)
     instances = 0
     if instancers:
         for inst in depsgraph.object_instances:

@@ -43,10 +43,10 @@ def print_progress():
 
 
 def _json_value(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, (set, tuple, np.ndarray)):
-        return list(value)
+    if isinstance(value, (np.generic, np.ndarray)):
+        return value.tolist()
+    if isinstance(value, set):
+        return sorted(value)
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
