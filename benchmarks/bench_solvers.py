@@ -51,42 +51,53 @@ def scene_system(case, grid, rays, sphere_patches=128):
     return (lambda: RadiositySystem(F, rho, E, patches.area)), meta
 
 
-def median_time(fn, reps):
+def min_time(fn, reps):
+    """The fastest of ``reps`` calls: on a shared machine, the least disturbed one."""
     ts = []
     for _ in range(reps):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+    return float(np.min(ts))
 
 
 def matvec_times(system, reps):
     B = np.random.default_rng(0).random((system.n, 3))
-    return {"per_column_ms": 1e3 * median_time(lambda: system.FB(B), reps),
-            "one_product_ms": 1e3 * median_time(lambda: system.F.matmul(B), reps)}
+    return {"per_column_ms": 1e3 * min_time(lambda: system.FB(B), reps),
+            "one_product_ms": 1e3 * min_time(lambda: system.F.matmul(B), reps)}
 
 
 def per_iteration(make, name, iters, rounds):
-    """Median over rounds of (seconds per iteration) / (seconds per mat-vec)."""
-    ratios, seconds = [], []
+    """Seconds per iteration (per n shots; per solve for direct) and its ratio to the
+    mat-vec F @ B (n, 3) as the system computes it.
+
+    Each round times mat-vecs back to back (warm BLAS threads and caches, as inside
+    an iteration) right before and after the method's run; the run's per-iteration
+    time is the median of its records' intervals. ``ratio`` is the fastest round's
+    per-iteration time over the fastest mat-vec (both the least disturbed by other
+    processes); ``ratios`` lists every round's.
+    """
+    ratios, seconds, matvecs = [], [], []
     for _ in range(rounds):
         system = make()
         B = np.random.default_rng(0).random((system.n, 3))
-        mv = median_time(lambda: system.FB(B), 9)
+        before = min_time(lambda: system.FB(B), 15)
         if name == "direct":
-            res = METHODS[name](system)
-            per = res.seconds
+            per = METHODS[name](system).seconds
         else:
             shots = name in SHOOTING
-            res = METHODS[name](system, tol=1e-300, maxiter=iters * (system.n if shots else 1),
-                                fallback=None)
-            h = res.history
-            per = (h[-1]["seconds"] - h[1]["seconds"]) / (h[-1]["steps"] - h[1]["steps"])
-            per *= system.n  # per sweep of n steps (n shots)
+            res = METHODS[name](system, tol=1e-300, fallback=None,
+                                maxiter=iters * (system.n if shots else 1))
+            h = res.history[1:]
+            ds = np.diff([r["steps"] for r in h])
+            dt = np.diff([r["seconds"] for r in h])[ds > 0] / ds[ds > 0]
+            per = float(np.median(dt)) * system.n  # per n steps (n shots)
+        mv = min(before, min_time(lambda: system.FB(B), 15))
         ratios.append(per / mv)
         seconds.append(per)
-    return {"seconds": float(np.median(seconds)), "ratio": float(np.median(ratios)),
-            "ratios": [round(r, 3) for r in ratios]}
+        matvecs.append(mv)
+    return {"seconds": min(seconds), "matvec_seconds": min(matvecs),
+            "ratio": min(seconds) / min(matvecs), "ratios": [round(r, 3) for r in ratios]}
 
 
 def to_tolerance(make, tols, reference):
@@ -152,14 +163,15 @@ def main(argv=None):
     t0 = time.perf_counter()
     result = {"command": "python benchmarks/bench_solvers.py" + (" --quick" if args.quick
                                                                     else ""),
-              "grid": grid, "rays": args.rays, "threads": os.cpu_count()}
+              "grid": grid, "rays": args.rays, "cores": os.cpu_count(),
+              "load_average": os.getloadavg()}
 
     print("standard scene: case D", flush=True)
     make, meta = scene_system("D", grid, args.rays)
     system = make()
     result["scene"] = {"case": "D", "n": system.n, "density": system.F.density,
                        "rho_avg": system.rho_avg().tolist()}
-    result["matvec"] = matvec_times(system, 31)
+    result["matvec"] = matvec_times(system, 51)
     print(f"  n={system.n} mat-vec {result['matvec']}", flush=True)
     result["cost"] = {}
     for name in METHODS:
@@ -184,7 +196,8 @@ def main(argv=None):
                                             make, reference, 1e-6)
 
     print("crossover (auto rule)", flush=True)
-    grids = (6, 9, 12) if args.quick else (6, 9, 12, 15, 18)
+    # shoot() returned an all-zero F from n ~ 2000 up (grid 18) when this was written.
+    grids = (6, 9, 12) if args.quick else (6, 9, 12, 14, 16)
     result["crossover"] = crossover(grids, 256, (0.5, 0.9), 1e-6)
     result["seconds"] = time.perf_counter() - t0
     path = os.path.join(args.out, "solvers.json")

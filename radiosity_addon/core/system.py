@@ -82,14 +82,22 @@ class RadiositySystem:
 
     def FB(self, B):
         """F @ B in float64 (computed in F's precision), counted in ``matvecs``."""
-        self.matvecs += 1
         B = np.asarray(B)
         if B.ndim == 2 and 1 < B.shape[1] <= _PER_COLUMN_MAX:
-            out = np.empty(B.shape)
-            for c in range(B.shape[1]):
-                out[:, c] = self.F.matmul(B[:, c])
-            return out
+            return self.FBT(B.T).T
+        self.matvecs += 1
         return np.asarray(self.F.matmul(B), dtype=np.float64)
+
+    def FBT(self, BT):
+        """(F @ BT.T).T for columns held as rows, BT of shape (c, n): the layout the
+        iterative methods keep, where per-column scalars broadcast cheaply."""
+        if len(BT) > _PER_COLUMN_MAX:
+            return np.ascontiguousarray(self.FB(BT.T).T)
+        self.matvecs += 1
+        out = np.empty(BT.shape)
+        for c in range(len(BT)):
+            out[c] = self.F.matmul(BT[c])
+        return out
 
     def apply(self, B):
         """G @ B."""

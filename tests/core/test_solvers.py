@@ -10,7 +10,7 @@ import pytest
 
 from radiosity_addon.core.solvers import (CANCELLED, CONVERGED, DIVERGED, MAXITER, METHODS,
                                           Cancelled, SolveError, choose_method, solve)
-from radiosity_addon.core.solvers.chebyshev import lanczos_bounds
+from radiosity_addon.core.solvers.chebyshev import spectrum_bounds
 from radiosity_addon.core.system import RadiositySystem
 
 from cases import SOLVER_CASES, room
@@ -106,9 +106,9 @@ def test_chebyshev_underestimated_eigenvalue_falls_back():
     assert np.isfinite(alone.B).all()
 
 
-def test_lanczos_bounds_enclose_spectrum():
+def test_spectrum_bounds_enclose_spectrum():
     system = SOLVER_CASES["rho 0.99"][0]()
-    a, b = lanczos_bounds(system)
+    a, b = spectrum_bounds(system)
     F = system.F.to_dense().astype(np.float64)
     for c in range(system.channels):
         ev = np.linalg.eigvals(np.eye(system.n) - system.rho[:, c, None] * F).real

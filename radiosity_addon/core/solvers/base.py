@@ -16,6 +16,7 @@ confirmed on the true residual E - G B before it may say "converged".
 from __future__ import annotations
 
 import functools
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -124,14 +125,20 @@ class Monitor:
         self.info = None
         system.matvecs = 0
 
-    def done(self, B, r, steps, *, exact=True, advance=1) -> bool:
-        """Record iterate B (residual r) and say whether the solve should stop."""
+    def done(self, B, r, steps, *, exact=True, advance=1, copy=True) -> bool:
+        """Record iterate B (residual r) and say whether the solve should stop.
+
+        ``copy=False`` promises that the method will not modify B in place, so the
+        best iterate is kept by reference.
+        """
         self.restart = None
         self.completed = self.iteration
-        if not (np.isfinite(B).all() and np.isfinite(r).all()):
+        err = self.history.record(B, r, steps, self.iteration)
+        # r is computed from B, so a NaN or inf in either shows in max |r A|.
+        if not np.isfinite(err):
+            self.history.records.pop()
             self.info = BREAKDOWN if self.best_B is None else DIVERGED
             return True
-        err = self.history.record(B, r, steps, self.iteration)
         if self.base_err is None:
             self.base_err = err
         stalled = self.since_gain >= self.patience
@@ -144,15 +151,19 @@ class Monitor:
             if stalled:
                 self.rebased, self.since_gain = True, 0
         if err < self.best:
-            self.best, self.best_B = err, np.array(B, dtype=np.float64)
+            self.best, self.best_B = err, np.array(B, dtype=np.float64, copy=copy)
             self.since_gain, self.rebased = 0, False
         self.since_gain += 1
         if self.callback is not None:
+            start = time.perf_counter()
             try:
                 self.callback(self.history.records[-1])
             except Cancelled:
                 self.info = CANCELLED
                 return True
+            finally:
+                # The caller's time (progress display) is not the solver's.
+                self.history._paused += time.perf_counter() - start
         if err <= self.threshold:
             self.info = CONVERGED
         elif err > self.diverge * self.best:
@@ -195,22 +206,27 @@ def start_from_emission(system, x0):
 
 
 class Residual:
-    """r(B) = r_base - G (B - B_base): the product acts on the correction only.
+    """r(B) = r_base - G (B - B_base), in the transposed (c, n) layout.
 
-    The float32 product of F then errs relative to the correction, not to B, so the
-    residual is not floored at float32 precision times |B|; ``rebase`` takes the
-    precise residual the monitor computed on a failed confirmation.
+    The product acts on the correction only: the float32 product of F then errs
+    relative to the correction, not to B, so the residual is not floored at float32
+    precision times |B|. ``rebase`` takes the precise residual the monitor computed.
     """
 
-    def __init__(self, system, B):
+    def __init__(self, system, BT):
         self.system = system
-        self.rebase(B, system.residual(B))
+        self.rhoT = np.ascontiguousarray(system.rho.T)
+        self.rebase(BT, system.residual(BT.T).T)
 
-    def rebase(self, B, r):
-        self.base, self.r = np.array(B, dtype=np.float64), r
+    def rebase(self, BT, rT):
+        self.base, self.r = np.array(BT, dtype=np.float64), np.ascontiguousarray(rT)
 
-    def __call__(self, B):
-        return self.r - self.system.apply(B - self.base)
+    def apply(self, XT):
+        """G X for X held transposed."""
+        return XT - self.rhoT * self.system.FBT(XT)
+
+    def __call__(self, BT):
+        return self.r - self.apply(BT - self.base)
 
 
 def check_solvable(system):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import BREAKDOWN, solver, start_from_emission
+from .base import BREAKDOWN, Residual, solver, start_from_emission
 
 
 def _ratio(num, den):
@@ -20,36 +20,48 @@ def _ratio(num, den):
     return np.divide(num, den, out=np.zeros_like(num), where=den != 0)
 
 
+def _dots(X, Y):
+    """Per-column inner products of two (c, n) arrays, as a (c, 1) column."""
+    return np.matmul(X[:, None, :], Y[:, :, None])[:, 0]
+
+
 @solver("cg", fallback="gauss_seidel")
 def solve_cg(system, mon, x0, precondition=True):
-    """CG from B = E (or ``x0``) on the symmetrized system."""
+    """CG from B = E (or ``x0``) on the symmetrized system.
+
+    The state is held transposed, (c, n). Black rows stay exact: B_i = E_i gives
+    r_i = 0, and with rho_i = 0 every later r_i and direction stay 0.
+    """
     active = system.rho > 0
-    D = np.where(active, system.area[:, None] / np.where(active, system.rho, 1.0), 0.0)
+    DT = np.where(active, system.area[:, None] / np.where(active, system.rho, 1.0), 0.0).T
+    DT = np.ascontiguousarray(DT)
     B = start_from_emission(system, x0)
     B[~active] = system.E[~active]
-    r = system.residual(B)
+    BT = B.T.copy()
+    residual = Residual(system, BT)
+    rT = residual.r
     steps = 0
     while True:
-        z = np.where(active, r, 0.0) if precondition else D * r
-        rz = np.einsum("ij,ij->j", D * r, z)
-        p = z
-        while not mon.done(B, r, steps, exact=False):
+        zT = rT if precondition else DT * rT
+        rz = _dots(DT * rT, zT)
+        pT = zT
+        while not mon.done(BT.T, rT.T, steps, exact=False, copy=False):
             if mon.restart is not None:
-                r = mon.restart
+                rT = mon.restart.T.copy()
                 break
-            q = system.apply(p)
-            den = np.einsum("ij,ij->j", p, D * q)
+            qT = residual.apply(pT)
+            den = _dots(pT, DT * qT)
             if (den < 0).any():
-                return mon.result(B, BREAKDOWN, "cg broke down: the symmetrized matrix is "
-                                  "not positive definite (form factors far from "
+                return mon.result(BT.T, BREAKDOWN, "cg broke down: the symmetrized matrix "
+                                  "is not positive definite (form factors far from "
                                   "reciprocity, or row sums above 1)")
             alpha = _ratio(rz, den)
-            B = B + alpha * p
-            r = r - alpha * q
-            z = np.where(active, r, 0.0) if precondition else D * r
-            rz_new = np.einsum("ij,ij->j", D * r, z)
-            p = z + _ratio(rz_new, rz) * p
+            BT = BT + alpha * pT
+            rT = rT - alpha * qT
+            zT = rT if precondition else DT * rT
+            rz_new = _dots(DT * rT, zT)
+            pT = zT + _ratio(rz_new, rz) * pT
             rz = rz_new
             steps += system.n
         else:
-            return mon.result(B)
+            return mon.result(BT.T)

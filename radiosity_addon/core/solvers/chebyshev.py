@@ -1,4 +1,4 @@
-"""Chebyshev iteration, with the report's spectrum bounds or bounds from Lanczos.
+"""Chebyshev iteration, with the report's spectrum bounds or bounds from Arnoldi.
 
 The eigenvalues of G are real (G is similar to a symmetric matrix by reciprocity).
 For bounds [a, b] the iteration converges for every eigenvalue in (0, a + b) and
@@ -28,24 +28,26 @@ def ambient_start(system):
 
 def iterate(system, mon, B, a, b):
     """Chebyshev iteration from B for per-column spectrum bounds a < b."""
-    a, b = np.broadcast_to(a, (system.channels,)), np.broadcast_to(b, (system.channels,))
+    c = system.channels
+    a, b = np.broadcast_to(a, (c,))[:, None], np.broadcast_to(b, (c,))[:, None]
     gamma = 2.0 / (a + b)
     inv_mu2 = ((b - a) / (b + a)) ** 2  # 1 / mu^2, finite when a == b
-    residual = Residual(system, B)
-    r, D, w, steps = residual.r, None, 2.0, 0
-    while not mon.done(B, r, steps, exact=False):
+    BT = B.T.copy()
+    residual = Residual(system, BT)
+    rT, D, w, steps = residual.r, None, 2.0, 0
+    while not mon.done(BT.T, rT.T, steps, exact=False, copy=False):
         if mon.restart is not None:
-            residual.rebase(B, mon.restart)
-            r = mon.restart
+            rT = mon.restart.T.copy()
+            residual.rebase(BT, rT)
         if D is None:
-            D = gamma * r
+            D = gamma * rT
         else:
             w = 1.0 / (1.0 - w * inv_mu2 / 4.0)
-            D = w * gamma * r + (w - 1.0) * D
-        B = B + D
-        r = residual(B)
+            D = (w * gamma) * rT + (w - 1.0) * D
+        BT = BT + D
+        rT = residual(BT)
         steps += system.n
-    return mon.result(B)
+    return mon.result(BT.T)
 
 
 @solver("chebyshev", fallback="gauss_seidel", diverge=_DIVERGE)
@@ -62,12 +64,14 @@ def solve_chebyshev(system, mon, x0, bounds=None):
     return iterate(system, mon, B, a, b)
 
 
-def lanczos_bounds(system, steps=16, seed=0):
-    """Per-column estimates (a, b) of the extreme eigenvalues of G.
+def spectrum_bounds(system, steps=16, seed=0):
+    """Per-column estimates (a, b) of the extreme eigenvalues of G, from Arnoldi.
 
-    Lanczos on S = D^1/2 G D^-1/2 (D = A / rho), symmetric by reciprocity and with G's
-    spectrum, run for every column at once; patches with rho = 0 (eigenvalue 1) are
-    left out. Each end is widened by its Ritz residual |beta_k y_k|; b is capped by
+    Arnoldi on S = D^1/2 G D^-1/2 (D = A / rho) for every column at once: S has G's
+    spectrum and is symmetric when the form factors are reciprocal (Arnoldi then is
+    Lanczos with full reorthogonalisation), but shot form factors are reciprocal only
+    on average, so the Hessenberg form is kept. Patches with rho = 0 (eigenvalue 1) are
+    left out. Each end is widened by its Ritz residual |h_k+1,k y_k|; b is capped by
     Gerschgorin's 1 + max rho_i s_i and a kept above 0.
     """
     n, c = system.n, system.channels
@@ -77,34 +81,35 @@ def lanczos_bounds(system, steps=16, seed=0):
     Dh_inv = np.divide(1.0, Dh, out=np.zeros_like(Dh), where=Dh > 0)
     k = max(1, min(steps, n))
     V = np.zeros((k + 1, n, c))
-    alpha, beta = np.zeros((k, c)), np.zeros((k, c))
+    H = np.zeros((k + 1, k, c))
     v = np.random.default_rng(seed).random((n, c)) * active
     V[0] = v / np.maximum(np.linalg.norm(v, axis=0), 1e-300)
     for j in range(k):
         w = Dh * system.apply(Dh_inv * V[j])
-        alpha[j] = np.einsum("ij,ij->j", w, V[j])
-        # Full reorthogonalisation: cheap for k ~ 16 and keeps the Ritz values clean.
-        w -= np.einsum("kj,kij->ij", np.einsum("kij,ij->kj", V[:j + 1], w), V[:j + 1])
-        beta[j] = np.linalg.norm(w, axis=0)
-        V[j + 1] = w / np.maximum(beta[j], 1e-300)
+        for _ in range(2):  # Gram-Schmidt twice keeps V orthonormal
+            h = np.einsum("kij,ij->kj", V[:j + 1], w)
+            w -= np.einsum("kj,kij->ij", h, V[:j + 1])
+            H[:j + 1, j] += h
+        H[j + 1, j] = np.linalg.norm(w, axis=0)
+        V[j + 1] = w / np.maximum(H[j + 1, j], 1e-300)
     gersh = 1.0 + (system.rho * system.row_sums()[:, None]).max(axis=0)
     a, b = np.ones(c), np.ones(c)
     for col in np.flatnonzero(active.any(axis=0)):
-        # Stop at an invariant subspace (beta ~ 0): its Ritz values are exact.
-        small = np.flatnonzero(beta[:, col] <= 1e-10 * np.abs(alpha[:, col]).max())
+        # Stop at an invariant subspace (h_j+1,j ~ 0): its Ritz values are exact.
+        sub = np.abs(H[1:, :, col].diagonal())
+        small = np.flatnonzero(sub <= 1e-10 * np.abs(H[:, :, col]).max())
         m = small[0] + 1 if len(small) else k
-        T = (np.diag(alpha[:m, col]) + np.diag(beta[:m - 1, col], 1)
-             + np.diag(beta[:m - 1, col], -1))
-        theta, Y = np.linalg.eigh(T)
-        err = 0 * theta if len(small) else np.abs(beta[m - 1, col] * Y[-1])
-        a[col] = max(theta[0] - err[0], 0.5 * theta[0], 1e-12)
-        b[col] = min(theta[-1] + err[-1], gersh[col])
+        theta, Y = np.linalg.eig(H[:m, :m, col])
+        err = 0.0 * theta.real if len(small) else np.abs(sub[m - 1] * Y[-1])
+        lo, hi = np.argmin(theta.real), np.argmax(theta.real)
+        a[col] = max(theta[lo].real - err[lo], 0.5 * theta[lo].real, 1e-12)
+        b[col] = min(theta[hi].real + err[hi], gersh[col])
     return a, np.maximum(a, b)
 
 
 @solver("chebyshev_est", fallback="gauss_seidel", diverge=_DIVERGE)
-def solve_chebyshev_est(system, mon, x0, lanczos_steps=16):
-    """Chebyshev with bounds from ``lanczos_steps`` Lanczos steps, ambient start."""
-    a, b = lanczos_bounds(system, lanczos_steps)
+def solve_chebyshev_est(system, mon, x0, krylov_steps=16):
+    """Chebyshev with bounds from ``krylov_steps`` Arnoldi steps, ambient start."""
+    a, b = spectrum_bounds(system, krylov_steps)
     B = ambient_start(system) if x0 is None else np.array(x0, dtype=np.float64)
     return iterate(system, mon, B, a, b)

@@ -22,12 +22,12 @@ _RHO_CAP = 1.0 - 1e-6
 def solve_feda(system, mon, x0, record_every=None):
     """Overshooting from X = 0 (or ``x0``); ``maxiter`` counts shots."""
     R = 1.0 / (1.0 - np.minimum(system.rho_avg(), _RHO_CAP))
-    Arho = system.area[:, None] * system.rho * (R / system.area.sum())
+    ArhoT = system.rho.T * system.area * (R / system.area.sum())[:, None]
 
-    def choose(P):
-        total = P.sum(axis=0)
-        S = np.minimum(P + Arho * total, total)
+    def choose(PT):
+        total = PT.sum(axis=1, keepdims=True)
+        S = np.minimum(PT + ArhoT * total, total)
         i = max_power(S)
-        return i, S[i]
+        return i, S[:, i]
 
     return shoot_loop(system, mon, x0, choose, record_every)

@@ -47,7 +47,7 @@ def sweeps(system, mon, x0, w, block):
     steps = 0
     # RT is the residual seen during the sweep, an estimate that the monitor
     # confirms on the true residual before it accepts convergence.
-    while not mon.done(base + dT.T, RT.T, steps, exact=False):
+    while not mon.done(base + dT.T, RT.T, steps, exact=False, copy=False):
         if mon.restart is not None:
             base, rbaseT = base + dT.T, mon.restart.T.copy()
             dT[:], dT32[:] = 0.0, 0.0

@@ -6,9 +6,9 @@ from .base import solver
 from .shooting import SHOOT_PATIENCE, max_power, shoot_loop
 
 
-def _choose(P):
-    i = max_power(P)
-    return i, P[i].copy()
+def _choose(PT):
+    i = max_power(PT)
+    return i, PT[:, i].copy()
 
 
 @solver("progressive", default_maxiter=lambda n: 2000 * n + 10000,

@@ -19,34 +19,36 @@ SHOOT_PATIENCE = 1000
 
 
 def shoot_loop(system, mon, x0, choose, record_every=None):
-    """Shoot the patch and power ``choose(P)`` returns until ``mon`` stops.
+    """Shoot the patch and power ``choose(PT)`` returns until ``mon`` stops.
 
-    ``choose(P) -> (i, S)``: the patch index and the (c,) power to shoot from it.
+    The state is held transposed, PT of shape (c, n), where the per-shot update
+    broadcasts fastest. ``choose(PT) -> (i, S)``: the patch index and the (c,) power
+    to shoot from it.
     """
     mon.unit = "shots"
-    A = system.area[:, None]
-    rho = system.rho
+    A = system.area
+    rhoT = np.ascontiguousarray(system.rho.T)
     if x0 is None:
-        X = np.zeros_like(system.E)
-        P = system.E * A
+        XT = np.zeros(system.E.shape[::-1])
+        PT = system.E.T * A
     else:
-        X = np.array(x0, dtype=np.float64).reshape(system.E.shape)
-        P = system.residual(X) * A
+        XT = np.array(x0, dtype=np.float64).reshape(system.E.shape).T.copy()
+        PT = system.residual(XT.T).T * A
     every = max(1, system.n // 10) if record_every is None else int(record_every)
     row = system.F.row
     shots = 0
-    while not mon.done(X, P / A, shots, exact=False, advance=every):
+    while not mon.done(XT.T, (PT / A).T, shots, exact=False, advance=every):
         if mon.restart is not None:
-            P = mon.restart * A
+            PT = mon.restart.T * A
         for _ in range(every):
-            i, S = choose(P)
-            X[i] += S / A[i]
-            P += rho * (row(i)[:, None] * S)
-            P[i] -= S
+            i, S = choose(PT)
+            XT[:, i] += S / A[i]
+            PT += rhoT * np.multiply.outer(S, row(i))
+            PT[:, i] -= S
         shots += every
-    return mon.result(X)
+    return mon.result(XT.T)
 
 
-def max_power(P):
+def max_power(PT):
     """Index of the patch with the most unshot power, summed over channels."""
-    return int(np.abs(P).sum(axis=1).argmax())
+    return int(np.abs(PT).sum(axis=0).argmax())
