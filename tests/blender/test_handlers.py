@@ -78,3 +78,33 @@ def test_playback_survives_save_and_reload(empty_scene, tmp_path):
     # A frame outside the bake keeps the colours of the last baked one shown.
     scene.frame_set(40)
     np.testing.assert_array_equal(_colours(floor, "Radiosity"), seen[3])
+
+
+def test_animation_render_shows_each_frames_lighting(empty_scene, tmp_path):
+    # What `blender -b scene.blend -a` does: render.render(animation=True).
+    from radiosity_addon.blender import display
+    from radiosity_addon.core.png import read_png
+
+    objects, _ = window_room_animation()
+    daylight.bake_daylight(bpy.context, objects, empty_scene.radiosity,
+                           daylight.DaylightSettings(sky="CIE_CLEAR", daylight_factor=False,
+                                                     results_path=str(tmp_path / "r.npz")))
+    display.show(objects, "Radiosity", 0.2)
+    s = empty_scene
+    s.render.engine, s.cycles.samples, s.cycles.max_bounces = "CYCLES", 1, 0
+    s.render.resolution_x = s.render.resolution_y = 24
+    s.render.image_settings.file_format = "PNG"
+
+    def still(frame):
+        s.frame_set(frame)
+        s.render.filepath = str(tmp_path / f"still_{frame}.png")
+        bpy.ops.render.render(write_still=True)
+        return read_png(s.render.filepath).astype(float)
+
+    s.frame_set(1)
+    s.frame_start = s.frame_end = 3
+    s.render.filepath = str(tmp_path / "anim_")
+    bpy.ops.render.render(animation=True)
+    anim = read_png(str(tmp_path / "anim_0003.png")).astype(float)
+    np.testing.assert_array_equal(anim, still(3))
+    assert np.abs(anim - still(1)).mean() > 1.0
