@@ -286,3 +286,23 @@ def test_modal_ends_cleanly_on_an_unexpected_error(cornell):
     assert state == {"CANCELLED"}
     assert op.messages == [({"ERROR"}, "Radiosity failed: ValueError: boom")]
     assert running.running_job() is None and "progress_end" in context.window_manager.calls
+
+
+def test_every_operator_in_an_overridden_scene(cornell):
+    """Run in a scene that is not the window's: every operator acts on the context's."""
+    main, objects = cornell
+    other = bpy.data.scenes.new("Other")
+    for ob in objects:
+        other.collection.objects.link(ob)
+    other.radiosity.rays_per_patch, other.radiosity.attribute_name = 128, "Other"
+    other.radiosity.compare_methods = {"jacobi", "cg"}
+    with bpy.context.temp_override(scene=other, view_layer=other.view_layers[0]):
+        for op in (bpy.ops.radiosity.compute_form_factors, bpy.ops.radiosity.resolve,
+                   bpy.ops.radiosity.bake, bpy.ops.radiosity.compare_methods,
+                   bpy.ops.radiosity.toggle_display, bpy.ops.radiosity.toggle_display):
+            assert op() == {"FINISHED"}, op
+        assert all("Other" in ob.data.color_attributes for ob in objects)
+        assert json.loads(other.radiosity.last_report)["mode"] == "compare"
+        assert bpy.ops.radiosity.clear() == {"FINISHED"}
+    assert main.radiosity.last_report == "" and other.radiosity.last_report == ""
+    assert not any("Other" in ob.data.color_attributes for ob in objects)
