@@ -1,4 +1,4 @@
-"""Daylight animation benchmark: the first frame against the later ones, block against frame by frame.
+"""Daylight animation benchmark: first frame against later ones, block against frame by frame.
 
 The window room (``core.window_room``) under a clear day at 48 N from morning to
 evening (``core.daylight.clear_day``). The first frame pays for the form factors

@@ -131,7 +131,7 @@ def animate_sun(sun_object, latitude, longitude, date, hours, frames, *, utc_off
 
 
 def build_window_room(context, patch_size=0.25, *, sun_strength=3.0):
-    """Add the window room (``core.window_room``), a sun lamp and a camera; return (meshes, sun)."""
+    """Add the window room (``core.window_room``), a sun lamp and a camera: (meshes, sun)."""
     collection = bpy.data.collections.new("Window Room")
     context.scene.collection.children.link(collection)
     objects, materials = [], {}

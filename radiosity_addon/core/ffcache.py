@@ -9,7 +9,8 @@ tri_patch and the settings dict; the key is stored inside too and checked on loa
 an entry is never reused for other geometry or settings. Entries are written to a
 temporary file in the same directory and renamed into place (``os.replace`` is atomic
 on POSIX and Windows), so processes sharing one cache directory (farm chunks) see
-either no entry or a whole one. An unreadable entry counts as a miss and is rewritten (``atomic.write_npz``).
+either no entry or a whole one (``atomic.write_npz``). An unreadable entry counts as
+a miss and is rewritten.
 """
 
 from __future__ import annotations
@@ -104,7 +105,7 @@ def save(path, ff, key):
 
 
 def load(path, key, n):
-    """The FormFactors stored at ``path`` if it is a whole entry for ``key`` and ``n``, else None."""
+    """The FormFactors at ``path`` if it is a whole entry for ``key`` and ``n`` patches, else None."""
     from .formfactors import FormFactors
 
     if not os.path.exists(path):
