@@ -105,7 +105,7 @@ def save(path, ff, key):
 
 
 def load(path, key, n):
-    """The FormFactors at ``path`` if it is a whole entry for ``key`` and ``n`` patches, else None."""
+    """The FormFactors at ``path`` if it is a whole entry for ``key`` and ``n``, else None."""
     from .formfactors import FormFactors
 
     if not os.path.exists(path):

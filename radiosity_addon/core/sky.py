@@ -111,7 +111,7 @@ def cie_clear(sun, horizontal, colour=(1.0, 1.0, 1.0)) -> np.ndarray:
 
 
 def with_ground(sky, albedo, horizontal) -> np.ndarray:
-    """``sky`` plus a diffuse ground of ``albedo`` lit by ``horizontal`` (3,) W/m^2, below the horizon.
+    """``sky`` plus, below the horizon, a diffuse ground of ``albedo`` under ``horizontal`` W/m^2.
 
     Bins straddling the horizon get the ground over their lower share of solid angle.
     """
@@ -122,7 +122,7 @@ def with_ground(sky, albedo, horizontal) -> np.ndarray:
 
 
 def clear_day_illuminance(elevation):
-    """Clear-day illuminance (lux) at sun ``elevation`` (degrees): (direct normal, diffuse horizontal).
+    """Clear-day illuminance (lux) at sun ``elevation`` (degrees): (direct normal, diffuse).
 
     Direct normal: E_xn exp(-c m) with E_xn = 127.5 klx (the solar illuminance
     constant), c = 0.21 (clear sky; IES Lighting Handbook) and the Kasten & Young (1989)
