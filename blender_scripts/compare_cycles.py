@@ -40,7 +40,7 @@ from _common import load_addon, script_args  # noqa: E402
 
 CYCLES_ATTR = "CyclesBake"
 ADDON_ATTR = "Radiosity"
-# Relative errors are taken against max(ref, this fraction of the channel's mean).
+# Relative errors are taken against max(|ref|, this fraction of the mean |ref|).
 REL_FLOOR = 0.01
 
 
@@ -178,14 +178,19 @@ def vertex_weights(objects):
 
 
 def error_measures(values, ref, weight):
-    """Area-weighted RMS and max relative error (per vertex and channel) and the bias."""
-    w = weight[:, None] * np.ones((1, ref.shape[1]))
-    mean_ref = (w * ref).sum(axis=0) / w.sum(axis=0)
-    denom = np.maximum(ref, REL_FLOOR * mean_ref[None, :])
-    rel = (values - ref) / denom
-    return {"rms": float(np.sqrt((w * rel ** 2).sum() / w.sum())),
-            "max": float(np.abs(rel).max()),
-            "bias": float((w * (values - ref)).sum() / (w * ref).sum())}
+    """Area-weighted RMS and max relative error per vertex, and the bias.
+
+    A vertex's relative error is |ours - ref| / |ref| of its RGB vectors (the
+    denominator at least ``REL_FLOOR`` of the mean |ref|); the bias is
+    ``sum w (ours - ref) / sum w ref`` over all channels.
+    """
+    norm = np.linalg.norm(ref, axis=1)
+    floor = REL_FLOOR * (weight * norm).sum() / weight.sum()
+    rel = np.linalg.norm(values - ref, axis=1) / np.maximum(norm, floor)
+    return {"rms": float(np.sqrt((weight * rel ** 2).sum() / weight.sum())),
+            "max": float(rel.max()),
+            "bias": float((weight[:, None] * (values - ref)).sum()
+                          / (weight[:, None] * ref).sum())}
 
 
 def speedups(cycles_runs, addon_runs, key="rms"):
@@ -263,6 +268,10 @@ def compare(context, objects, *, cycles_samples, reference_samples, reference_ru
         ref_seconds += seconds
         progress(f"reference {reference_samples} samples, seed {1000 + k}: {seconds:.1f} s")
     ref = np.mean(refs, axis=0)
+    # Points Cycles finds exactly black are hidden (under a block, behind a lamp's back):
+    # nobody sees them, and the add-on's vertex averages bleed into them.
+    hidden = keep & ~(ref > 0).any(axis=1)
+    keep &= ~hidden
     reference = {"samples": reference_samples, "runs": reference_runs,
                  "seconds": ref_seconds}
     if reference_runs > 1:
@@ -278,7 +287,12 @@ def compare(context, objects, *, cycles_samples, reference_samples, reference_ru
     for run, values in zip(addon_runs, addon_values):
         run.update(error_measures(values[keep], ref[keep], weight[keep]))
         progress(f"add-on {run['rays']} rays: rms {run['rms']:.4f} bias {run['bias']:+.4f}")
+    noise = reference.get("noise_rms", 0.0)
+    for run in cycles_runs + addon_runs:
+        # Reference noise is independent of the run's error: remove it in quadrature.
+        run["rms_net"] = float(np.sqrt(max(run["rms"] ** 2 - noise ** 2, 0.0)))
     return {"vertices": int(keep.sum()), "vertices_left_out_emitting": int(emits.sum()),
+            "vertices_left_out_hidden": int(hidden.sum()),
             "objects": [ob.name for ob in objects], "reference": reference,
             "cycles": cycles_runs, "addon": addon_runs,
             "speedup_rms": speedups(cycles_runs, addon_runs, "rms"),
