@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import bpy
 import numpy as np
-import pytest
 from daylight_scene import window_room_animation
 
 from radiosity_addon.blender import attributes, daylight, handlers

@@ -7,7 +7,6 @@ import pytest
 
 from radiosity_addon.core import cornell, daylight, formfactors, sky, window_room
 from radiosity_addon.core.lamps import Lamp
-from radiosity_addon.core.patches import PatchSet
 from radiosity_addon.core.raycast import RayCaster
 
 
