@@ -148,3 +148,17 @@ def test_a_failing_frame_is_skipped_and_reported(room):
     res = solver.solve(lights, skip_failed=True)
     assert res.solved == [0, 2] and list(res.failed) == [1]
     np.testing.assert_allclose(res.radiance[1], 2 * res.radiance[0], rtol=1e-9)
+
+
+def test_clear_day_lights_follow_the_sun():
+    import datetime as dt
+
+    tz = dt.timezone(dt.timedelta(hours=2))
+    times = [dt.datetime(2024, 10, 15, h, tzinfo=tz) for h in (4, 10, 14)]
+    night, morning, noon = daylight.clear_day(48.0, 2.0, times)
+    assert night.lamps == [] and night.sky is None
+    for light in (morning, noon):
+        (sun,) = light.lamps
+        assert sun.kind == "SUN" and sun.direction[2] < 0
+        assert sky.horizontal_irradiance(light.sky)[0] > 0
+    assert noon.lamps[0].power > morning.lamps[0].power
