@@ -17,7 +17,8 @@ Sections of the JSON:
   ``method="auto"`` rule).
 
 Run: ``make bench-solvers`` or ``python benchmarks/bench_solvers.py --out out/bench``
-(``--quick`` for a smaller, faster run).
+(``--quick`` for a smaller, faster run; ``--table`` for only the stability catalogue
+of tests/core/cases.py as a markdown table, ``solvers_catalogue.md``).
 """
 
 from __future__ import annotations
@@ -151,13 +152,50 @@ def plot_histories(path, make, reference, tol):
     return path
 
 
+def catalogue_table(tol=1e-6, shot_budget=30000):
+    """The stability catalogue (tests/core/cases.py) as a markdown cases x methods
+    table: iterations to ``tol``, the error a method refused with, or why it stopped."""
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..",
+                                    "tests", "core"))
+    from cases import SOLVER_CASES
+
+    from radiosity_addon.core.solvers import SolveError, solve
+
+    lines = ["| case | " + " | ".join(METHODS) + " |",
+             "|---" * (len(METHODS) + 1) + "|"]
+    for case, (build, _) in SOLVER_CASES.items():
+        cells = []
+        for name in METHODS:
+            kw = {"maxiter": shot_budget} if name in SHOOTING else {}
+            try:
+                res = solve(build(), name, tol=tol, **kw)
+            except SolveError as exc:
+                cells.append("SolveError: " + ("singular" if "singular" in str(exc)
+                                               else "light grows (normalise_rows)"))
+                continue
+            unit = "shots" if name in SHOOTING else "it"
+            cells.append(f"ok, {res.iterations} {unit}" if res.converged else
+                         f"**{res.message.split(' after ')[0].split(' ', 1)[1]}** "
+                         f"({res.iterations} {unit})")
+        lines.append(f"| {case} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/bench")
     ap.add_argument("--quick", action="store_true", help="smaller scene and fewer rounds")
     ap.add_argument("--rays", type=int, default=1000)
+    ap.add_argument("--table", action="store_true",
+                    help="only write the stability catalogue table (markdown)")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
+    if args.table:
+        table = catalogue_table()
+        with open(os.path.join(args.out, "solvers_catalogue.md"), "w") as f:
+            f.write(table + "\n")
+        print(table)
+        return
     grid = 8 if args.quick else 12
     rounds = 3 if args.quick else 5
     t0 = time.perf_counter()

@@ -118,6 +118,12 @@ class RadiositySystem:
         """Area-weighted mean reflectivity per column."""
         return self.area @ self.rho / self.area.sum()
 
+    def bounce_avg(self) -> np.ndarray:
+        """Area-weighted mean of rho_i s_i per column (s the row sums): the fraction of
+        light one bounce keeps. Equals ``rho_avg`` when rows sum to 1 (closed scenes,
+        the report's case); the report's spectrum bounds and ambient use this."""
+        return self.area @ (self.rho * self.row_sums()[:, None]) / self.area.sum()
+
     def rho_groups(self):
         """Columns that share one reflectivity vector: list of (column indices, rho)."""
         groups = {}

@@ -21,7 +21,7 @@ _RHO_CAP = 1.0 - 1e-6
 
 def ambient_start(system):
     """B0 = E + rho * Ambient0, Ambient0 = R / sum A * sum E_i A_i (PAPER.md §3)."""
-    rho_avg = np.minimum(system.rho_avg(), _RHO_CAP)
+    rho_avg = np.minimum(system.bounce_avg(), _RHO_CAP)
     ambient = (system.area @ system.E) / (system.area.sum() * (1.0 - rho_avg))
     return system.E + system.rho * ambient
 
@@ -54,7 +54,7 @@ def iterate(system, mon, B, a, b):
 def solve_chebyshev(system, mon, x0, bounds=None):
     """Chebyshev with [1 - rho_avg, 1 + rho_avg] (or ``bounds=(a, b)``), ambient start."""
     if bounds is None:
-        rho_avg = np.minimum(system.rho_avg(), _RHO_CAP)
+        rho_avg = np.minimum(system.bounce_avg(), _RHO_CAP)
         a, b = 1.0 - rho_avg, 1.0 + rho_avg
     else:
         a, b = (np.asarray(v, dtype=np.float64) for v in bounds)

@@ -21,7 +21,7 @@ _RHO_CAP = 1.0 - 1e-6
         patience=SHOOT_PATIENCE)
 def solve_feda(system, mon, x0, record_every=None):
     """Overshooting from X = 0 (or ``x0``); ``maxiter`` counts shots."""
-    R = 1.0 / (1.0 - np.minimum(system.rho_avg(), _RHO_CAP))
+    R = 1.0 / (1.0 - np.minimum(system.bounce_avg(), _RHO_CAP))
     ArhoT = system.rho.T * system.area * (R / system.area.sum())[:, None]
 
     def choose(PT):
