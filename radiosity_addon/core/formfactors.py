@@ -96,7 +96,8 @@ def compute_form_factors(patches, *, estimator="auto", rays_per_patch=256, recip
     rays_per_patch : int
         Rays per patch for shooting.
     reciprocity : bool
-        Replace A_i F_ij and A_j F_ji by their mean (``apply_reciprocity``).
+        Replace A_i F_ij and A_j F_ji by their mean, keeping the row sums
+        (``apply_reciprocity``).
     storage : {"auto", "dense", "csr"}
         ``"auto"``: dense up to 2048 patches or while CSR would not save half the
         memory, CSR beyond. Quadrature is always dense.
@@ -208,20 +209,37 @@ def _memory_message(n, N, estimator, tried, need, budget):
             f"{got}, more than the memory budget of {gb(budget)}: " + "; or ".join(hints) + ".")
 
 
-def apply_reciprocity(ff, area):
-    """FormFactors whose A_i F_ij and A_j F_ji are replaced by their mean.
+def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100):
+    """FormFactors that satisfy reciprocity, with the row sums ``ff`` had.
 
-    Both estimates of the same exchanged power count equally; for shooting they are
-    independent, so the noise of each factor drops by about sqrt(2). Row sums move by
-    the difference of the two estimates; ``sky`` is kept.
+    First A_i F_ij and A_j F_ji are replaced by their mean: both estimate the same
+    exchanged power, and for shooting they are independent, so the noise of each factor
+    drops by about sqrt(2). That moves each row sum by the difference of the two
+    estimates, while a shot row sum is exact (the fraction of rays that hit anything),
+    so the rows are then rebalanced symmetrically, F_ij <- d_i F_ij d_j (which keeps
+    reciprocity), with d from the square-root Sinkhorn iteration
+    d <- sqrt(d * r / (F d)) until every row sum is within ``tol`` of r. ``sky`` is kept.
     """
     area = np.asarray(area, dtype=np.float64)
+    target = np.asarray(ff.row_sums(), dtype=np.float64)
     M = ff.matrix
     if M.storage == "csr":
-        K = M.scale_rows(area)
-        M = K.add(K.transpose()).scale_rows(0.5 / area)
+        K = M.scale(area)
+        M = K.add(K.transpose()).scale(0.5 / area)
     else:
         M = DenseMatrix(_symmetrize_dense(np.array(M.to_dense(), dtype=np.float32), area))
+    d = np.ones(len(area))
+    for _ in range(maxiter):
+        got = np.asarray(M.matmul(d), dtype=np.float64)
+        if np.all(np.abs(d * got - target) <= tol * np.maximum(target, 1e-30)):
+            break
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = np.sqrt(d * np.where(got > 0, target / got, 1.0))
+    if M.storage == "csr":
+        M = M.scale(d, d)
+    else:
+        M.array *= d[:, None].astype(np.float32)
+        M.array *= d[None, :].astype(np.float32)
     stats = _storage_stats(M, dict(ff.stats))
     return FormFactors(M, ff.sky, ff.rays_per_patch, ff.estimator, stats, ff.sky_bins)
 

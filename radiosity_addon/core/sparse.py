@@ -116,11 +116,14 @@ class CSRMatrix:
         return CSRMatrix.from_coo(self.indices, self.row_ids(), self.data,
                                   self._shape[::-1], self.dtype)
 
-    def scale_rows(self, s):
-        """diag(s) @ self, as a new CSRMatrix."""
-        s = np.asarray(s, dtype=np.float64)
-        data = (self.data * s[self.row_ids()]).astype(self.dtype)
-        return CSRMatrix(self.indptr, self.indices, data, self._shape)
+    def scale(self, rows=None, cols=None):
+        """diag(rows) @ self @ diag(cols) (either may be None), as a new CSRMatrix."""
+        data = self.data.astype(np.float64)
+        if rows is not None:
+            data *= np.asarray(rows, dtype=np.float64)[self.row_ids()]
+        if cols is not None:
+            data *= np.asarray(cols, dtype=np.float64)[self.indices]
+        return CSRMatrix(self.indptr, self.indices, data.astype(self.dtype), self._shape)
 
     def add(self, other):
         """self + other (same shape), as a new CSRMatrix."""

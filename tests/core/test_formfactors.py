@@ -75,6 +75,7 @@ def test_reciprocity():
                                      reciprocity=True, storage="csr")):
         K = A[:, None] * sym.matrix.to_dense()
         np.testing.assert_allclose(K, K.T, rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(sym.row_sums(), ff.row_sums(), atol=1e-5)
         np.testing.assert_allclose(sym.sky, ff.sky)
 
 

@@ -40,7 +40,9 @@ def test_coo_sums_duplicates_and_transpose(pair):
     np.testing.assert_array_equal(m.transpose().to_dense(), m.to_dense().T)
     np.testing.assert_array_equal(csr.transpose().to_dense(), dense.to_dense().T)
     s = np.arange(40.0)
-    np.testing.assert_allclose(csr.scale_rows(s).to_dense(), s[:, None] * dense.to_dense())
+    np.testing.assert_allclose(csr.scale(s).to_dense(), s[:, None] * dense.to_dense())
+    np.testing.assert_allclose(csr.scale(s, s + 1).to_dense(),
+                               s[:, None] * dense.to_dense() * (s + 1)[None], rtol=1e-6)
     np.testing.assert_allclose(csr.add(csr.transpose()).to_dense(),
                                dense.to_dense() + dense.to_dense().T)
 
