@@ -162,3 +162,17 @@ def test_clear_day_lights_follow_the_sun():
         assert sun.kind == "SUN" and sun.direction[2] < 0
         assert sky.horizontal_irradiance(light.sky)[0] > 0
     assert noon.lamps[0].power > morning.lamps[0].power
+
+
+def test_average_daylight_factor_agrees_with_the_bre_formula(room):
+    # BRE (Littlefair 1988) average daylight factor: DF = T W theta / (A (1 - R^2)), T = 1
+    # (an open window), W its area, theta = 90 degrees of visible sky, A the room's total
+    # surface area and R its area-weighted mean reflectance (luminance).
+    patches, caster, ff = room
+    df = daylight.FrameSolver(patches, ff, caster, method="direct").daylight_factor()
+    area = patches.area.sum()
+    R = patches.area @ (patches.rho @ daylight.LUMA) / area
+    bre = 1.0 * 3.0 * 90.0 / (area * (1 - R * R))
+    floor = np.array([nm == "Floor" for nm in patches.names])
+    mean_floor = patches.area[floor] @ df[floor] / patches.area[floor].sum()
+    assert mean_floor == pytest.approx(bre, rel=0.1)
