@@ -230,17 +230,20 @@ def main(argv=None):
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
+    # A bake-sized run (about 2.4 million rays) and a short one, where the fixed cost
+    # of setting up the sampler weighs more.
     if args.quick:
-        tp = throughput(room_scene(div=32, group=4), 512, repeats=3)
-        acc = cube_study(divisions=(6,), rays=(250, 1000), seeds=2)
+        room, runs, acc_kw = room_scene(div=32, group=4), (512, 128), dict(
+            divisions=(6,), rays=(250, 1000), seeds=2)
     else:
-        tp = throughput(room_scene(), 1024, repeats=7)
-        acc = cube_study()
+        room, runs, acc_kw = room_scene(), (2048, 256), {}
+    tp, tp_short = (throughput(room, N, repeats=3 if args.quick else 7) for N in runs)
+    acc = cube_study(**acc_kw)
     result = {"pipeline_rays_per_s": tp["pipeline_rays_per_s"],
               "raw_rays_per_s": tp["raw_rays_per_s"], "ratio": tp["ratio"],
               "scene": {"triangles": tp["triangles"], "patches": tp["patches"]},
               "rays": tp["rays"], "rays_per_patch": tp["rays_per_patch"],
-              "throughput": tp, "accuracy": acc,
+              "throughput": tp, "throughput_short": tp_short, "accuracy": acc,
               "analytic": {"opposite": CUBE_OPPOSITE, "adjacent": CUBE_ADJACENT},
               "seconds": time.perf_counter() - t0,
               "command": "python benchmarks/bench_formfactors.py --out " + args.out
@@ -253,7 +256,8 @@ def main(argv=None):
         json.dump(result, f, indent=1)
     print(f"throughput: pipeline {tp['pipeline_rays_per_s'] / 1e6:.2f} Mrays/s, raw "
           f"{tp['raw_rays_per_s'] / 1e6:.2f} Mrays/s, ratio {tp['ratio']:.3f} "
-          f"({tp['rays']} rays, {tp['triangles']} triangles, {tp['threads']} threads)")
+          f"({tp['rays']} rays, {tp['triangles']} triangles, {tp['threads']} threads); "
+          f"short run ({tp_short['rays']} rays): ratio {tp_short['ratio']:.3f}")
     for r in acc:
         print(f"n={r['patches']:5d} {r['estimator']:21s} N={r['rays_per_patch']:5d}  "
               f"row sums {100 * r['row_sum_err']:.4f}%  opposite {100 * r['opposite_err']:.3f}"

@@ -354,8 +354,8 @@ class _Shooter:
             counts = np.bincount(key, minlength=P * (n + 2)).reshape(P, n + 2)
             back = int(counts[:, n + 1].sum())
             if self.F is not None:
-                self.F[p0:p1] = counts[:, :n] * scale
-                self.bins[p0:p1] = sky * scale
+                np.multiply(counts[:, :n], scale, out=self.F[p0:p1], casting="unsafe")
+                np.multiply(sky, scale, out=self.bins[p0:p1], casting="unsafe")
                 return back, np.count_nonzero(counts[:, :n]), None
             rows = _rows_from_dense(counts[:, :n], scale)
             return back, len(rows[1]), (rows, _rows_from_dense(sky, scale))
