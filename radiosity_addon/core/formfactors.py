@@ -205,8 +205,9 @@ def _memory_message(n, N, estimator, tried, need, budget):
     else:
         hints.append("shoot fewer rays per patch (sparse rows hold at most one entry per ray)")
     hints.append(f"raise the memory budget above {gb(min(need[s] for s in tried))}")
-    return (f"form factors of {n} patches ({estimator}, {N} rays per patch) need about "
-            f"{got}, more than the memory budget of {gb(budget)}: " + "; or ".join(hints) + ".")
+    how = "quadrature" if estimator == "quadrature" else f"shooting, {N} rays per patch"
+    return (f"form factors of {n} patches ({how}) need about {got}, more than the "
+            f"memory budget of {gb(budget)}: " + "; or ".join(hints) + ".")
 
 
 def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100):
@@ -365,6 +366,10 @@ class _Shooter:
         cnt = np.diff(np.r_[starts, len(key)])
         keep = c < n
         back = int(cnt[c == n + 1].sum())
+        if self.F is not None:
+            self.F[p0 + r[keep], c[keep]] = cnt[keep] * scale
+            np.multiply(sky, scale, out=self.bins[p0:p1], casting="unsafe")
+            return back, int(keep.sum()), None
         rows = (np.bincount(r[keep], minlength=P), c[keep], cnt[keep] * scale)
         return back, len(rows[1]), (rows, _rows_from_dense(sky, scale))
 

@@ -108,6 +108,15 @@ def test_sparse_and_dense_storage_give_the_same_products():
     assert csr.stats["density"] == pytest.approx(dense.stats["density"])
 
 
+@pytest.mark.parametrize("rays", [16, 300])  # 16 rays for 150 patches: keys are sorted
+def test_counting_routes_and_storages_agree(rays):
+    cube = cube_scene(5)
+    runs = [shoot(cube, rays, seed=4, storage=s) for s in ("dense", "csr")]
+    np.testing.assert_array_equal(runs[0].matrix.to_dense(), runs[1].matrix.to_dense())
+    np.testing.assert_allclose(runs[0].row_sums(), 1.0, atol=1e-6)
+    assert runs[0].stats["density"] == pytest.approx(runs[1].stats["density"])
+
+
 def test_sky_is_split_by_direction_bins():
     ff = shoot(patch_set([FLOOR, CEILING]), 1024)
     np.testing.assert_allclose(ff.sky_bins.sum(axis=1), ff.sky, rtol=1e-5)
