@@ -36,8 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from radiosity_addon.core import solvers, spectrum  # noqa: E402
-from radiosity_addon.core.formfactors import shoot  # noqa: E402
+from radiosity_addon.core import formfactors, solvers, spectrum  # noqa: E402
 from radiosity_addon.core.matrix import DenseMatrix  # noqa: E402
 from radiosity_addon.core.plot import save_line_plot  # noqa: E402
 from radiosity_addon.core.raycast import RayCaster  # noqa: E402
@@ -66,11 +65,13 @@ def form_factors(patches, rays, seed, cache):
     for a in (patches.vertices, patches.triangles, patches.tri_patch):
         key.update(np.ascontiguousarray(a).tobytes())
     key.update(f"{rays}/{seed}".encode())
+    # A changed estimator must not be answered from the cache of the old one.
+    key.update(Path(formfactors.__file__).read_bytes())
     path = Path(cache) / f"ff_{key.hexdigest()[:16]}.npz"
     if path.exists():
         with np.load(path) as z:
             return z["F"], dict(json.loads(str(z["stats"])), cached=True)
-    ff = shoot(patches, rays, seed=seed)
+    ff = formfactors.shoot(patches, rays, seed=seed)
     F = ff.matrix.to_dense()
     stats = {k: ff.stats[k] for k in ("rays", "seconds", "density")}
     stats["rays_per_patch"] = rays
@@ -82,7 +83,7 @@ def form_factors(patches, rays, seed, cache):
 def visible_pair_density(patches):
     """Fraction of (i, j) pairs, diagonal included, whose centroids face and see each other.
 
-    The structural density the shooting estimate tends to as rays per patch grow.
+    About the density the shot matrix tends to as the rays per patch grow.
     """
     caster = RayCaster(patches.vertices, patches.triangles)
     c, nrm, n = patches.centroid, patches.normal, patches.n
@@ -464,6 +465,7 @@ def write_blend(case, path, grid=12, sphere_patches=128):
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     build_blender_scene(case, grid, sphere_patches)
+    Path(path).resolve().parent.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()))
 
 
@@ -482,7 +484,7 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--tol", type=float, default=1e-6,
                         help="absolute max |r_i A_i| every method runs to")
-    parser.add_argument("--repeats", type=int, default=5,
+    parser.add_argument("--repeats", type=int, default=7,
                         help="runs per method (the fastest is kept)")
     parser.add_argument("--methods", nargs="*", help="subset of solvers.METHODS")
     parser.add_argument("--blend", type=Path, help="only write the first case as this .blend")
