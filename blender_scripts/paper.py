@@ -328,7 +328,8 @@ def rankings(results, tol):
                 rows.append({"method": m, "seconds": hit["seconds"], "steps": hit["steps"],
                              "iterations": hit["iterations"]})
             else:
-                rows.append({"method": m, "seconds": None, "status": r.get("error") or r["message"]})
+                rows.append({"method": m, "seconds": None,
+                             "status": r.get("error") or r["message"]})
         rows.sort(key=lambda row: np.inf if row["seconds"] is None else row["seconds"])
         table[res["case"]] = rows
     return table
@@ -396,7 +397,8 @@ def tables_markdown(results, tables, command):
         lines.append(
             f"| {r['case']} | {s['n']} | {s['rho_avg']:.3f} | {s['density']:.1%} | "
             f"{s['visible_pair_density']:.1%} | {s['lambda_min']:.4f} | {s['lambda_max']:.4f} | "
-            f"[{g[0]:.3f}, {g[1]:.3f}] | [{s['rho_avg_bounds'][0]:.2f}, {s['rho_avg_bounds'][1]:.2f}]"
+            f"[{g[0]:.3f}, {g[1]:.3f}] | "
+            f"[{s['rho_avg_bounds'][0]:.2f}, {s['rho_avg_bounds'][1]:.2f}]"
             f" | {s['skew']:.2g} | {r['reciprocity']['max_rA']:.2g} "
             f"| {f['rays_per_patch']} rays/patch, {f['seconds']:.2f} s |")
     lines += ["", "### Bounds when rho varies: sphere at rho_avg / 2, walls solved for rho_avg",

@@ -2,7 +2,8 @@
 
 By reciprocity (A_i F_ij = A_j F_ji) G is similar to the symmetric matrix
 
-    S = D^{1/2} G D^{-1/2},   D = diag(A / rho),   S_ij = delta_ij - sqrt(rho_i rho_j) A_i F_ij / sqrt(A_i A_j)
+    S = D^{1/2} G D^{-1/2},   D = diag(A / rho),
+    S_ij = delta_ij - sqrt(rho_i rho_j) A_i F_ij / sqrt(A_i A_j)
 
 so its eigenvalues are real and ``numpy.linalg.eigvalsh`` finds them all (n ~ 1000 in
 a fraction of a second). Estimated form factors are reciprocal only up to their noise:
