@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import time
+from contextlib import closing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,14 +27,15 @@ from .sampling import RaySampler
 from .sparse import CSRMatrix
 
 # Rays per batch: large enough that NumPy's per-call cost vanishes, small enough that
-# a batch's arrays stay in a core's L2 cache (measured: 2^16 beats 2^14 and 2^18).
+# a batch's arrays stay in cache (measured: 2^16 beat 2^14 and 2^18).
 _BATCH_RAYS = 1 << 16
 # Bytes of working memory per ray in flight (origins, directions, temporaries).
 _BYTES_PER_RAY = 256
 # Below this many patches dense storage is always chosen (16 MB at float32).
 _SMALL_N = 2048
-# "auto" uses quadrature up to this many patches (about a second here, see the docs).
-_QUADRATURE_MAX_N = 300
+# "auto" uses quadrature while its visibility rays, (Gauss points)^2 at most, stay
+# below this (about a second here, see the docs).
+_QUADRATURE_MAX_RAYS = 1 << 22
 # Bytes per stored CSR entry while it is built (batch parts, then the concatenation),
 # and while reciprocity transposes and adds (COO keys, sort order, two copies).
 _CSR_BUILD_BYTES, _CSR_RECIPROCITY_BYTES = 16, 64
@@ -91,8 +93,8 @@ def compute_form_factors(patches, *, estimator="auto", rays_per_patch=256, recip
     ----------
     patches : PatchSet
     estimator : {"auto", "shooting", "quadrature"}
-        ``"auto"``: quadrature up to 300 patches (accurate, costs (points per patch)^2
-        rays per pair), shooting beyond.
+        ``"auto"``: quadrature (accurate, O(n^2)) while its visibility rays, at most
+        (3 Gauss points per triangle)^2, stay under 2^22; shooting beyond.
     rays_per_patch : int
         Rays per patch for shooting.
     reciprocity : bool
@@ -115,9 +117,12 @@ def compute_form_factors(patches, *, estimator="auto", rays_per_patch=256, recip
     """
     n, N = patches.n, int(rays_per_patch)
     if estimator == "auto":
-        estimator = "quadrature" if n <= _QUADRATURE_MAX_N else "shooting"
-        why_est = (f"n={n} <= {_QUADRATURE_MAX_N}: quadrature is affordable" if
-                   estimator == "quadrature" else f"n={n} > {_QUADRATURE_MAX_N}: shooting")
+        from .quadrature import DEFAULT_RULE
+
+        rays = (DEFAULT_RULE * len(patches.triangles)) ** 2
+        estimator = "quadrature" if rays <= _QUADRATURE_MAX_RAYS else "shooting"
+        why_est = (f"quadrature needs at most {rays} visibility rays "
+                   f"({'<=' if estimator == 'quadrature' else '>'} {_QUADRATURE_MAX_RAYS})")
     elif estimator in ("shooting", "quadrature"):
         why_est = "requested"
     else:
@@ -290,10 +295,12 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     step = max(1, _BATCH_RAYS // N)
     batches = [(p0, min(n, p0 + step)) for p0 in range(0, n, step)]
     parts = []
-    for p1, part in zip((b[1] for b in batches), caster.map(shooter.batch, batches)):
-        parts.append(part)
-        if progress is not None:
-            progress(p1 / n)
+    # closing(): a cancelling progress callback stops the workers before it propagates.
+    with closing(caster.map(shooter.batch, batches)) as results:
+        for (_, p1), part in zip(batches, results):
+            parts.append(part)
+            if progress is not None:
+                progress(p1 / n)
     M, sky_bins = shooter.finish(parts)
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
                      sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)

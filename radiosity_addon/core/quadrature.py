@@ -38,6 +38,8 @@ _RULES = {
                   [0.445948490915965, 0.445948490915965, 0.108103018168070]]),
         np.array([0.109951743655322] * 3 + [0.223381589678011] * 3)),
 }
+# Points per triangle of the default rule (degree 2).
+DEFAULT_RULE = 3
 # Point-triangle pairs per block: bounds the temporaries (see ``working_bytes``).
 _BLOCK_TERMS = 1 << 17
 # Bytes per point-triangle pair of a block: about 40 live float64 arrays of 3 vectors.
@@ -49,7 +51,7 @@ def working_bytes():
     return _BLOCK_TERMS * _BYTES_PER_TERM
 
 
-def gauss_points(patches, rule=3):
+def gauss_points(patches, rule=DEFAULT_RULE):
     """Quadrature points of every patch: positions (m, 3), weights (m,) in m^2, patch (m,)."""
     bary, w = _RULES[rule]
     v = patches.vertices[patches.triangles]  # (nt, 3, 3)
@@ -105,7 +107,7 @@ def _edge_term(A, B, nx):
         return np.where(s > 0, theta * cn / s, 0.0)
 
 
-def quadrature(patches, *, rule=3, caster=None, progress=None):
+def quadrature(patches, *, rule=DEFAULT_RULE, caster=None, progress=None):
     """Form factors of ``patches`` by quadrature with analytic inner integrals.
 
     Parameters
