@@ -24,6 +24,7 @@ import zipfile
 import numpy as np
 
 from .atomic import pack_json, unpack_json, write_npz
+from .formfactors import FormFactors
 from .matrix import DenseMatrix
 from .sparse import CSRMatrix
 
@@ -106,8 +107,6 @@ def save(path, ff, key):
 
 def load(path, key, n):
     """The FormFactors at ``path`` if it is a whole entry for ``key`` and ``n``, else None."""
-    from .formfactors import FormFactors
-
     if not os.path.exists(path):
         return None
     try:
