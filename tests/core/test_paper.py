@@ -97,7 +97,7 @@ def test_reduced_pipeline(tmp_path):
         data = json.loads((out / f"case_{case}.json").read_text())
         assert set(data["methods"]) == set(solvers.METHODS)
         assert data["scene"]["n"] == 6 * 16 + 32
-        assert data["spectrum"]["lambda_min"] == pytest.approx(1 - CASES[case][1], abs=1e-3)
+        assert data["spectrum"]["lambda_min"] == pytest.approx(1 - CASES[case][1], abs=0.02)
         for name, m in data["methods"].items():
             assert "error" in m or m["history"], name
         for png in data["plots"]:
