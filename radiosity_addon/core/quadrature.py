@@ -69,42 +69,43 @@ def point_to_patches(x, nx, tri, tri_normal, tri_first):
     each patch's triangles start. A triangle counts only where x sees its front, and
     only its part above the horizon of x (Lambert's formula on the clipped polygon).
     """
-    R = tri[None] - x[:, None, None, :]  # (B, nt, 3 vertices, 3)
-    h = np.einsum("btkd,bd->btk", R, nx)
-    front = np.einsum("btd,td->bt", R[:, :, 0], tri_normal) < 0  # x on the front side
+    # Vectors are (3, B, nt) arrays, component first: every loop runs over contiguous
+    # (point, triangle) pairs instead of over length-3 rows.
+    R = tri.transpose(1, 2, 0)[:, :, None, :] - x.T[None, :, :, None]  # (vertex, 3, B, nt)
+    n3 = nx.T[:, :, None]
+    h = (R * n3).sum(axis=1)  # (vertex, B, nt): heights above the horizon of x
+    front = (R[0] * tri_normal.T[:, None, :]).sum(axis=0) < 0  # x on the front side
     above = h >= 0
-    total = np.zeros(h.shape[:2])
-    exit_pt = np.zeros(R.shape[:2] + (3,))
+    total = np.zeros(h.shape[1:])
+    exit_pt = np.zeros(R.shape[1:])
     entry_pt = np.zeros_like(exit_pt)
     for k in range(3):
-        P, Q = R[:, :, k], R[:, :, (k + 1) % 3]
-        hp, hq = h[:, :, k], h[:, :, (k + 1) % 3]
-        ap, aq = above[:, :, k], above[:, :, (k + 1) % 3]
+        P, Q = R[k], R[(k + 1) % 3]
+        hp, hq = h[k], h[(k + 1) % 3]
+        ap, aq = above[k], above[(k + 1) % 3]
         with np.errstate(invalid="ignore", divide="ignore"):
             t = np.where(ap != aq, hp / (hp - hq), 0.0)
-        cross_pt = P + t[..., None] * (Q - P)
-        A = np.where(ap[..., None], P, cross_pt)
-        B = np.where(aq[..., None], Q, cross_pt)
-        total += np.where(ap | aq, _edge_term(A, B, nx), 0.0)
-        exit_pt += np.where((ap & ~aq)[..., None], cross_pt, 0.0)
-        entry_pt += np.where((~ap & aq)[..., None], cross_pt, 0.0)
-    clipped = above.any(axis=2) & ~above.all(axis=2)
+        cross_pt = P + t * (Q - P)
+        total += np.where(ap | aq, _edge_term(np.where(ap, P, cross_pt),
+                                              np.where(aq, Q, cross_pt), n3), 0.0)
+        exit_pt += np.where(ap & ~aq, cross_pt, 0.0)
+        entry_pt += np.where(~ap & aq, cross_pt, 0.0)
+    clipped = above.any(axis=0) & ~above.all(axis=0)
     # Along the horizon from where the contour left the upper half-space to where it came back.
-    total += np.where(clipped, _edge_term(exit_pt, entry_pt, nx), 0.0)
+    total += np.where(clipped, _edge_term(exit_pt, entry_pt, n3), 0.0)
     # Counter-clockwise seen from the front gives a negative contour sum.
     per_tri = np.where(front, -total / (2.0 * np.pi), 0.0)
     return np.add.reduceat(per_tri, tri_first[:-1], axis=1)
 
 
-def _edge_term(A, B, nx):
-    """Lambert's edge term theta * unit(A x B) . n for (B, nt, 3) edge endpoints."""
-    c = np.cross(A, B)
-    s = np.linalg.norm(c, axis=-1)
-    d = np.einsum("btd,btd->bt", A, B)
-    theta = np.arctan2(s, d)
-    cn = np.einsum("btd,bd->bt", c, nx)
+def _edge_term(A, B, n3):
+    """Lambert's edge term theta * unit(A x B) . n for (3, B, nt) edge endpoints."""
+    c = np.stack([A[1] * B[2] - A[2] * B[1], A[2] * B[0] - A[0] * B[2],
+                  A[0] * B[1] - A[1] * B[0]])
+    s = np.sqrt((c * c).sum(axis=0))
+    theta = np.arctan2(s, (A * B).sum(axis=0))
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(s > 0, theta * cn / s, 0.0)
+        return np.where(s > 0, theta * (c * n3).sum(axis=0) / s, 0.0)
 
 
 def quadrature(patches, *, rule=DEFAULT_RULE, caster=None, progress=None):
