@@ -8,7 +8,9 @@ ratios are reported.
 Sections of the JSON:
 
 - ``matvec``: F @ B for the (n, 3) radiosities of the standard scene, as the system
-  computes it (one mat-vec per column) and as one skinny product;
+  computes it (one mat-vec per column) and as one skinny product; ``layouts_ms`` the
+  same product in three NumPy layouts;
+- ``gauss_seidel_blocks``: sweeps and seconds to 1e-6 against the block size;
 - ``cost``: per method, seconds per iteration (per n shots for progressive and feda,
   the whole solve for direct) and its ratio to the mat-vec;
 - ``to_tolerance``: per case A-F and relative tolerance, each method's seconds,
@@ -68,6 +70,26 @@ def matvec_times(system, reps):
             "one_product_ms": 1e3 * min_time(lambda: system.F.matmul(B), reps)}
 
 
+def layouts(F, reps):
+    """F @ X for (n, 3) X in three layouts, ms: one skinny product, X^T F^T, and one
+    mat-vec per column (float32 F, as stored)."""
+    X = np.random.default_rng(0).random((F.shape[0], 3)).astype(F.dtype)
+    XT = np.ascontiguousarray(X.T)
+    return {"F @ X": 1e3 * min_time(lambda: F @ X, reps),
+            "X.T @ F.T": 1e3 * min_time(lambda: XT @ F.T, reps),
+            "per column": 1e3 * min_time(lambda: [F @ XT[c] for c in range(3)], reps)}
+
+
+def block_study(make, blocks, tol=1e-6):
+    """Gauss-Seidel sweeps and seconds to ``tol`` against the block size."""
+    out = {}
+    for k in blocks:
+        res = METHODS["gauss_seidel"](make(), tol=tol, block=k)
+        out[str(k)] = {"iterations": res.iterations, "seconds": res.seconds,
+                       "converged": res.converged}
+    return out
+
+
 def per_iteration(make, name, iters, rounds):
     """Seconds per iteration (per n shots; per solve for direct) and its ratio to the
     mat-vec F @ B (n, 3) as the system computes it.
@@ -114,17 +136,20 @@ def to_tolerance(make, tols, reference):
     return out
 
 
-def crossover(grids, rays, rho_levels, tol):
-    """Direct against GS, CG and Chebyshev (estimated bounds) as n grows."""
+def crossover(sizes, rays, rho_levels, tol):
+    """Direct against GS, CG and Chebyshev (estimated bounds) as n grows.
+
+    ``sizes``: (grid, sphere_patches) pairs of the case-A geometry.
+    """
     rows = []
-    for grid in grids:
-        patches, _ = sphere_in_room("A", grid, 128)
+    for grid, sphere in sizes:
+        patches, _ = sphere_in_room("A", grid, sphere)
         F = shoot(patches, rays, seed=1).matrix
         for rho in rho_levels:
             make = lambda: RadiositySystem(F, np.full((patches.n, 3), rho) * COLOUR,  # noqa
                                            np.repeat(patches.emission[:, :1], 3, 1),
                                            patches.area)
-            row = {"n": patches.n, "rho": rho}
+            row = {"n": patches.n, "rho": rho, "density": F.density}
             for name in ("direct", "gauss_seidel", "cg", "chebyshev_est"):
                 res = METHODS[name](make(), tol=tol, fallback=None)
                 row[name] = {"seconds": res.seconds, "converged": res.converged,
@@ -132,8 +157,8 @@ def crossover(grids, rays, rho_levels, tol):
             row["auto"] = choose_method(make(), tol)[0]
             rows.append(row)
             print(f"  n={row['n']} rho={rho}: " + ", ".join(
-                f"{k} {row[k]['seconds']:.3f}s" for k in ("direct", "gauss_seidel", "cg",
-                                                          "chebyshev_est")), flush=True)
+                f"{k} {1e3 * row[k]['seconds']:.1f} ms" for k in
+                ("direct", "gauss_seidel", "cg", "chebyshev_est")), flush=True)
     return rows
 
 
@@ -210,6 +235,8 @@ def main(argv=None):
     result["scene"] = {"case": "D", "n": system.n, "density": system.F.density,
                        "rho_avg": system.rho_avg().tolist()}
     result["matvec"] = matvec_times(system, 51)
+    result["layouts_ms"] = layouts(system.F.to_dense(), 31)
+    result["gauss_seidel_blocks"] = block_study(make, (32, 64, 128, 256, 512))
     print(f"  n={system.n} mat-vec {result['matvec']}", flush=True)
     result["cost"] = {}
     for name in METHODS:
@@ -235,8 +262,10 @@ def main(argv=None):
 
     print("crossover (auto rule)", flush=True)
     # shoot() returned an all-zero F from n ~ 2000 up (grid 18) when this was written.
-    grids = (6, 9, 12) if args.quick else (6, 9, 12, 14, 16)
-    result["crossover"] = crossover(grids, 256, (0.5, 0.9), 1e-6)
+    sizes = [(3, 8), (4, 8), (3, 128), (4, 128), (6, 128), (9, 128), (12, 128), (14, 128),
+             (16, 128)]
+    result["crossover"] = crossover(sizes[:5] if args.quick else sizes, 256, (0.5, 0.9),
+                                    1e-6)
     result["seconds"] = time.perf_counter() - t0
     path = os.path.join(args.out, "solvers.json")
     with open(path, "w") as f:

@@ -64,7 +64,7 @@ def solve_chebyshev(system, mon, x0, bounds=None):
     return iterate(system, mon, B, a, b)
 
 
-def spectrum_bounds(system, steps=16, seed=0):
+def spectrum_bounds(system, steps=8, seed=0):
     """Per-column estimates (a, b) of the extreme eigenvalues of G, from Arnoldi.
 
     Arnoldi on S = D^1/2 G D^-1/2 (D = A / rho) for every column at once: S has G's
@@ -75,26 +75,28 @@ def spectrum_bounds(system, steps=16, seed=0):
     Gerschgorin's 1 + max rho_i s_i and a kept above 0.
     """
     n, c = system.n, system.channels
-    active = system.rho > 0
-    Dh = np.sqrt(np.where(active, system.area[:, None] / np.where(active, system.rho, 1.0),
-                          0.0))
+    active = system.rho.T > 0
+    # Held transposed, (c, n): one batched product per Gram-Schmidt pass.
+    Dh = np.sqrt(np.where(active, system.area / np.where(active, system.rho.T, 1.0), 0.0))
     Dh_inv = np.divide(1.0, Dh, out=np.zeros_like(Dh), where=Dh > 0)
+    rhoT = np.ascontiguousarray(system.rho.T)
     k = max(1, min(steps, n))
-    V = np.zeros((k + 1, n, c))
+    V = np.zeros((c, k + 1, n))
     H = np.zeros((k + 1, k, c))
-    v = np.random.default_rng(seed).random((n, c)) * active
-    V[0] = v / np.maximum(np.linalg.norm(v, axis=0), 1e-300)
+    v = np.random.default_rng(seed).random((c, n)) * active
+    V[:, 0] = v / np.maximum(np.linalg.norm(v, axis=1), 1e-300)[:, None]
     for j in range(k):
-        w = Dh * system.apply(Dh_inv * V[j])
+        x = Dh_inv * V[:, j]
+        w = Dh * (x - rhoT * system.FBT(x))
         for _ in range(2):  # Gram-Schmidt twice keeps V orthonormal
-            h = np.einsum("kij,ij->kj", V[:j + 1], w)
-            w -= np.einsum("kj,kij->ij", h, V[:j + 1])
-            H[:j + 1, j] += h
-        H[j + 1, j] = np.linalg.norm(w, axis=0)
-        V[j + 1] = w / np.maximum(H[j + 1, j], 1e-300)
+            h = np.matmul(V[:, :j + 1], w[:, :, None])[:, :, 0]
+            w -= np.matmul(h[:, None, :], V[:, :j + 1])[:, 0]
+            H[:j + 1, j] += h.T
+        H[j + 1, j] = np.linalg.norm(w, axis=1)
+        V[:, j + 1] = w / np.maximum(H[j + 1, j], 1e-300)[:, None]
     gersh = 1.0 + (system.rho * system.row_sums()[:, None]).max(axis=0)
     a, b = np.ones(c), np.ones(c)
-    for col in np.flatnonzero(active.any(axis=0)):
+    for col in np.flatnonzero(active.any(axis=1)):
         # Stop at an invariant subspace (h_j+1,j ~ 0): its Ritz values are exact.
         sub = np.abs(H[1:, :, col].diagonal())
         small = np.flatnonzero(sub <= 1e-10 * np.abs(H[:, :, col]).max())
@@ -108,7 +110,7 @@ def spectrum_bounds(system, steps=16, seed=0):
 
 
 @solver("chebyshev_est", fallback="gauss_seidel", diverge=_DIVERGE)
-def solve_chebyshev_est(system, mon, x0, krylov_steps=16):
+def solve_chebyshev_est(system, mon, x0, krylov_steps=8):
     """Chebyshev with bounds from ``krylov_steps`` Arnoldi steps, ambient start."""
     a, b = spectrum_bounds(system, krylov_steps)
     B = ambient_start(system) if x0 is None else np.array(x0, dtype=np.float64)
