@@ -15,6 +15,7 @@ scene at the results. See docs/batch.md and docs/daylight.md.
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import json
 import os
 import sys
@@ -39,6 +40,13 @@ def _frames(text):
     if last < first:
         raise argparse.ArgumentTypeError(f"frame range {text} is empty")
     return first, last
+
+
+def _date(text):
+    try:
+        return dt.date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected YYYY-MM-DD, got {text!r}") from None
 
 
 def parser():
@@ -81,6 +89,18 @@ def parser():
     g.add_argument("--results", metavar="FILE.npz",
                    help="results file of the frames (shared by chunks)")
     g.add_argument("--no-daylight-factor", action="store_true")
+    g.add_argument("--location", type=float, nargs=2, metavar=("LAT", "LON"),
+                   help="key the scene's sun lamp from the solar position here (degrees, "
+                        "north and east positive) over the frames baked")
+    g.add_argument("--date", type=_date, help="with --location: the day, YYYY-MM-DD")
+    g.add_argument("--hours", type=float, nargs=2, metavar=("FIRST", "LAST"),
+                   default=(8.0, 18.0), help="with --location: local clock hours of the "
+                                             "first and last frame of the scene")
+    g.add_argument("--utc-offset", type=float, default=0.0, help="with --location: hours")
+    g.add_argument("--north-offset", type=float, default=0.0,
+                   help="with --location: degrees north is turned from +Y, anticlockwise")
+    g.add_argument("--clear-day", action="store_true",
+                   help="with --location: key the sun's strength to clear-day values too")
     g.add_argument("--attach", action="store_true",
                    help="bake nothing: point the scene at --results (the frames baked by the "
                         "chunks) and save it, for playback and rendering")
@@ -174,6 +194,8 @@ def run(args):
     out = _output_path(args, blend)
     if args.attach:
         return _attach(args, context.scene, out)
+    if args.location:
+        _key_sun(args, context.scene, daylight)
     progress = Progress()
     t = time.perf_counter()
     try:
@@ -214,6 +236,18 @@ def run(args):
     print(f"bake.py: {report['patches']} patches, {what}, "
           f"{report['seconds']['batch_total']:.2f} s" + (f"; saved {out}" if out else ""),
           file=sys.stderr)
+
+
+def _key_sun(args, scene, daylight):
+    """Key the scene's sun lamp from ``--location``, ``--date`` and ``--hours``."""
+    if args.date is None:
+        raise Failure("--location needs --date YYYY-MM-DD")
+    suns = [ob for ob in scene.objects if ob.type == "LIGHT" and ob.data.type == "SUN"]
+    if len(suns) != 1:
+        raise Failure(f"--location keys the scene's sun lamp, but it has {len(suns)}")
+    daylight.animate_sun(suns[0], *args.location, args.date, args.hours,
+                         (scene.frame_start, scene.frame_end), utc_offset=args.utc_offset,
+                         north_offset=args.north_offset, clear_day=args.clear_day)
 
 
 def _attach(args, scene, out):

@@ -77,11 +77,14 @@ def test_missing_file_is_a_clear_error(tmp_path):
 
 
 def test_daylight_chunks_in_two_processes_match_one_run(empty_scene, tmp_path):
-    window_room_animation()
+    _, sun = window_room_animation()
+    sun.animation_data_clear()  # the script keys it from the place and the date instead
+    sun.data.animation_data_clear()
     blend = tmp_path / "room.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     common = [blend, "--daylight", "--sky", "CIE_CLEAR", "--cache", tmp_path / "ff",
-              "--no-save", "--no-daylight-factor"]
+              "--no-save", "--no-daylight-factor", "--location", 48, 2, "--date",
+              "2024-10-15", "--hours", 9, 16, "--utc-offset", 2, "--clear-day"]
     one = _run(*common, "--results", tmp_path / "one.npz")
     assert one.returncode == 0, one.stderr
     procs = [subprocess.Popen([sys.executable, SCRIPT, *map(str, common), "--frames", f,
@@ -92,6 +95,8 @@ def test_daylight_chunks_in_two_processes_match_one_run(empty_scene, tmp_path):
     a, b = frame_cache.load(tmp_path / "one.npz"), frame_cache.load(tmp_path / "chunks.npz")
     assert list(b.frames) == [1, 2, 3, 4]
     np.testing.assert_allclose(b.arrays["radiance"], a.arrays["radiance"], rtol=1e-6)
+    lux = a.arrays["lux"]
+    assert lux[2].mean() > 2 * lux[0].mean()  # the keyed sun climbs from 9:00 to 14:40
     lit = tmp_path / "room_lit.blend"
     out = _run(blend, "--daylight", "--attach", "--results", tmp_path / "chunks.npz",
                "--output", lit)
