@@ -243,17 +243,18 @@ def bake_daylight(context, objects, settings, ds, progress=None, instancers=(),
     if not frames:
         raise BakeError(f"no frames to bake: frame range {first}-{last} is empty")
     current, notes, lights, failed = scene.frame_current, [], [], {}
-    try:
-        for k, f in enumerate(frames):
-            say("read frames", k / len(frames))
-            scene.frame_set(f)
-            try:
-                lights.append(frame_light(context, ds, notes))
-            except Exception as exc:  # noqa: BLE001 - one frame fails, the others go on
-                failed[f] = f"{type(exc).__name__}: {exc}"
-                lights.append(None)
-    finally:
-        scene.frame_set(current)
+    with handlers.suspended():  # the old results must not be written while stepping
+        try:
+            for k, f in enumerate(frames):
+                say("read frames", k / len(frames))
+                scene.frame_set(f)
+                try:
+                    lights.append(frame_light(context, ds, notes))
+                except Exception as exc:  # noqa: BLE001 - one frame fails, the others go on
+                    failed[f] = f"{type(exc).__name__}: {exc}"
+                    lights.append(None)
+        finally:
+            scene.frame_set(current)
     seconds["read_frames"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import sys
+from contextlib import contextmanager
 
 import bpy
 import numpy as np
@@ -26,6 +27,7 @@ PER_FRAME = (("radiance", ""), ("lux", "_lux"), ("lux_fc", "_lux_fc"))
 
 _loaded = {}  # absolute path -> (mtime, FrameResults)
 _reported = set()  # messages already printed (a failing handler must not flood stderr)
+_suspended = [0]  # > 0 while a bake steps through the frames itself
 
 
 def results_path(scene):
@@ -95,9 +97,21 @@ def show_frame(scene, res, frame) -> bool:
     return True
 
 
+@contextmanager
+def suspended():
+    """``with suspended():`` frame changes write nothing (a bake reading its frames)."""
+    _suspended[0] += 1
+    try:
+        yield
+    finally:
+        _suspended[0] -= 1
+
+
 @bpy.app.handlers.persistent
 def on_frame_change(scene, depsgraph=None):
     """``frame_change_post`` handler (never raises: a failure is printed once)."""
+    if _suspended[0]:
+        return
     try:
         apply_frame(scene)
     except Exception as exc:  # noqa: BLE001 - a handler must not break playback

@@ -107,3 +107,17 @@ def test_animation_render_shows_each_frames_lighting(empty_scene, tmp_path):
     anim = read_png(str(tmp_path / "anim_0003.png")).astype(float)
     np.testing.assert_array_equal(anim, still(3))
     assert np.abs(anim - still(1)).mean() > 1.0
+
+
+def test_suspended_handler_writes_nothing(empty_scene, tmp_path):
+    objects, _ = window_room_animation()
+    daylight.bake_daylight(bpy.context, objects, empty_scene.radiosity,
+                           daylight.DaylightSettings(sky="CIE_CLEAR", daylight_factor=False,
+                                                     results_path=str(tmp_path / "r.npz")))
+    floor = bpy.data.objects["Floor"]
+    shown = _colours(floor, "Radiosity")
+    with handlers.suspended():
+        empty_scene.frame_set(4)
+    np.testing.assert_array_equal(_colours(floor, "Radiosity"), shown)
+    empty_scene.frame_set(4)
+    assert not np.array_equal(_colours(floor, "Radiosity"), shown)
