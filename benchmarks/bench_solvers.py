@@ -13,10 +13,10 @@ Sections of the JSON:
 - ``gauss_seidel_blocks``: sweeps and seconds to 1e-6 against the block size;
 - ``cost``: per method, seconds per iteration (per n shots for progressive and feda,
   the whole solve for direct) and its ratio to the mat-vec;
-- ``to_tolerance``: per case A-F and relative tolerance, each method's seconds,
-  iterations, steps and outcome;
-- ``crossover``: direct against the fastest iterative method as n grows (the
-  ``method="auto"`` rule).
+- ``to_tolerance``: per case A-F and relative tolerance, each method's seconds
+  (fastest of 3 runs; 1 for progressive and feda), iterations, steps and outcome;
+- ``crossover``: direct against Gauss-Seidel, CG and Chebyshev as n grows, fastest
+  of 3 runs (the ``method="auto"`` rule).
 
 Run: ``make bench-solvers`` or ``python benchmarks/bench_solvers.py --out out/bench``
 (``--quick`` for a smaller, faster run; ``--table`` for only the stability catalogue
@@ -123,12 +123,18 @@ def per_iteration(make, name, iters, rounds):
             "ratio": min(seconds) / min(matvecs), "ratios": [round(r, 3) for r in ratios]}
 
 
+def fastest(run, repeats):
+    """The result with the least ``seconds`` of ``repeats`` runs (shared machine)."""
+    return min((run() for _ in range(repeats)), key=lambda res: res.seconds)
+
+
 def to_tolerance(make, tols, reference):
     out = {}
     for tol in tols:
         row = {}
         for name, fn in METHODS.items():
-            res = fn(make(), tol=tol, reference=reference, fallback=None)
+            res = fastest(lambda: fn(make(), tol=tol, reference=reference, fallback=None),
+                          1 if name in SHOOTING else 3)
             row[name] = {"seconds": res.seconds, "iterations": res.iterations,
                          "steps": res.steps, "converged": res.converged, "info": res.info,
                          "matvecs": res.matvecs, "message": res.message}
@@ -151,7 +157,7 @@ def crossover(sizes, rays, rho_levels, tol):
                                            patches.area)
             row = {"n": patches.n, "rho": rho, "density": F.density}
             for name in ("direct", "gauss_seidel", "cg", "chebyshev_est"):
-                res = METHODS[name](make(), tol=tol, fallback=None)
+                res = fastest(lambda: METHODS[name](make(), tol=tol, fallback=None), 3)
                 row[name] = {"seconds": res.seconds, "converged": res.converged,
                              "iterations": res.iterations}
             row["auto"] = choose_method(make(), tol)[0]
