@@ -176,3 +176,14 @@ def test_average_daylight_factor_agrees_with_the_bre_formula(room):
     floor = np.array([nm == "Floor" for nm in patches.names])
     mean_floor = patches.area[floor] @ df[floor] / patches.area[floor].sum()
     assert mean_floor == pytest.approx(bre, rel=0.1)
+
+
+def test_sky_irradiance_is_the_same_from_sparse_escape_bins(room):
+    from radiosity_addon.core.sparse import CSRMatrix
+
+    patches, caster, ff = room
+    sparse = formfactors.FormFactors(ff.matrix, ff.sky, ff.rays_per_patch,
+                                     sky_bins=CSRMatrix.from_dense(np.asarray(ff.sky_bins)))
+    L = sky.cie_clear([0.3, -0.5, 0.8], 40.0)
+    np.testing.assert_allclose(daylight.sky_irradiance(sparse, L),
+                               daylight.sky_irradiance(ff, L), rtol=1e-5, atol=1e-9)
