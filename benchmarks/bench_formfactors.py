@@ -130,11 +130,13 @@ def throughput(patches, rays_per_patch, repeats=5):
         times["pipeline"].append(pipeline())
     count = patches.n * rays_per_patch
     raw_s, pipe_s = min(times["raw"]), min(times["pipeline"])
+    pairs = [r / p for r, p in zip(times["raw"], times["pipeline"])]
     return {"triangles": len(patches.triangles), "patches": patches.n,
             "rays_per_patch": rays_per_patch, "rays": count, "threads": caster.threads,
             "raw_rays_per_s": count / raw_s, "pipeline_rays_per_s": count / pipe_s,
-            "ratio": raw_s / pipe_s,
-            "pair_ratios": [r / p for r, p in zip(times["raw"], times["pipeline"])]}
+            "ratio": raw_s / pipe_s, "median_pair_ratio": float(np.median(pairs)),
+            "pair_ratios": pairs, "raw_seconds": times["raw"],
+            "pipeline_seconds": times["pipeline"]}
 
 
 # Analytic face-to-face form factors of a cube (PAPER.md section 6).
@@ -237,7 +239,7 @@ def main(argv=None):
             divisions=(6,), rays=(250, 1000), seeds=2)
     else:
         room, runs, acc_kw = room_scene(), (2048, 256), {}
-    tp, tp_short = (throughput(room, N, repeats=3 if args.quick else 7) for N in runs)
+    tp, tp_short = (throughput(room, N, repeats=3 if args.quick else 9) for N in runs)
     acc = cube_study(**acc_kw)
     result = {"pipeline_rays_per_s": tp["pipeline_rays_per_s"],
               "raw_rays_per_s": tp["raw_rays_per_s"], "ratio": tp["ratio"],
@@ -255,7 +257,8 @@ def main(argv=None):
     with open(path, "w") as f:
         json.dump(result, f, indent=1)
     print(f"throughput: pipeline {tp['pipeline_rays_per_s'] / 1e6:.2f} Mrays/s, raw "
-          f"{tp['raw_rays_per_s'] / 1e6:.2f} Mrays/s, ratio {tp['ratio']:.3f} "
+          f"{tp['raw_rays_per_s'] / 1e6:.2f} Mrays/s, ratio {tp['ratio']:.3f} (median of "
+          f"pairs {tp['median_pair_ratio']:.3f}) "
           f"({tp['rays']} rays, {tp['triangles']} triangles, {tp['threads']} threads); "
           f"short run ({tp_short['rays']} rays): ratio {tp_short['ratio']:.3f}")
     for r in acc:
