@@ -1,6 +1,7 @@
 """Form-factor benchmark: pipeline throughput against raw Embree, and the cube accuracy study.
 
-Writes ``formfactors.json`` (and ``formfactors_accuracy.png``) to ``--out``:
+Writes ``formfactors.json``, ``formfactors.md`` (the tables of docs/form_factors.md)
+and ``formfactors_accuracy.png`` to ``--out``:
 
 - ``throughput``: ``shoot()`` (generation + tracing + accumulation) against Embree
   alone tracing the very same rays on the same threads, on a room with boxes of tens
@@ -180,7 +181,10 @@ def cube_study(divisions=(6, 9, 13), rays=(250, 1000, 4000), seeds=5, quadrature
             for seed in range(seeds):
                 ff = shoot(cube, N, seed=seed)
                 plain.append(_face_table(cube, ff))
-                recip.append(_face_table(cube, apply_reciprocity(ff, cube.area)))
+                t = time.perf_counter()
+                sym = apply_reciprocity(ff, cube.area)
+                sym.stats["seconds"] = ff.stats["seconds"] + time.perf_counter() - t
+                recip.append(_face_table(cube, sym))
             rows.append(_summary(cube.n, "shooting", N, plain))
             rows.append(_summary(cube.n, "shooting+reciprocity", N, recip))
         ff = quadrature(cube, rule=quadrature_rule)
@@ -225,6 +229,30 @@ def _plot(path, rows):
     return path
 
 
+def markdown(result):
+    """The throughput and accuracy tables of ``docs/form_factors.md`` from a result."""
+    lines = ["| run | rays | pipeline Mrays/s | raw Mrays/s | ratio (best times) | "
+             "ratio (median of pairs) |", "|---|---|---|---|---|---|"]
+    for name, tp in (("bake-sized", result["throughput"]),
+                     ("short", result["throughput_short"])):
+        lines.append(f"| {name}: {tp['patches']} patches x {tp['rays_per_patch']} rays, "
+                     f"{tp['triangles']} triangles, {tp['threads']} threads | {tp['rays']} | "
+                     f"{tp['pipeline_rays_per_s'] / 1e6:.2f} | {tp['raw_rays_per_s'] / 1e6:.2f} | "
+                     f"{tp['ratio']:.3f} | {tp['median_pair_ratio']:.3f} |")
+    lines += ["", "| patches | estimator | rays per patch (per pair for quadrature) | "
+              "face row sums: max error | opposite faces: max rel. error | "
+              "adjacent faces: max rel. error | seconds |", "|---|---|---|---|---|---|---|"]
+    def pct(r, k, digits=3):
+        spread = f" ± {100 * r[k + '_std']:.{digits}f}" if r["seeds"] > 1 else ""
+        return f"{100 * r[k]:.{digits}f} %{spread}"
+
+    for r in result["accuracy"]:
+        lines.append(f"| {r['patches']} | {r['estimator']} | {r['rays_per_patch']} | "
+                     f"{pct(r, 'row_sum_err', 4)} | {pct(r, 'opposite_err')} | "
+                     f"{pct(r, 'adjacent_err')} | {r['seconds']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/bench")
@@ -256,6 +284,8 @@ def main(argv=None):
     path = os.path.join(args.out, "formfactors.json")
     with open(path, "w") as f:
         json.dump(result, f, indent=1)
+    with open(os.path.join(args.out, "formfactors.md"), "w") as f:
+        f.write(markdown(result))
     print(f"throughput: pipeline {tp['pipeline_rays_per_s'] / 1e6:.2f} Mrays/s, raw "
           f"{tp['raw_rays_per_s'] / 1e6:.2f} Mrays/s, ratio {tp['ratio']:.3f} (median of "
           f"pairs {tp['median_pair_ratio']:.3f}) "
