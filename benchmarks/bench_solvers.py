@@ -14,7 +14,8 @@ Sections of the JSON:
 - ``cost``: per method, seconds per iteration (per n shots for progressive and feda,
   the whole solve for direct) and its ratio to the mat-vec;
 - ``to_tolerance``: per case A-F and relative tolerance, each method's seconds
-  (fastest of 3 runs; 1 for progressive and feda), iterations, steps and outcome;
+  (fastest of 3 runs after a warm-up; one run for progressive and feda), iterations,
+  steps and outcome;
 - ``crossover``: direct against Gauss-Seidel, CG and Chebyshev as n grows, fastest
   of 3 runs (the ``method="auto"`` rule).
 
@@ -124,7 +125,9 @@ def per_iteration(make, name, iters, rounds):
 
 
 def fastest(run, repeats):
-    """The result with the least ``seconds`` of ``repeats`` runs (shared machine)."""
+    """The result with the least ``seconds`` of ``repeats`` runs (shared machine),
+    after one untimed run (the first LAPACK call after ray tracing took ~10 ms)."""
+    run()
     return min((run() for _ in range(repeats)), key=lambda res: res.seconds)
 
 
@@ -133,8 +136,8 @@ def to_tolerance(make, tols, reference):
     for tol in tols:
         row = {}
         for name, fn in METHODS.items():
-            res = fastest(lambda: fn(make(), tol=tol, reference=reference, fallback=None),
-                          1 if name in SHOOTING else 3)
+            run = lambda: fn(make(), tol=tol, reference=reference, fallback=None)  # noqa
+            res = run() if name in SHOOTING else fastest(run, 3)
             row[name] = {"seconds": res.seconds, "iterations": res.iterations,
                          "steps": res.steps, "converged": res.converged, "info": res.info,
                          "matvecs": res.matvecs, "message": res.message}

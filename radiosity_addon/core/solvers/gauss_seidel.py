@@ -32,10 +32,11 @@ def sweeps(system, mon, x0, w, block):
 
     The sweep works on the correction d of B = B_base + d against the residual
     r_base of B_base, so float32 products err relative to d (see ``base.Residual``).
+    Each block's views are made once and every operation writes into them: at
+    n ~ 1000 the sweep's cost is its number of NumPy calls.
     """
     n, c = system.n, system.channels
     k = block_size(n, block)
-    bounds = [(s, min(n, s + k)) for s in range(0, n, k)]
     rhoT = np.ascontiguousarray(system.rho.T)
     scaleT = w / (1.0 - rhoT * system.F.diagonal())
     base = start_from_emission(system, x0)
@@ -44,22 +45,35 @@ def sweeps(system, mon, x0, w, block):
     dT32 = dT.astype(system.F.dtype)
     RT = rbaseT.copy()
     prod = np.empty((c, k), dtype=system.F.dtype)
+    tmp = np.empty((c, k))
+    # Dense storage gives row blocks as views; other storage builds them per sweep
+    # rather than holding a dense copy of F.
+    keep = system.F.storage == "dense"
+    blocks = []
+    for s in range(0, n, k):
+        e, m = min(n, s + k), min(n, s + k) - s
+        blocks.append(((s, e), system.F.rows(s, e) if keep else None,
+                       list(zip(dT32, prod[:, :m])), prod[:, :m],
+                       RT[:, s:e], rbaseT[:, s:e], dT[:, s:e], rhoT[:, s:e],
+                       scaleT[:, s:e], dT32[:, s:e], tmp[:, :m]))
     steps = 0
     # RT is the residual seen during the sweep, an estimate that the monitor
     # confirms on the true residual before it accepts convergence.
     while not mon.done(base + dT.T, RT.T, steps, exact=False, copy=False):
         if mon.restart is not None:
-            base, rbaseT = base + dT.T, mon.restart.T.copy()
+            base = base + dT.T
+            rbaseT[:] = mon.restart.T
             dT[:], dT32[:] = 0.0, 0.0
-        for s, e in bounds:
-            Fb, p = system.F.rows(s, e), prod[:, :e - s]
-            for j in range(c):
-                np.dot(Fb, dT32[j], out=p[j])
-            rb = RT[:, s:e]
-            np.subtract(rbaseT[:, s:e], dT[:, s:e], out=rb)
-            rb += rhoT[:, s:e] * p
-            dT[:, s:e] += scaleT[:, s:e] * rb
-            dT32[:, s:e] = dT[:, s:e]
+        for (s, e), Fb, columns, p, r, rbase, d, rho, scale, d32, t in blocks:
+            Fb = system.F.rows(s, e) if Fb is None else Fb
+            for x, pj in columns:
+                np.dot(Fb, x, out=pj)
+            np.multiply(rho, p, out=t)
+            np.subtract(rbase, d, out=r)
+            r += t
+            np.multiply(scale, r, out=t)
+            d += t
+            d32[...] = d
         system.matvecs += 1
         steps += n
     return mon.result(base + dT.T)
