@@ -52,6 +52,14 @@ def test_no_leaks_or_self_hits_far_from_the_origin_and_at_large_scale():
     np.testing.assert_allclose(ff.row_sums(), 1.0, atol=1e-6)
     small = cube_scene(3, side=1e-3, offset=(10.0, 10.0, 10.0))
     np.testing.assert_allclose(shoot(small, 512).row_sums(), 1.0, atol=1e-6)
+    # Edges along no axis: a rotated cube.
+    q, _ = np.linalg.qr(np.random.default_rng(7).normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))
+    cube = cube_scene(4)
+    tilted = patch_set([(cube.vertices @ q.T, cube.triangles, cube.tri_patch)])
+    ff = shoot(tilted, 512)
+    np.testing.assert_allclose(ff.row_sums(), 1.0, atol=1e-6)
+    assert ff.stats["back_hits"] == 0
 
 
 def test_cube_face_factors_match_the_analytic_values():
