@@ -324,7 +324,8 @@ class _Shooter:
         # Dense counting (one bincount over P * (n + 2) keys) while n is not much more
         # than N; beyond, sorting the keys of the rays costs less than clearing rows.
         self.dense_keys = self.n + 2 <= 8 * N
-        keys = np.int32 if self.dense_keys else np.int64
+        step = max(1, _BATCH_RAYS // N)
+        keys = np.int32 if step * (self.n + 2) < 2 ** 31 else np.int64  # int32 sorts faster
         # Per triangle, one row (a single np.take per ray): its unit normal as float32
         # bits and its patch (the column it counts in). The extra last row, picked by a
         # miss's index -1, has a zero normal and the miss column n.
@@ -334,7 +335,6 @@ class _Shooter:
         self.hit_table[:nt, 3] = patches.tri_patch
         self.hit_table[nt, 3] = self.n
         # Key offset of every ray of a batch: its patch's row times the row width n + 2.
-        step = max(1, _BATCH_RAYS // N)
         self.row_key = np.repeat(np.arange(step, dtype=keys) * (self.n + 2), N)
         self.F = np.zeros((self.n, self.n), np.float32) if storage == "dense" else None
         self.bins = (np.zeros((self.n, skydirs.NBINS), np.float32)
@@ -355,30 +355,35 @@ class _Shooter:
         key[facing > 0] = n + 1  # the back of a surface: absorbed, counted in column n + 1
         key += self.row_key[:P * N]
         esc = np.flatnonzero(prim < 0)
-        sky = np.bincount(esc // N * skydirs.NBINS + skydirs.bin_index(d[esc]),
-                          minlength=P * skydirs.NBINS).reshape(P, skydirs.NBINS)
+        sky_key = esc // N * skydirs.NBINS + skydirs.bin_index(d[esc])
         scale = np.float32(1.0 / N)
         if self.dense_keys:
             counts = np.bincount(key, minlength=P * (n + 2)).reshape(P, n + 2)
             back = int(counts[:, n + 1].sum())
-            if self.F is not None:
+            if self.F is not None:  # dense storage: straight into the batch's rows
                 np.multiply(counts[:, :n], scale, out=self.F[p0:p1], casting="unsafe")
-                np.multiply(sky, scale, out=self.bins[p0:p1], casting="unsafe")
+                self._dense_sky(p0, p1, sky_key)
                 return back, np.count_nonzero(counts[:, :n]), None
-            rows = _rows_from_dense(counts[:, :n], scale)
-            return back, len(rows[1]), (rows, _rows_from_dense(sky, scale))
-        key.sort()
-        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        r, c = np.divmod(key[starts], n + 2)
-        cnt = np.diff(np.r_[starts, len(key)])
-        keep = c < n
-        back = int(cnt[c == n + 1].sum())
-        if self.F is not None:
-            self.F[p0 + r[keep], c[keep]] = cnt[keep] * scale
-            np.multiply(sky, scale, out=self.bins[p0:p1], casting="unsafe")
-            return back, int(keep.sum()), None
-        rows = (np.bincount(r[keep], minlength=P), c[keep], cnt[keep] * scale)
-        return back, len(rows[1]), (rows, _rows_from_dense(sky, scale))
+            r, c = np.nonzero(counts[:, :n])
+            cnt = counts[r, c]
+        else:
+            key.reshape(P, N).sort(axis=1)  # rows are in order already: sort within each
+            r, c, cnt = _distinct(key, n + 2)
+            back = int(cnt[c == n + 1].sum())
+            keep = c < n
+            r, c, cnt = r[keep], c[keep], cnt[keep]
+            if self.F is not None:
+                self.F[p0 + r, c] = cnt * scale
+                self._dense_sky(p0, p1, sky_key)
+                return back, len(c), None
+        sr, sc, scnt = _distinct(np.sort(sky_key), skydirs.NBINS)
+        return back, len(c), ((np.bincount(r, minlength=P), c, cnt * scale),
+                              (np.bincount(sr, minlength=P), sc, scnt * scale))
+
+    def _dense_sky(self, p0, p1, sky_key):
+        counts = np.bincount(sky_key, minlength=(p1 - p0) * skydirs.NBINS)
+        np.multiply(counts.reshape(p1 - p0, skydirs.NBINS), np.float32(1.0 / self.N),
+                    out=self.bins[p0:p1], casting="unsafe")
 
     def finish(self, parts):
         """The matrix and the sky bins from the batches' results, in batch order."""
@@ -390,14 +395,19 @@ class _Shooter:
                 _csr_from_parts([p[2][1] for p in parts], (self.n, skydirs.NBINS)))
 
 
-def _rows_from_dense(counts, scale):
-    """(entries per row, columns, values) of the nonzeros of a dense block."""
-    r, c = np.nonzero(counts)
-    return np.bincount(r, minlength=len(counts)), c, counts[r, c] * scale
+def _distinct(key, width):
+    """Rows, columns and multiplicities of the distinct values of a sorted ``key``.
+
+    ``key`` holds row * width + column.
+    """
+    starts = np.flatnonzero(key[1:] != key[:-1]) + 1
+    starts = np.concatenate([[0], starts]) if len(key) else starts
+    r, c = np.divmod(key[starts], width)
+    return r, c, np.diff(np.append(starts, len(key)))
 
 
 def _csr_from_parts(parts, shape):
-    indptr = np.r_[0, np.cumsum(np.concatenate([p[0] for p in parts]))]
+    indptr = np.concatenate([[0], np.cumsum(np.concatenate([p[0] for p in parts]))])
     return CSRMatrix(indptr, np.concatenate([p[1] for p in parts]),
                      np.concatenate([p[2] for p in parts]).astype(np.float32), shape)
 

@@ -137,7 +137,7 @@ class RaySampler:
         y = self.hi[t0:t1] - s[local, 0]
         cum = np.searchsorted(self.u1, y % 1.0) - c0[local] + N * (y >= 0)
         cum[self.tri_first[p0 + 1:p1 + 1] - 1 - t0] = N
-        counts = np.diff(np.r_[0, cum])
+        counts = np.diff(cum, prepend=0)
         counts[self.tri_first[p0:p1] - t0] = cum[self.tri_first[p0:p1] - t0]
         cols = np.repeat(self.table[:, t0:t1], counts, axis=1)  # (11, M)
         c0 = np.minimum(c0, N)
