@@ -9,7 +9,7 @@ Sections of the JSON:
 
 - ``matvec``: F @ B for the (n, 3) radiosities of the standard scene, as the system
   computes it (one mat-vec per column) and as one skinny product; ``layouts_ms`` the
-  same product in three NumPy layouts;
+  same product in three NumPy layouts, on the scene's F and on random ones;
 - ``gauss_seidel_blocks``: sweeps and seconds to 1e-6 against the block size;
 - ``cost``: per method, seconds per iteration (per n shots for progressive and feda,
   the whole solve for direct) and its ratio to the mat-vec;
@@ -21,7 +21,8 @@ Sections of the JSON:
 
 Run: ``make bench-solvers`` or ``python benchmarks/bench_solvers.py --out out/bench``
 (``--quick`` for a smaller, faster run; ``--table`` for only the stability catalogue
-of tests/core/cases.py as a markdown table, ``solvers_catalogue.md``).
+of tests/core/cases.py as a markdown table, ``solvers_catalogue.md``; ``--crossover``
+for only the small sizes of the crossover, ``solvers_crossover.json``).
 """
 
 from __future__ import annotations
@@ -71,14 +72,15 @@ def matvec_times(system, reps):
             "one_product_ms": 1e3 * min_time(lambda: system.F.matmul(B), reps)}
 
 
-def layouts(F, reps):
-    """F @ X for (n, 3) X in three layouts, ms: one skinny product, X^T F^T, and one
+def layouts(F, reps, columns=3):
+    """F @ X for (n, c) X in three layouts, ms: one skinny product, X^T F^T, and one
     mat-vec per column (float32 F, as stored)."""
-    X = np.random.default_rng(0).random((F.shape[0], 3)).astype(F.dtype)
+    X = np.random.default_rng(0).random((F.shape[0], columns)).astype(F.dtype)
     XT = np.ascontiguousarray(X.T)
-    return {"F @ X": 1e3 * min_time(lambda: F @ X, reps),
+    return {"n": F.shape[0], "columns": columns,
+            "F @ X": 1e3 * min_time(lambda: F @ X, reps),
             "X.T @ F.T": 1e3 * min_time(lambda: XT @ F.T, reps),
-            "per column": 1e3 * min_time(lambda: [F @ XT[c] for c in range(3)], reps)}
+            "per column": 1e3 * min_time(lambda: [F @ x for x in XT], reps)}
 
 
 def block_study(make, blocks, tol=1e-6):
@@ -222,8 +224,15 @@ def main(argv=None):
     ap.add_argument("--rays", type=int, default=1000)
     ap.add_argument("--table", action="store_true",
                     help="only write the stability catalogue table (markdown)")
+    ap.add_argument("--crossover", action="store_true",
+                    help="only the direct / iterative crossover, small sizes")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
+    if args.crossover:
+        rows = crossover([(3, 8), (4, 8), (3, 128), (4, 128)], 256, (0.5, 0.9), 1e-6)
+        with open(os.path.join(args.out, "solvers_crossover.json"), "w") as f:
+            json.dump(rows, f, indent=1)
+        return
     if args.table:
         table = catalogue_table()
         with open(os.path.join(args.out, "solvers_catalogue.md"), "w") as f:
@@ -244,7 +253,10 @@ def main(argv=None):
     result["scene"] = {"case": "D", "n": system.n, "density": system.F.density,
                        "rho_avg": system.rho_avg().tolist()}
     result["matvec"] = matvec_times(system, 51)
-    result["layouts_ms"] = layouts(system.F.to_dense(), 31)
+    result["layouts_ms"] = [layouts(system.F.to_dense(), 31)]
+    rng = np.random.default_rng(0)
+    for n, c in ((2000, 3), (4000, 3), (4000, 12)):
+        result["layouts_ms"].append(layouts(rng.random((n, n), dtype=np.float32), 11, c))
     result["gauss_seidel_blocks"] = block_study(make, (32, 64, 128, 256, 512))
     print(f"  n={system.n} mat-vec {result['matvec']}", flush=True)
     result["cost"] = {}

@@ -5,17 +5,17 @@ the report's scene (n = 992, cases A-F, rho_avg 0.24-0.89, densities 15-42 %) an
 every tolerance from 1e-1 to 1e-6, CG was the fastest method or within the noise of
 the fastest, and its lead grows with rho_avg (iterations ~ 1 / sqrt(1 - rho) against
 1 / (1 - rho) for Gauss-Seidel); it needs only products with F, so it suits sparse
-storage too, and it falls back to Gauss-Seidel if it breaks down. The LU solve costs
-~n^3 / 3 flops and lost to CG from n ~ 300 on; below ``DIRECT_MAX_N`` it is exact for
-a few milliseconds.
+storage too, and it falls back to Gauss-Seidel if it breaks down. The LU solve is
+exact and needs no reciprocity; alone on the machine it cost 0.2 ms at n = 62 (CG
+0.3 ms), but from n ~ 200 it was 10-50 times slower than CG.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-# Largest n solved directly (LU of n = 200: ~2 ms; CG and LU were even around there).
-DIRECT_MAX_N = 200
+# Largest n solved directly: LU and CG cost about the same (< 1 ms) up to here.
+DIRECT_MAX_N = 100
 
 
 def choose_method(system, tol, tol_mode="relative"):
