@@ -114,21 +114,23 @@ def throughput(patches, rays_per_patch, repeats=5):
     rays = [shooter.sampler.rays(p0, min(patches.n, p0 + step), shooter.shifts[p0:p0 + step])
             for p0 in range(0, patches.n, step)]
 
+    def timed(run):
+        """Wall and process CPU seconds of ``run()``."""
+        wall, cpu = time.perf_counter(), time.process_time()
+        run()
+        return time.perf_counter() - wall, time.process_time() - cpu
+
     def raw():
-        t = time.perf_counter()
         for _ in caster.map(lambda od: caster.trace_local(*od), rays):
             pass
-        return time.perf_counter() - t
-
-    def pipeline():
-        t = time.perf_counter()
-        formfactors.shoot(patches, rays_per_patch, caster=caster)
-        return time.perf_counter() - t
 
     times = {"raw": [], "pipeline": []}
     for _ in range(repeats):
-        times["raw"].append(raw())
-        times["pipeline"].append(pipeline())
+        times["raw"].append(timed(raw))
+        times["pipeline"].append(timed(lambda: formfactors.shoot(patches, rays_per_patch,
+                                                                 caster=caster)))
+    cpu = {k: [c for _, c in v] for k, v in times.items()}
+    times = {k: [w for w, _ in v] for k, v in times.items()}
     count = patches.n * rays_per_patch
     raw_s, pipe_s = min(times["raw"]), min(times["pipeline"])
     pairs = [r / p for r, p in zip(times["raw"], times["pipeline"])]
@@ -136,6 +138,9 @@ def throughput(patches, rays_per_patch, repeats=5):
             "rays_per_patch": rays_per_patch, "rays": count, "threads": caster.threads,
             "raw_rays_per_s": count / raw_s, "pipeline_rays_per_s": count / pipe_s,
             "ratio": raw_s / pipe_s, "median_pair_ratio": float(np.median(pairs)),
+            # CPU seconds of the whole process: what the other users of a shared machine
+            # cannot take away (the wall ratio is the target; this one shows the work).
+            "cpu_ratio": min(cpu["raw"]) / min(cpu["pipeline"]),
             "pair_ratios": pairs, "raw_seconds": times["raw"],
             "pipeline_seconds": times["pipeline"]}
 
@@ -232,13 +237,14 @@ def _plot(path, rows):
 def markdown(result):
     """The throughput and accuracy tables of ``docs/form_factors.md`` from a result."""
     lines = ["| run | rays | pipeline Mrays/s | raw Mrays/s | ratio (best times) | "
-             "ratio (median of pairs) |", "|---|---|---|---|---|---|"]
+             "ratio (median of pairs) | CPU-time ratio |", "|---|---|---|---|---|---|---|"]
     for name, tp in (("bake-sized", result["throughput"]),
                      ("short", result["throughput_short"])):
         lines.append(f"| {name}: {tp['patches']} patches x {tp['rays_per_patch']} rays, "
                      f"{tp['triangles']} triangles, {tp['threads']} threads | {tp['rays']} | "
                      f"{tp['pipeline_rays_per_s'] / 1e6:.2f} | {tp['raw_rays_per_s'] / 1e6:.2f} | "
-                     f"{tp['ratio']:.3f} | {tp['median_pair_ratio']:.3f} |")
+                     f"{tp['ratio']:.3f} | {tp['median_pair_ratio']:.3f} | "
+                     f"{tp['cpu_ratio']:.3f} |")
     lines += ["", "| patches | estimator | rays per patch (per pair for quadrature) | "
               "face row sums: max error | opposite faces: max rel. error | "
               "adjacent faces: max rel. error | seconds |", "|---|---|---|---|---|---|---|"]
@@ -288,7 +294,7 @@ def main(argv=None):
         f.write(markdown(result))
     print(f"throughput: pipeline {tp['pipeline_rays_per_s'] / 1e6:.2f} Mrays/s, raw "
           f"{tp['raw_rays_per_s'] / 1e6:.2f} Mrays/s, ratio {tp['ratio']:.3f} (median of "
-          f"pairs {tp['median_pair_ratio']:.3f}) "
+          f"pairs {tp['median_pair_ratio']:.3f}, CPU time {tp['cpu_ratio']:.3f}) "
           f"({tp['rays']} rays, {tp['triangles']} triangles, {tp['threads']} threads); "
           f"short run ({tp_short['rays']} rays): ratio {tp_short['ratio']:.3f}")
     for r in acc:
