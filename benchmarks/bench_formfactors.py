@@ -238,6 +238,7 @@ def markdown(result):
     """The throughput and accuracy tables of ``docs/form_factors.md`` from a result."""
     lines = ["| run | rays | pipeline Mrays/s | raw Mrays/s | ratio (best times) | "
              "ratio (median of pairs) | CPU-time ratio |", "|---|---|---|---|---|---|---|"]
+    load = result["load_average"]
     for name, tp in (("bake-sized", result["throughput"]),
                      ("short", result["throughput_short"])):
         lines.append(f"| {name}: {tp['patches']} patches x {tp['rays_per_patch']} rays, "
@@ -245,6 +246,8 @@ def markdown(result):
                      f"{tp['pipeline_rays_per_s'] / 1e6:.2f} | {tp['raw_rays_per_s'] / 1e6:.2f} | "
                      f"{tp['ratio']:.3f} | {tp['median_pair_ratio']:.3f} | "
                      f"{tp['cpu_ratio']:.3f} |")
+    lines += ["", f"Load average before and after the run: {load['before'][0]:.2f}, "
+              f"{load['after'][0]:.2f} ({load['cpus']} CPUs)."]
     lines += ["", "| patches | estimator | rays per patch (per pair for quadrature) | "
               "face row sums: max error | opposite faces: max rel. error | "
               "adjacent faces: max rel. error | seconds |", "|---|---|---|---|---|---|---|"]
@@ -266,6 +269,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
+    load_before = os.getloadavg()
     # A bake-sized run (about 2.4 million rays) and a short one, where the fixed cost
     # of setting up the sampler weighs more.
     if args.quick:
@@ -282,6 +286,9 @@ def main(argv=None):
               "throughput": tp, "throughput_short": tp_short, "accuracy": acc,
               "analytic": {"opposite": CUBE_OPPOSITE, "adjacent": CUBE_ADJACENT},
               "seconds": time.perf_counter() - t0,
+              # Other processes on a shared machine slow both sides, the pipeline more.
+              "load_average": {"before": load_before, "after": os.getloadavg(),
+                               "cpus": os.cpu_count()},
               "command": "python benchmarks/bench_formfactors.py --out " + args.out
                          + (" --quick" if args.quick else "")}
     plot = _plot(os.path.join(args.out, "formfactors_accuracy.png"), acc)

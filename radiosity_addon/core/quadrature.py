@@ -108,7 +108,7 @@ def _edge_term(A, B, n3):
         return np.where(s > 0, theta * (c * n3).sum(axis=0) / s, 0.0)
 
 
-def quadrature(patches, *, rule=DEFAULT_RULE, caster=None, progress=None):
+def quadrature(patches, *, rule=DEFAULT_RULE, sky_rays=256, caster=None, progress=None):
     """Form factors of ``patches`` by quadrature with analytic inner integrals.
 
     Parameters
@@ -116,6 +116,9 @@ def quadrature(patches, *, rule=DEFAULT_RULE, caster=None, progress=None):
     patches : PatchSet
     rule : {1, 3, 6}
         Points per triangle of the symmetric rule (degree 1, 2, 4).
+    sky_rays : int
+        Rays per patch of the shooting pass that splits the sky view over direction
+        bins (``sky_bins``).
     caster : RayCaster, optional
     progress : callable(fraction) -> None, optional
         Called after each block of source points; may raise to cancel.
@@ -123,8 +126,9 @@ def quadrature(patches, *, rule=DEFAULT_RULE, caster=None, progress=None):
     Returns
     -------
     FormFactors
-        Dense; ``sky`` is 1 - row sum (what no patch covers), ``rays_per_patch`` the
-        mean number of visibility rays per patch pair that see each other.
+        Dense; ``sky`` is 1 - row sum (what no patch covers) and ``sky_bins`` splits it
+        by direction; ``rays_per_patch`` is the mean number of visibility rays per patch
+        pair that see each other.
     """
     from .formfactors import FormFactors
 
@@ -161,8 +165,23 @@ def quadrature(patches, *, rule=DEFAULT_RULE, caster=None, progress=None):
     pairs = max(1, np.count_nonzero(F))
     stats = {"rays": rays, "seconds": time.perf_counter() - t0, "rule": rule,
              "storage": M.storage, "bytes": M.nbytes, "density": M.density}
-    sky = np.clip(1.0 - M.row_sums(), 0.0, None)
-    return FormFactors(M, sky, int(round(rays / pairs)), "quadrature", stats)
+    sky, sky_bins = _sky_by_direction(patches, M.row_sums(), sky_rays, caster)
+    return FormFactors(M, sky, int(round(rays / pairs)), "quadrature", stats, sky_bins)
+
+
+def _sky_by_direction(patches, row_sums, rays, caster):
+    """Sky view 1 - row sum, split over direction bins by a short shooting pass.
+
+    Where the shooting pass sees no escape at all (a closed part of the scene), the
+    sky is 0: 1 - row sum there is quadrature error, not sky.
+    """
+    from .formfactors import shoot
+
+    shot = shoot(patches, rays, caster=caster)
+    sky = np.where(shot.sky > 0, np.clip(1.0 - row_sums, 0.0, None), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(shot.sky > 0, sky / shot.sky, 0.0)
+    return sky, (shot.sky_bins * scale[:, None]).astype(np.float32)
 
 
 def _visible_fraction(caster, xs, facing, ys, wy, owner, n):

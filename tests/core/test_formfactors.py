@@ -125,12 +125,15 @@ def test_counting_routes_and_storages_agree(rays):
     assert runs[0].stats["density"] == pytest.approx(runs[1].stats["density"])
 
 
-def test_sky_is_split_by_direction_bins():
-    ff = shoot(patch_set([FLOOR, CEILING]), 1024)
+@pytest.mark.parametrize("estimate", [lambda s: shoot(s, 1024), quadrature])
+def test_sky_is_split_by_direction_bins(estimate):
+    ff = estimate(patch_set([FLOOR, CEILING]))
     np.testing.assert_allclose(ff.sky_bins.sum(axis=1), ff.sky, rtol=1e-5)
     assert ff.sky[0] == pytest.approx(1 - CUBE_OPPOSITE, abs=0.02)
     up = skydirs.bin_directions()[:, 2] > 0
     assert ff.sky_bins[0, ~up].sum() == 0 and ff.sky_bins[1, up].sum() == 0
+    closed = estimate(cube_scene(2))
+    assert closed.sky.max() == 0 and closed.sky_bins.max() == 0
 
 
 def test_memory_refusal_comes_before_any_allocation(monkeypatch):
