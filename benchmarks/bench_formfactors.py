@@ -145,8 +145,10 @@ def throughput(patches, rays_per_patch, repeats=5):
             "pipeline_seconds": times["pipeline"]}
 
 
-# Analytic face-to-face form factors of a cube (PAPER.md section 6).
-CUBE_OPPOSITE, CUBE_ADJACENT = 0.19982, 0.20004
+# Analytic face-to-face form factors of a cube, from the closed forms for parallel and
+# for perpendicular unit squares (PAPER.md section 6 quotes them rounded: 0.19982,
+# 0.20004); 1 opposite + 4 adjacent sum to 1.
+CUBE_OPPOSITE, CUBE_ADJACENT = 0.19982489569838746, 0.20004377607540316
 
 
 def cube_face_errors(patches, ff):
@@ -251,13 +253,13 @@ def markdown(result):
     lines += ["", "| patches | estimator | rays per patch (per pair for quadrature) | "
               "face row sums: max error | opposite faces: max rel. error | "
               "adjacent faces: max rel. error | seconds |", "|---|---|---|---|---|---|---|"]
-    def pct(r, k, digits=3):
-        spread = f" ± {100 * r[k + '_std']:.{digits}f}" if r["seeds"] > 1 else ""
-        return f"{100 * r[k]:.{digits}f} %{spread}"
+    def pct(r, k):
+        spread = f" ± {100 * r[k + '_std']:.2g}" if r["seeds"] > 1 else ""
+        return f"{100 * r[k]:.3g} %{spread}"
 
     for r in result["accuracy"]:
         lines.append(f"| {r['patches']} | {r['estimator']} | {r['rays_per_patch']} | "
-                     f"{pct(r, 'row_sum_err', 4)} | {pct(r, 'opposite_err')} | "
+                     f"{pct(r, 'row_sum_err')} | {pct(r, 'opposite_err')} | "
                      f"{pct(r, 'adjacent_err')} | {r['seconds']:.2f} |")
     return "\n".join(lines) + "\n"
 
@@ -306,9 +308,9 @@ def main(argv=None):
           f"short run ({tp_short['rays']} rays): ratio {tp_short['ratio']:.3f}")
     for r in acc:
         print(f"n={r['patches']:5d} {r['estimator']:21s} N={r['rays_per_patch']:5d}  "
-              f"row sums {100 * r['row_sum_err']:.4f}%  opposite {100 * r['opposite_err']:.3f}"
-              f"+-{100 * r['opposite_err_std']:.3f}%  adjacent {100 * r['adjacent_err']:.3f}"
-              f"+-{100 * r['adjacent_err_std']:.3f}%")
+              f"row sums {100 * r['row_sum_err']:.2g}%  opposite {100 * r['opposite_err']:.3g}"
+              f"+-{100 * r['opposite_err_std']:.2g}%  adjacent {100 * r['adjacent_err']:.3g}"
+              f"+-{100 * r['adjacent_err_std']:.2g}%")
     print(f"wrote {path}")
     return result
 
