@@ -146,18 +146,23 @@ class RaySampler:
         s32 = s.astype(np.float32)
         u1 += s32[:, 0, None]
         u2 = _shift(u2, s32[:, 1])
-        # Square-root warp of the unit square onto the triangle (area-uniform).
+        # Square-root warp of the unit square onto the triangle (area-uniform). Every
+        # step writes into arrays of this batch that are no longer needed: no temporaries
+        # (memory traffic, not arithmetic, is what generation costs).
         a = u1.reshape(-1)
         a -= cols[9]
         a *= cols[10]
         np.sqrt(np.maximum(a, 0.0, out=a), out=a)
-        b = a * u2.reshape(-1)
+        b = np.multiply(a, u2.reshape(-1), out=cols[10])
         a -= b
         # Component-major (3, M): every NumPy loop runs over contiguous rays, and Embree
         # reads the transposed view without a copy.
-        origins = cols[3:6] * a
+        origins = cols[3:6]
+        origins *= a
         origins += cols[0:3]
-        origins += cols[6:9] * b
+        edge2 = cols[6:9]
+        edge2 *= b
+        origins += edge2
         # Directions: the shared local set, in each patch's ray order, times its frame
         # rotated by the azimuth shift (one small matrix product per patch).
         ang = 2.0 * np.pi * s[:, 3, None]
