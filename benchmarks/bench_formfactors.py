@@ -124,11 +124,15 @@ def throughput(patches, rays_per_patch, repeats=5):
         for _ in caster.map(lambda od: caster.trace_local(*od), rays):
             pass
 
-    times = {"raw": [], "pipeline": []}
+    times, stages = {"raw": [], "pipeline": []}, []
+
+    def pipeline():
+        ff = formfactors.shoot(patches, rays_per_patch, caster=caster)
+        stages.append(ff.stats["stage_seconds"])
+
     for _ in range(repeats):
         times["raw"].append(timed(raw))
-        times["pipeline"].append(timed(lambda: formfactors.shoot(patches, rays_per_patch,
-                                                                 caster=caster)))
+        times["pipeline"].append(timed(pipeline))
     cpu = {k: [c for _, c in v] for k, v in times.items()}
     times = {k: [w for w, _ in v] for k, v in times.items()}
     count = patches.n * rays_per_patch
@@ -141,6 +145,9 @@ def throughput(patches, rays_per_patch, repeats=5):
             # CPU seconds of the whole process: what the other users of a shared machine
             # cannot take away (the wall ratio is the target; this one shows the work).
             "cpu_ratio": min(cpu["raw"]) / min(cpu["pipeline"]),
+            # Per stage of the fastest pipeline run, thread-seconds per ray (ns).
+            "stage_ns_per_ray": {k: 1e9 * v / count for k, v in
+                                 stages[int(np.argmin(times["pipeline"]))].items()},
             "pair_ratios": pairs, "raw_seconds": times["raw"],
             "pipeline_seconds": times["pipeline"]}
 
@@ -239,7 +246,8 @@ def _plot(path, rows):
 def markdown(result):
     """The throughput and accuracy tables of ``docs/form_factors.md`` from a result."""
     lines = ["| run | rays | pipeline Mrays/s | raw Mrays/s | ratio (best times) | "
-             "ratio (median of pairs) | CPU-time ratio |", "|---|---|---|---|---|---|---|"]
+             "ratio (median of pairs) | CPU-time ratio | ns per ray: generate / trace / "
+             "count (thread time) |", "|---|---|---|---|---|---|---|---|"]
     load = result["load_average"]
     for name, tp in (("bake-sized", result["throughput"]),
                      ("short", result["throughput_short"])):
@@ -247,7 +255,8 @@ def markdown(result):
                      f"{tp['triangles']} triangles, {tp['threads']} threads | {tp['rays']} | "
                      f"{tp['pipeline_rays_per_s'] / 1e6:.2f} | {tp['raw_rays_per_s'] / 1e6:.2f} | "
                      f"{tp['ratio']:.3f} | {tp['median_pair_ratio']:.3f} | "
-                     f"{tp['cpu_ratio']:.3f} |")
+                     f"{tp['cpu_ratio']:.3f} | "
+                     + " / ".join(f"{v:.0f}" for v in tp["stage_ns_per_ray"].values()) + " |")
     lines += ["", f"Load average before and after the run: {load['before'][0]:.2f}, "
               f"{load['after'][0]:.2f} ({load['cpus']} CPUs)."]
     lines += ["", "| patches | estimator | rays per patch (per pair for quadrature) | "

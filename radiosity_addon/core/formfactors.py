@@ -306,6 +306,9 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
                      sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)
     stats = {"rays": n * N, "seconds": time.perf_counter() - t0, "threads": caster.threads,
              "back_hits": shooter.back_hits / max(1, n * N), "storage": M.storage,
+             # Seconds summed over the worker threads, per stage.
+             "stage_seconds": dict(zip(("generate", "trace", "count"),
+                                       shooter.stage_seconds.tolist())),
              "bytes": M.nbytes, "density": shooter.nnz / max(1, n * n)}
     return FormFactors(M, sky, N, "shooting", stats, sky_bins)
 
@@ -342,10 +345,21 @@ class _Shooter:
         self.back_hits = 0
 
     def batch(self, span):
+        """Generate, trace and count the rays of patches span[0]..span[1]-1.
+
+        Returns (back hits, entries, CSR parts or None, seconds of the three stages).
+        """
         p0, p1 = span
-        N, n, P = self.N, self.n, span[1] - span[0]
+        t0 = time.perf_counter()
         o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1])
+        t1 = time.perf_counter()
         prim = self.caster.trace_local(o, d)
+        t2 = time.perf_counter()
+        counted = self._count(p0, p1, prim, d)
+        return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
+
+    def _count(self, p0, p1, prim, d):
+        N, n, P = self.N, self.n, p1 - p0
         hit = np.take(self.hit_table, prim, axis=0)
         normal, dt = hit.view(np.float32), d.T
         facing = normal[:, 0] * dt[0]
@@ -389,6 +403,7 @@ class _Shooter:
         """The matrix and the sky bins from the batches' results, in batch order."""
         self.back_hits = sum(p[0] for p in parts)
         self.nnz = sum(p[1] for p in parts)
+        self.stage_seconds = sum(p[3] for p in parts)
         if self.storage == "dense":
             return DenseMatrix(self.F), self.bins
         return (_csr_from_parts([p[2][0] for p in parts], (self.n, self.n)),
