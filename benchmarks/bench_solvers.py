@@ -1,7 +1,7 @@
 """Solver benchmark: per-iteration cost against one mat-vec, and time to tolerance.
 
-Writes ``solvers.json`` (and ``solvers_history_<case>.png`` when ``core.plot`` is
-available) to ``--out``. The machine is shared, so every cost is a ratio to mat-vecs
+Writes ``solvers.json`` (and ``solvers_history_D_seconds.png`` and ``..._steps.png``
+when ``core.plot`` is available) to ``--out``. The machine is shared, so every cost is a ratio to mat-vecs
 timed in the same loop, interleaved with the method's runs, and the medians of those
 ratios are reported.
 
@@ -173,19 +173,25 @@ def crossover(sizes, rays, rho_levels, tol):
     return rows
 
 
-def plot_histories(path, make, reference, tol):
+def plot_histories(out_dir, make, reference, tol):
+    """max |r A| against seconds and against steps for every method, log-log."""
     try:
         from radiosity_addon.core.plot import save_line_plot
     except ImportError:
         return None
-    series = []
-    for name, fn in METHODS.items():
-        res = fn(make(), tol=tol, reference=reference, fallback=None)
-        h = res.history
-        series.append((name, [r["seconds"] for r in h], [max(r["max_rA"], 1e-300) for r in h]))
-    save_line_plot(path, series, title="max |r A| against solver time", xlabel="seconds",
-                   ylabel="max |r_i A_i|", logy=True)
-    return path
+    runs = {name: fn(make(), tol=tol, reference=reference, fallback=None).history
+            for name, fn in METHODS.items()}
+    paths = []
+    for key, label in (("seconds", "seconds"), ("steps", "steps of iteration")):
+        series = [(name, [r[key] for r in h if r[key] > 0],
+                   [max(r["max_rA"], 1e-300) for r in h if r[key] > 0])
+                  for name, h in runs.items()]
+        path = os.path.join(out_dir, f"solvers_history_D_{key}.png")
+        save_line_plot(path, [s for s in series if s[1]],
+                       title=f"case D: max |r A| against {label}", xlabel=label,
+                       ylabel="max |r_i A_i|", logy=True, logx=True)
+        paths.append(path)
+    return paths
 
 
 def catalogue_table(tol=1e-6, shot_budget=30000):
@@ -278,8 +284,7 @@ def main(argv=None):
                               if r["converged"] and m != "direct")[1] for t in tols}
         print(f"  case {case}: fastest iterative per tolerance {best}", flush=True)
         if case == "D":
-            result["plot"] = plot_histories(os.path.join(args.out, "solvers_history_D.png"),
-                                            make, reference, 1e-6)
+            result["plots"] = plot_histories(args.out, make, reference, 1e-6)
 
     print("crossover (auto rule)", flush=True)
     # shoot() returned an all-zero F from n ~ 2000 up (grid 18) when this was written.
