@@ -148,6 +148,7 @@ def test_history_records_and_counting():
         assert np.all(np.diff([r["seconds"] for r in h]) >= 0)
     h = run(system, "progressive", reference=ref).history
     assert [r["steps"] for r in h[:3]] == [0, n // 10, 2 * (n // 10)]
+    assert h[-1]["max_rA_exact"] <= threshold(system)
     h = run(system, "progressive", record_every=5).history
     assert h[1]["steps"] == 5
 

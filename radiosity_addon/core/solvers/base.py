@@ -148,6 +148,7 @@ class Monitor:
             # drifted from E - G B, or limit it.
             self.restart = self.system.residual(B, precise=True)
             err = self.base_err = max_unshot_power(self.restart, self.system.area)
+            self.history.records[-1]["max_rA_exact"] = err
             if stalled:
                 self.rebased, self.since_gain = True, 0
         if err < self.best:
