@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Residual, solver
+from .base import Residual, solver, start_from_emission
 
 # Chebyshev residuals oscillate within a modest factor; 1e3 above the best is divergence.
 _DIVERGE = 1e3
@@ -60,7 +60,7 @@ def solve_chebyshev(system, mon, x0, bounds=None):
         a, b = (np.asarray(v, dtype=np.float64) for v in bounds)
         if not (0 < a).all() or not (a <= b).all():
             raise ValueError(f"Chebyshev bounds need 0 < a <= b, got {bounds}")
-    B = ambient_start(system) if x0 is None else np.array(x0, dtype=np.float64)
+    B = ambient_start(system) if x0 is None else start_from_emission(system, x0)
     return iterate(system, mon, B, a, b)
 
 
@@ -113,5 +113,5 @@ def spectrum_bounds(system, steps=8, seed=0):
 def solve_chebyshev_est(system, mon, x0, krylov_steps=8):
     """Chebyshev with bounds from ``krylov_steps`` Arnoldi steps, ambient start."""
     a, b = spectrum_bounds(system, krylov_steps)
-    B = ambient_start(system) if x0 is None else np.array(x0, dtype=np.float64)
+    B = ambient_start(system) if x0 is None else start_from_emission(system, x0)
     return iterate(system, mon, B, a, b)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .base import start_from_emission
+
 # Records without a new best before stagnation: the largest unshot power fluctuates
 # while it falls, by about 1 - rho per n shots (10 records).
 SHOOT_PATIENCE = 1000
@@ -32,7 +34,7 @@ def shoot_loop(system, mon, x0, choose, record_every=None):
         XT = np.zeros(system.E.shape[::-1])
         PT = system.E.T * A
     else:
-        XT = np.array(x0, dtype=np.float64).reshape(system.E.shape).T.copy()
+        XT = start_from_emission(system, x0).T.copy()
         PT = system.residual(XT.T).T * A
     every = max(1, system.n // 10) if record_every is None else int(record_every)
     row = system.F.row
