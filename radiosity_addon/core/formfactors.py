@@ -62,7 +62,7 @@ class FormFactors:
         ``rays``, ``seconds``, ``storage``, ``bytes``, ``density`` and more.
     sky_bins : (n, skydirs.NBINS) float32 ndarray or CSRMatrix, optional
         Fraction of patch i's rays that escaped through direction bin k (rows sum to
-        ``sky``); filled by shooting only.
+        ``sky``). Quadrature fills it from a short shooting pass.
     """
 
     matrix: object
