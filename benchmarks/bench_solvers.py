@@ -12,7 +12,8 @@ Sections of the JSON:
   same product in three NumPy layouts, on the scene's F and on random ones;
 - ``gauss_seidel_blocks``: sweeps and seconds to 1e-6 against the block size;
 - ``cost``: per method, seconds per iteration (per n shots for progressive and feda,
-  the whole solve for direct) and its ratio to the mat-vec;
+  the whole solve for direct) and its ratio to the mat-vec; ``cost_large`` the same
+  for the general methods at n = 2528, where F does not fit in the caches;
 - ``to_tolerance``: per case A-F and relative tolerance, each method's seconds
   (fastest of 3 runs after a warm-up; one run for progressive and feda), iterations,
   steps and outcome;
@@ -271,6 +272,15 @@ def main(argv=None):
         print(f"  {name:14s} {result['cost'][name]['ratio']:.2f} x mat-vec per iteration",
               flush=True)
 
+    # The same costs where F (n = 2528: 26 MB) no longer fits in the caches.
+    make_large, _ = scene_system("D", 20, 256)
+    result["cost_large"] = {"n": make_large().n, "methods": {}}
+    for name in METHODS:
+        if name not in SHOOTING and name != "direct" and not args.quick:
+            cost = per_iteration(make_large, name, 25, rounds)
+            result["cost_large"]["methods"][name] = cost
+            print(f"  n={make_large().n} {name:14s} {cost['ratio']:.2f} x mat-vec", flush=True)
+
     result["to_tolerance"] = {}
     tols = (1e-1, 1e-3, 1e-6)
     for case in CASES:
@@ -287,9 +297,8 @@ def main(argv=None):
             result["plots"] = plot_histories(args.out, make, reference, 1e-6)
 
     print("crossover (auto rule)", flush=True)
-    # shoot() returned an all-zero F from n ~ 2000 up (grid 18) when this was written.
-    sizes = [(3, 8), (4, 8), (3, 128), (4, 128), (6, 128), (9, 128), (12, 128), (14, 128),
-             (16, 128)]
+    sizes = [(3, 8), (4, 8), (3, 128), (4, 128), (6, 128), (9, 128), (12, 128), (16, 128),
+             (20, 128)]
     result["crossover"] = crossover(sizes[:5] if args.quick else sizes, 256, (0.5, 0.9),
                                     1e-6)
     result["seconds"] = time.perf_counter() - t0

@@ -1,13 +1,13 @@
 """``method="auto"``: pick a method from n, rho_avg, density and the tolerance.
 
-The rule comes from ``benchmarks/bench_solvers.py`` (numbers in docs/solvers.md): on
-the report's scene (n = 992, cases A-F, rho_avg 0.24-0.89, densities 15-42 %) and at
-every tolerance from 1e-1 to 1e-6, CG was the fastest method or within the noise of
-the fastest, and its lead grows with rho_avg (iterations ~ 1 / sqrt(1 - rho) against
-1 / (1 - rho) for Gauss-Seidel); it needs only products with F, so it suits sparse
-storage too, and it falls back to Gauss-Seidel if it breaks down. The LU solve is
-exact and needs no reciprocity; alone on the machine it cost 0.2 ms at n = 62 (CG
-0.3 ms), but from n ~ 200 it was 10-50 times slower than CG.
+The rule comes from ``benchmarks/bench_solvers.py`` (numbers in docs/solvers.md). On
+the report's scene (n = 992, cases A-F, rho_avg 0.24-0.89) CG was the fastest method
+to 1e-6 at rho_avg >= 0.77, by 1.4-5.6x over Gauss-Seidel, and at low rho_avg it was
+within a few milliseconds of the stationary methods; in the crossover it beat
+Gauss-Seidel at rho 0.9 by 2.8-34x. It needs only products with F, so it suits
+sparse storage too, and it falls back to Gauss-Seidel if it breaks down. The LU solve
+is exact and needs no reciprocity: up to ``DIRECT_MAX_N`` it cost about what CG did,
+and from n ~ 200 on it was 3-70x slower.
 """
 
 from __future__ import annotations
@@ -29,5 +29,5 @@ def choose_method(system, tol, tol_mode="relative"):
     rho_avg = float(np.max(system.rho_avg())) if system.channels else 0.0
     density = float(getattr(system.F, "density", 1.0))
     return "cg", (f"cg: n={n}, rho_avg={rho_avg:.2f}, density {density:.0%}, tol {tol:g}: "
-                  "CG was fastest or as fast as any method at every reflectivity and "
-                  "tolerance measured")
+                  "CG is the fastest at high reflectivity and within milliseconds of "
+                  "the fastest at low")
