@@ -41,8 +41,7 @@ def solve(system, method="auto", *, reduce=True, **kw):
     """
     reason = None
     if method == "auto":
-        method, reason = choose_method(system, kw.get("tol", 1e-6),
-                                       kw.get("tol_mode", "relative"))
+        method, reason = choose_method(system, kw.get("tol", 1e-6))
     try:
         fn = METHODS[method]
     except KeyError:

@@ -18,10 +18,11 @@ import numpy as np
 DIRECT_MAX_N = 100
 
 
-def choose_method(system, tol, tol_mode="relative"):
+def choose_method(system, tol):
     """Return ``(method name, reason)`` for solving ``system`` to ``tol``.
 
-    The reason is one line for the UI, e.g. ``"direct: n=150 is small"``.
+    The reason is one line for the UI, e.g. ``"direct: n=80 is small (...)"``. The
+    tolerance is reported in the reason; no tolerance changed the choice measured.
     """
     n = system.n
     if n <= DIRECT_MAX_N:
