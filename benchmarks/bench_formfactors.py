@@ -96,8 +96,10 @@ def room_scene(div=48, group=4, boxes=((1.0, 1.0, 0.02, 2.0, 2.0, 1.2),
     return patch_set(grids)
 
 
-def throughput(patches, rays_per_patch, repeats=5):
+def throughput(patches, rays_per_patch, repeats=5, threads=None):
     """Pipeline (``shoot``) against raw Embree on the same rays, all cores, one run.
+
+    ``threads`` (default: all cores) sets the worker threads of both sides.
 
     The raw run traces the exact rays the pipeline generates, pre-built in the same
     batches and traced by the same worker threads (``RayCaster.map``), so the ratio
@@ -107,7 +109,7 @@ def throughput(patches, rays_per_patch, repeats=5):
     from radiosity_addon.core import formfactors
     from radiosity_addon.core.raycast import RayCaster
 
-    caster = RayCaster(patches.vertices, patches.triangles)
+    caster = RayCaster(patches.vertices, patches.triangles, threads=threads)
     caster.commit()
     shooter = formfactors._Shooter(patches, rays_per_patch, 0, caster, "dense")
     step = max(1, formfactors._BATCH_RAYS // rays_per_patch)
@@ -250,7 +252,8 @@ def markdown(result):
              "count (thread time) |", "|---|---|---|---|---|---|---|---|"]
     load = result["load_average"]
     for name, tp in (("bake-sized", result["throughput"]),
-                     ("short", result["throughput_short"])):
+                     ("short", result["throughput_short"]),
+                     ("bake-sized, one thread", result["throughput_one_thread"])):
         lines.append(f"| {name}: {tp['patches']} patches x {tp['rays_per_patch']} rays, "
                      f"{tp['triangles']} triangles, {tp['threads']} threads | {tp['rays']} | "
                      f"{tp['pipeline_rays_per_s'] / 1e6:.2f} | {tp['raw_rays_per_s'] / 1e6:.2f} | "
@@ -288,13 +291,17 @@ def main(argv=None):
             divisions=(6,), rays=(250, 1000), seeds=2)
     else:
         room, runs, acc_kw = room_scene(), (2048, 256), {}
-    tp, tp_short = (throughput(room, N, repeats=3 if args.quick else 9) for N in runs)
+    repeats = 3 if args.quick else 9
+    tp, tp_short = (throughput(room, N, repeats) for N in runs)
+    # One worker on each side: less exposed to other processes on a shared machine.
+    tp_one = throughput(room, runs[0], repeats, threads=1)
     acc = cube_study(**acc_kw)
     result = {"pipeline_rays_per_s": tp["pipeline_rays_per_s"],
               "raw_rays_per_s": tp["raw_rays_per_s"], "ratio": tp["ratio"],
               "scene": {"triangles": tp["triangles"], "patches": tp["patches"]},
               "rays": tp["rays"], "rays_per_patch": tp["rays_per_patch"],
-              "throughput": tp, "throughput_short": tp_short, "accuracy": acc,
+              "throughput": tp, "throughput_short": tp_short,
+              "throughput_one_thread": tp_one, "accuracy": acc,
               "analytic": {"opposite": CUBE_OPPOSITE, "adjacent": CUBE_ADJACENT},
               "seconds": time.perf_counter() - t0,
               # Other processes on a shared machine slow both sides, the pipeline more.
