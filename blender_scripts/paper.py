@@ -253,7 +253,7 @@ def run_all(cases, methods, tol, repeats):
                 runs[c["case"]][m].append(solve_once(c["system"], c["reference"], m, tol))
     for c in cases:
         c["methods"] = {m: summarise(rs) for m, rs in runs[c["case"]].items()}
-        auto = solvers.choose_method(c["system"], REPORT_TOL, "absolute")
+        auto = solvers.choose_method(c["system"], REPORT_TOL)
         c.update(tol=tol, repeats=repeats, step_costs=step_costs(c["system"]),
                  auto={"method": auto[0], "reason": auto[1], "tol": REPORT_TOL})
     return cases
@@ -376,7 +376,7 @@ def tables_markdown(results, tables, command):
             else:
                 lines.append(f"| {c} | {row['method']} | {row['seconds'] * 1e3:.3g} | "
                              f"{row['steps']} | {row['iterations']} | {cost} | |")
-    lines += ["", f"### What `method=\"auto\"` picks at {REPORT_TOL:g} (absolute)", "",
+    lines += ["", f"### What `method=\"auto\"` picks for tol = {REPORT_TOL:g}", "",
               "| case | auto | its rank at this tolerance | reason |", "|---|---|---|---|"]
     for res in results:
         ranked = [row["method"] for row in tables[f"{REPORT_TOL:g}"][res["case"]]]
