@@ -4,8 +4,8 @@ Every patch gets the same 4-D point set of N points with its own random
 Cranley-Patterson shift: the rays of one patch are stratified over its area and
 hemisphere (error falls faster than 1/sqrt(N)), while patches stay independent. The
 point set is *padded*: a 2-D Kronecker set for the position, a 2-D Fibonacci lattice
-for the direction (as even as 2-D sets get), paired by a fixed random permutation.
-On the closed-cube study this beat one 4-D Kronecker (R4) set by 1.2-1.5x.
+for the direction (as even as 2-D sets get), paired by a fixed random permutation
+(chosen over one 4-D Kronecker (R4) set on the closed-cube study of the benchmark).
 
 Speed (FACTS.md: generating rays must cost less than Embree tracing them): nothing is
 done per ray that can be done per patch or per triangle.
@@ -15,7 +15,10 @@ done per ray that can be done per patch or per triangle.
 - u1 picks the triangle by area (inverse CDF). Because the slice is sorted, the number
   of rays of each triangle follows from one ``searchsorted`` per *triangle*, and the
   per-ray triangle rows come from ``np.repeat`` instead of a per-ray search.
-- The shift of the azimuth coordinate is a rotation of the patch's tangent frame.
+- The shift of the azimuth coordinate is a rotation of the patch's tangent frame, and
+  the elevation shift is one per sampler (shared by all patches, still random per
+  seed): the local directions are computed once, and a patch's directions are one
+  (N x 3) by (3 x 3) matrix product.
 - Everything is float32 in the ray caster's recentred coordinates, ready for Embree.
 """
 
@@ -77,6 +80,8 @@ class RaySampler:
         Subtracted from every position (the ray caster's recentring shift).
     epsilon : float
         Origins are lifted this far along their triangle's normal (no self-hits).
+    elevation_shift : float in [0, 1)
+        Cranley-Patterson shift of the elevation coordinate, shared by all patches.
     """
 
     def __init__(self, patches, rays_per_patch, centre, epsilon, elevation_shift=0.0):
