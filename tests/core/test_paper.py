@@ -141,3 +141,16 @@ def test_scene_loads_into_blender():
     assert data.patches.area.sum() == pytest.approx(p.area.sum())
     assert _rho_avg(data.patches) == pytest.approx(0.46, abs=1e-6)
     assert data.patches.emission[:, 0].sum() == pytest.approx(len(meta["light"]))
+
+
+def test_reciprocity_floor_vanishes_for_reciprocal_factors():
+    paper = _paper()
+    F, area = _reciprocal(40, seed=2)
+    rho = np.full(40, 0.7)
+    E = np.zeros((40, 1))
+    E[:3] = 1.0
+    reference = np.linalg.solve(spectrum.system_matrix(F, rho), E)
+    assert paper.reciprocity_floor(F, rho, E, area, reference)["max_rA"] < 1e-12
+    noisy = F * np.random.default_rng(3).uniform(0.9, 1.1, F.shape)
+    ref = np.linalg.solve(spectrum.system_matrix(noisy, rho), E)
+    assert paper.reciprocity_floor(noisy, rho, E, area, ref)["max_rA"] > 1e-6
