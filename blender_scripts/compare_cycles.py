@@ -1,16 +1,17 @@
 """Compare the add-on with Cycles: error against seconds, per vertex, in Blender's units.
 
-    python blender_scripts/compare_cycles.py --scene cornell [--out DIR] [options]
-    python blender_scripts/compare_cycles.py --scene FILE.blend --objects visible ...
+    python blender_scripts/compare_cycles.py --scene cornell --patch-size 0.05 [options]
+    python blender_scripts/compare_cycles.py --scene FILE.blend ...
     blender -b --python blender_scripts/compare_cycles.py -- --scene sun_room ...
 
-``--scene`` is ``cornell`` (the built-in box), one of ``example_scenes.SCENES``
-(``sun_room``, ``many_objects``) or a .blend file. The same meshes are baked
+``--scene`` is ``cornell`` (the built-in box), a key of ``example_scenes.SCENES``
+(``sun_room``, ``many_objects``, ``floor_<lamp>``) or a .blend file (its visible
+meshes). The same meshes are baked
 
+- by the add-on, at each of ``--rays`` rays per patch, into a POINT colour attribute;
 - by Cycles: DIFFUSE bake with pass_filter {DIRECT, INDIRECT, COLOR} into a POINT
-  colour attribute, at each of ``--cycles-samples``; a bake at ``--reference-samples``
-  (``--reference-runs`` seeds averaged) is the converged reference;
-- by the add-on, at each of ``--rays`` rays per patch, into a POINT attribute.
+  colour attribute, at each of ``--cycles-samples``; the mean of ``--reference-runs``
+  bakes at ``--reference-samples`` (other seeds) is the converged reference.
 
 Both sides then hold the outgoing radiance of a Lambertian surface, albedo x
 irradiance / pi (``docs/units.md``). Cycles' DIFFUSE pass leaves emission out, so the
@@ -19,10 +20,15 @@ shine from both faces while the add-on's shine from the front only, so emitters 
 made one-sided in Cycles (a Backfacing mask on the emission strength, in memory only).
 Principled materials get Specular IOR Level 0 unless ``--keep-specular``: the add-on
 models Lambertian surfaces, and the specular layer takes energy from the diffuse one.
+Hidden vertices (darker than 1% of the mean in the reference) are left out too.
 
-Per run: seconds (wall clock of the bake call), area-weighted RMS and max relative
-error against the reference per vertex and channel, and the mean bias
-``sum w (ours - ref) / sum w ref``. Writes DIR/<scene>.json and DIR/<scene>.png.
+Per run: seconds (wall clock of the bake call), the area-weighted RMS and the max of
+the per-vertex relative error |ours - ref| / |ref| (RGB vectors), over all vertices and
+over interior ones (not on a mesh boundary, where Cycles' vertex bake leaks through the
+seam between two surfaces), the same RMS net of the reference's own noise, and the
+mean bias ``sum w (ours - ref) / sum w ref``. Writes DIR/<label>.json, DIR/<label>.npz
+(every baked value, to re-score) and DIR/<label>.png (error against seconds, one curve
+for Cycles and one for the add-on) and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -150,13 +156,14 @@ def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0):
 # ---------------------------------------------------------------- error measures
 
 def vertex_weights(objects):
-    """Per vertex: its share of the surrounding faces' area, and whether a face emits."""
+    """Per vertex: its share of the faces' area, whether a face around it emits,
+    whether it lies on a mesh boundary (an edge with one face), and its object's index."""
     from radiosity_addon.blender.materials import read_material
 
-    weights, emits = [], []
-    for ob in objects:
+    weights, emits, boundary, owner = [], [], [], []
+    for k, ob in enumerate(objects):
         mesh = ob.data
-        npoly, nl = len(mesh.polygons), len(mesh.loops)
+        npoly, nl, nv = len(mesh.polygons), len(mesh.loops), len(mesh.vertices)
         area = np.empty(npoly)
         mesh.polygons.foreach_get("area", area)
         total = np.empty(npoly, dtype=np.int64)
@@ -165,16 +172,25 @@ def vertex_weights(objects):
         mesh.polygons.foreach_get("material_index", mat_index)
         loop_vert = np.empty(nl, dtype=np.int64)
         mesh.loops.foreach_get("vertex_index", loop_vert)
+        loop_edge = np.empty(nl, dtype=np.int64)
+        mesh.loops.foreach_get("edge_index", loop_edge)
+        edge_verts = np.empty(2 * len(mesh.edges), dtype=np.int64)
+        mesh.edges.foreach_get("vertices", edge_verts)
         # World-space area: scale by the object's matrix (uniform scale assumed here).
         scale = abs(np.linalg.det(np.array(ob.matrix_world)[:3, :3])) ** (2 / 3)
         slots = [s.material for s in ob.material_slots] or [None]
         emitting = np.array([max(read_material(m)[1]) > 0 for m in slots])
         face_emits = emitting[np.clip(mat_index, 0, len(slots) - 1)]
         loop_poly = np.repeat(np.arange(npoly), total)
-        nv = len(mesh.vertices)
         weights.append(np.bincount(loop_vert, (scale * area / total)[loop_poly], minlength=nv))
         emits.append(np.bincount(loop_vert, face_emits[loop_poly], minlength=nv) > 0)
-    return np.concatenate(weights), np.concatenate(emits)
+        open_edges = np.bincount(loop_edge, minlength=len(mesh.edges)) == 1
+        on_edge = np.zeros(nv, dtype=bool)
+        on_edge[edge_verts.reshape(-1, 2)[open_edges].ravel()] = True
+        boundary.append(on_edge)
+        owner.append(np.full(nv, k))
+    return (np.concatenate(weights), np.concatenate(emits), np.concatenate(boundary),
+            np.concatenate(owner))
 
 
 def error_measures(values, ref, weight):
@@ -245,19 +261,18 @@ def build_scene(context, which, patch_size=None):
 
 def compare(context, objects, *, cycles_samples, reference_samples, reference_runs=1,
             rays=(256,), keep_specular=False, bounces=64, progress=print):
-    """Run every bake and return the result dict (see the module docstring)."""
+    """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays"."""
     materials = {s.material for ob in objects for s in ob.material_slots if s.material}
     if not keep_specular:
         lambertian_principled(materials)
-    weight, emits = vertex_weights(objects)
-    keep = ~emits
+    weight, emits, boundary, owner = vertex_weights(objects)
     addon_runs, addon_values = [], []
     for r in rays:
         values, seconds, report = addon_bake(context, objects, r)
         addon_values.append(values)
         addon_runs.append({"rays": r, "seconds": seconds, "patches": report["patches"],
                            "method": report["method"], "iterations": report["iterations"],
-                           "phases": report["seconds"]})
+                           "phases": report["seconds"], "notes": report["notes"]})
         progress(f"add-on {r} rays/patch: {seconds:.2f} s")
     one_sided_emitters(materials)
     refs, ref_seconds = [], 0.0
@@ -267,53 +282,108 @@ def compare(context, objects, *, cycles_samples, reference_samples, reference_ru
         refs.append(values)
         ref_seconds += seconds
         progress(f"reference {reference_samples} samples, seed {1000 + k}: {seconds:.1f} s")
-    ref = np.mean(refs, axis=0)
-    # Points Cycles finds exactly black are hidden (under a block, behind a lamp's back):
-    # nobody sees them, and the add-on's vertex averages bleed into them.
-    hidden = keep & ~(ref > 0).any(axis=1)
-    keep &= ~hidden
-    reference = {"samples": reference_samples, "runs": reference_runs,
-                 "seconds": ref_seconds}
-    if reference_runs > 1:
-        # Spread of one run about the mean, scaled to the mean of all runs.
-        spread = [error_measures(v[keep], ref[keep], weight[keep])["rms"] for v in refs]
-        reference["noise_rms"] = float(np.mean(spread) * np.sqrt(1 / (reference_runs - 1)))
-    cycles_runs = []
+    cycles_runs, cycles_values = [], []
     for s in cycles_samples:
         values, seconds = cycles_bake(context, objects, s, bounces=bounces)
-        cycles_runs.append({"samples": s, "seconds": seconds,
-                            **error_measures(values[keep], ref[keep], weight[keep])})
-        progress(f"cycles {s} samples: {seconds:.2f} s, rms {cycles_runs[-1]['rms']:.4f}")
-    for run, values in zip(addon_runs, addon_values):
-        run.update(error_measures(values[keep], ref[keep], weight[keep]))
-        progress(f"add-on {run['rays']} rays: rms {run['rms']:.4f} bias {run['bias']:+.4f}")
-    noise = reference.get("noise_rms", 0.0)
-    for run in cycles_runs + addon_runs:
-        # Reference noise is independent of the run's error: remove it in quadrature.
-        run["rms_net"] = float(np.sqrt(max(run["rms"] ** 2 - noise ** 2, 0.0)))
-    return {"vertices": int(keep.sum()), "vertices_left_out_emitting": int(emits.sum()),
-            "vertices_left_out_hidden": int(hidden.sum()),
-            "objects": [ob.name for ob in objects], "reference": reference,
+        cycles_values.append(values)
+        cycles_runs.append({"samples": s, "seconds": seconds})
+        progress(f"cycles {s} samples: {seconds:.2f} s")
+    meta = {"objects": [ob.name for ob in objects],
+            "reference": {"samples": reference_samples, "runs": reference_runs,
+                          "seconds": ref_seconds},
             "cycles": cycles_runs, "addon": addon_runs,
-            "speedup_rms": speedups(cycles_runs, addon_runs, "rms"),
             "settings": {"bounces": bounces, "keep_specular": keep_specular,
                          "rel_floor": REL_FLOOR}}
+    arrays = {"weight": weight, "emits": emits, "boundary": boundary, "owner": owner,
+              "reference_runs": np.array(refs),
+              "cycles_values": np.array(cycles_values).reshape(-1, *weight.shape, 3),
+              "addon_values": np.array(addon_values).reshape(-1, *weight.shape, 3)}
+    return evaluate(meta, arrays)
+
+
+def evaluate(meta, arrays):
+    """Error measures of every run in ``meta`` from the raw ``arrays`` of ``compare``.
+
+    Vertices left out: those of emitting faces (Cycles' DIFFUSE pass has no emission)
+    and hidden ones, darker than ``REL_FLOOR`` of the mean in the reference (under a
+    block, behind a lamp). Measures are given over the rest ("all") and over the rest
+    minus mesh-boundary vertices ("interior"): a Cycles bake evaluates a vertex exactly
+    where two surfaces meet, and its rays leak through the seam there.
+    """
+    result = json.loads(json.dumps(meta))
+    weight, refs = arrays["weight"], arrays["reference_runs"]
+    ref = refs.mean(axis=0)
+    norm = np.linalg.norm(ref, axis=1)
+    keep = ~arrays["emits"]
+    hidden = keep & (norm < REL_FLOOR * (weight * norm)[keep].sum() / weight[keep].sum())
+    keep &= ~hidden
+    sets = {"all": keep, "interior": keep & ~arrays["boundary"]}
+    noise = {}
+    if len(refs) > 1:
+        # Spread of one run about the mean, scaled to the mean of all runs.
+        for name, m in sets.items():
+            spread = [error_measures(v[m], ref[m], weight[m])["rms"] for v in refs]
+            noise[name] = float(np.mean(spread) / np.sqrt(len(refs) - 1))
+    result["reference"]["noise_rms"] = noise
+    for side, values in (("cycles", arrays["cycles_values"]), ("addon", arrays["addon_values"])):
+        for run, v in zip(result[side], values):
+            for name, m in sets.items():
+                e = error_measures(v[m], ref[m], weight[m])
+                # Reference noise is independent of the run's error: remove it in quadrature.
+                e["rms_net"] = float(np.sqrt(max(e["rms"] ** 2 - noise.get(name, 0) ** 2, 0)))
+                run.update({k if name == "all" else f"{k}_{name}": x for k, x in e.items()})
+    # Where the error is: per object, interior vertices, the last (largest) run of each side.
+    per_object = {}
+    for k, name in enumerate(result["objects"]):
+        m = sets["interior"] & (arrays["owner"] == k)
+        if m.any():
+            per_object[name] = {"vertices": int(m.sum()), **{
+                side: error_measures(arrays[f"{side}_values"][-1][m], ref[m], weight[m])
+                for side in ("cycles", "addon") if len(arrays[f"{side}_values"])}}
+    result.update(vertices=int(keep.sum()), vertices_interior=int(sets["interior"].sum()),
+                  per_object_interior=per_object,
+                  vertices_left_out_emitting=int(arrays["emits"].sum()),
+                  vertices_left_out_hidden=int(hidden.sum()),
+                  speedup_rms=speedups(result["cycles"], result["addon"], "rms"),
+                  speedup_rms_interior=speedups(result["cycles"], result["addon"],
+                                                "rms_interior"),
+                  arrays=arrays)
+    return result
 
 
 def save(result, out_dir, label):
-    """Write ``label``.json and ``label``.png (RMS error against seconds) into ``out_dir``."""
+    """Write ``label``.json, ``label``.npz (raw values) and ``label``.png into ``out_dir``.
+
+    The plot has the RMS relative error against seconds over interior vertices, one
+    curve for Cycles (samples) and one for the add-on (rays per patch).
+    """
     from radiosity_addon.core.plot import save_line_plot
 
     os.makedirs(out_dir, exist_ok=True)
+    arrays = result.pop("arrays", None)
+    if arrays is not None:
+        np.savez_compressed(os.path.join(out_dir, f"{label}.npz"), **arrays)
     with open(os.path.join(out_dir, f"{label}.json"), "w") as fh:
         json.dump(result, fh, indent=1)
-    series = [("Cycles (samples)", [r["seconds"] for r in result["cycles"]],
-               [r["rms"] for r in result["cycles"]]),
-              ("add-on (rays/patch)", [r["seconds"] for r in result["addon"]],
-               [r["rms"] for r in result["addon"]])]
+    series = [(name, [r["seconds"] for r in result[key]], [r["rms_interior"] for r in result[key]])
+              for name, key in (("Cycles (samples)", "cycles"), ("add-on (rays/patch)", "addon"))]
     save_line_plot(os.path.join(out_dir, f"{label}.png"), series,
                    title=f"{label}: RMS relative error vs converged Cycles",
-                   xlabel="seconds", ylabel="RMS relative error", logy=True, logx=True)
+                   xlabel="seconds", ylabel="RMS relative error (interior vertices)",
+                   logy=True, logx=True)
+
+
+def markdown(result):
+    """The runs of ``result`` as a Markdown table (for docs/accuracy.md)."""
+    rows = ["| run | seconds | RMS interior | RMS interior, net | max interior | "
+            "RMS all | max all | bias |", "|---|---|---|---|---|---|---|---|"]
+    for side, key, unit in (("Cycles", "cycles", "samples"), ("add-on", "addon", "rays")):
+        for r in result[key]:
+            rows.append(f"| {side} {r[unit]} {unit} | {r['seconds']:.2f} | "
+                        f"{r['rms_interior']:.4f} | {r['rms_net_interior']:.4f} | "
+                        f"{r['max_interior']:.3f} | {r['rms']:.4f} | {r['max']:.3f} | "
+                        f"{r['bias']:+.4f} |")
+    return "\n".join(rows)
 
 
 def main(argv=None):
@@ -330,21 +400,36 @@ def main(argv=None):
     parser.add_argument("--keep-specular", action="store_true")
     parser.add_argument("--out", default="docs/results/accuracy")
     parser.add_argument("--label", default=None, help="output file name (default: scene)")
+    parser.add_argument("--rescore", action="store_true",
+                        help="re-score DIR/<label>.json + .npz instead of baking")
     args = parser.parse_args(script_args(argv))
 
     import bpy
 
+    label = args.label or os.path.splitext(os.path.basename(args.scene))[0]
     objects = build_scene(bpy.context, args.scene, args.patch_size)
+    if args.rescore:
+        # Re-score saved bakes (the owner index is rebuilt from the scene if missing).
+        with open(os.path.join(args.out, f"{label}.json")) as fh:
+            meta = json.load(fh)
+        arrays = dict(np.load(os.path.join(args.out, f"{label}.npz")))
+        arrays.setdefault("owner", vertex_weights(objects)[3])
+        keep = ("objects", "reference", "cycles", "addon", "settings", "scene",
+                "patch_size", "command")
+        result = evaluate({k: meta[k] for k in keep if k in meta}, arrays)
+        save(result, args.out, label)
+        print(markdown(result))
+        return 0
     result = compare(bpy.context, objects, cycles_samples=args.cycles_samples,
                      reference_samples=args.reference_samples,
                      reference_runs=args.reference_runs, rays=args.rays,
                      keep_specular=args.keep_specular, bounces=args.bounces)
-    label = args.label or os.path.splitext(os.path.basename(args.scene))[0]
     result.update(scene=args.scene, patch_size=args.patch_size,
                   command="python blender_scripts/compare_cycles.py " + " ".join(
                       script_args(argv)))
     save(result, args.out, label)
-    for row in result["speedup_rms"]:
+    print(markdown(result))
+    for row in result["speedup_rms_interior"]:
         ratio = "not reached" if row["ratio"] is None else f"{row['ratio']:.1f}x"
         print(f"{label}: Cycles {row['cycles_samples']} samples, rms {row['error']:.4f} in "
               f"{row['cycles_seconds']:.2f} s; add-on: {ratio}")

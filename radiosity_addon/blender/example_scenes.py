@@ -4,12 +4,15 @@
   and a uniform blue sky (hard sun patch on the floor, soft sky light elsewhere).
 - ``many_objects``: a room with red, green, blue and yellow walls, twelve coloured
   boxes, a square area lamp under the ceiling and a soft point lamp.
+- ``*_rotated``: the same rooms with the boxes turned and standing on whole floor
+  faces (patches partly inside a box: see ``drop_covered``).
 - ``floor_<lamp>``: one white 4 x 4 m floor under one lamp (``FLOOR_LAMPS``) or a
   uniform world: the units of each light source, alone (``docs/units.md``).
 
 Every face is a grid cell of about ``patch_size`` metres (``core.cornell.grid_quad``),
 faces point into the free space, and nothing is coplanar with anything else (Cycles'
-bake rays pass through coincident faces, FACTS.md). Boxes have no bottom face.
+bake rays pass through coincident faces, FACTS.md). Boxes have no bottom face; by
+default they stand on grid lines and the floor is cut under them.
 """
 
 from __future__ import annotations
@@ -94,22 +97,67 @@ def box(name, centre, size, angle, colour, patch_size):
     return SceneObject(name, v, f, colour)
 
 
-def sun_room_objects(patch_size=0.2):
-    """Room 4 x 3 x 2.4 m, a 1.6 x 1.2 m window in the y = 0 wall, one table-sized box."""
-    colours = {"floor": (0.55, 0.45, 0.35), "ceiling": WHITE, "x0": WHITE, "x1": WHITE,
-               "y0": WHITE, "y1": WHITE}
-    objects = room((4.0, 3.0, 2.4), patch_size, colours, window=((1.2, 0.8), (2.8, 2.0)))
-    objects.append(box("Table", (2.3, 1.6), (0.9, 0.6, 0.7), 0.3, (0.6, 0.3, 0.2), patch_size))
+def drop_covered(so, footprints):
+    """``so`` without the faces whose centre lies in one of the (x0, y0, x1, y1) rectangles.
+
+    A floor face half under a box is a patch whose rays partly start inside the box:
+    cutting the floor along the boxes' footprints avoids it (``docs/accuracy.md``).
+    """
+    centre = so.vertices[so.faces].mean(axis=1)
+    covered = np.zeros(len(so.faces), dtype=bool)
+    for x0, y0, x1, y1 in footprints:
+        covered |= ((centre[:, 0] > x0) & (centre[:, 0] < x1)
+                    & (centre[:, 1] > y0) & (centre[:, 1] < y1))
+    faces = so.faces[~covered]
+    used, faces = np.unique(faces, return_inverse=True)
+    return SceneObject(so.name, so.vertices[used], faces.reshape(-1, 4), so.base_color)
+
+
+def _stand(objects, boxes, conforming):
+    """Add ``boxes`` (name, corner, size, colour) to the room; cut the floor under them."""
+    footprints = []
+    for name, (x0, y0), (sx, sy, sz), colour, patch_size in boxes:
+        objects.append(box(name, (x0 + sx / 2, y0 + sy / 2), (sx, sy, sz), 0.0, colour,
+                           patch_size))
+        footprints.append((x0, y0, x0 + sx, y0 + sy))
+    if conforming:
+        k = next(i for i, so in enumerate(objects) if so.name == "Wall_floor")
+        objects[k] = drop_covered(objects[k], footprints)
     return objects
 
 
-def many_objects_objects(patch_size=0.25, seed=3):
-    """Room 5 x 4 x 2.8 m with coloured walls and twelve boxes of random size and colour."""
+def sun_room_objects(patch_size=0.2, conforming=True):
+    """Room 4 x 3 x 2.4 m, a 1.6 x 1.2 m window in the y = 0 wall, one table-sized box.
+
+    ``conforming``: the box stands on grid lines of 0.2 m and the floor has a hole
+    under it; otherwise the box is turned 0.3 rad and stands on whole floor faces.
+    """
+    colours = {"floor": (0.55, 0.45, 0.35), "ceiling": WHITE, "x0": WHITE, "x1": WHITE,
+               "y0": WHITE, "y1": WHITE}
+    objects = room((4.0, 3.0, 2.4), patch_size, colours, window=((1.2, 0.8), (2.8, 2.0)))
+    table = (0.6, 0.3, 0.2)
+    if not conforming:
+        objects.append(box("Table", (2.3, 1.6), (0.9, 0.6, 0.7), 0.3, table, patch_size))
+        return objects
+    return _stand(objects, [("Table", (1.8, 1.4), (0.8, 0.6, 0.7), table, patch_size)], True)
+
+
+def many_objects_objects(patch_size=0.25, seed=3, conforming=True):
+    """Room 5 x 4 x 2.8 m with coloured walls and twelve boxes of random size and colour.
+
+    ``conforming``: boxes on a 0.25 m grid, floor cut under them; otherwise turned by
+    random angles and standing on whole floor faces.
+    """
     colours = {"floor": WHITE, "ceiling": WHITE, "x0": RED, "x1": GREEN, "y0": YELLOW,
                "y1": BLUE}
     objects = room((5.0, 4.0, 2.8), patch_size, colours)
     rng = np.random.default_rng(seed)
     palette = [WHITE, RED, GREEN, BLUE, YELLOW, (0.5, 0.5, 0.5)]
+    if conforming:
+        boxes = [(f"Box{k:02d}", (0.5 + (k % 4) * 1.0, 0.5 + (k // 4) * 1.25),
+                  (*rng.choice([0.5, 0.75], 2), 0.25 * rng.integers(2, 7)),
+                  palette[k % len(palette)], patch_size) for k in range(12)]
+        return _stand(objects, boxes, True)
     for k in range(12):
         i, j = divmod(k, 4)
         centre = (0.9 + j * 1.1 + rng.uniform(-0.1, 0.1), 0.9 + i * 1.1 + rng.uniform(-0.1, 0.1))
@@ -154,9 +202,10 @@ def _set_world(context, colour, strength):
     world.color = colour
 
 
-def build_sun_room(context, patch_size=None):
+def build_sun_room(context, patch_size=None, conforming=True):
     """The sun room: meshes, a sun through the window and a uniform sky; returns the meshes."""
-    collection, meshes = _add_objects(context, "Sun Room", sun_room_objects(patch_size or 0.2))
+    collection, meshes = _add_objects(context, "Sun Room",
+                                      sun_room_objects(patch_size or 0.2, conforming=conforming))
     # Sun 40 degrees high, from the south-south-west: light travels toward +y, down.
     _add_lamp(collection, "Sun", "SUN", (2.0, -3.0, 4.0), (np.radians(50), 0, np.radians(-20)),
               energy=4.0, color=(1.0, 0.95, 0.85), angle=np.radians(0.526))
@@ -164,10 +213,11 @@ def build_sun_room(context, patch_size=None):
     return meshes
 
 
-def build_many_objects(context, patch_size=None):
+def build_many_objects(context, patch_size=None, conforming=True):
     """Coloured walls and boxes, an area lamp and a soft point lamp; returns the meshes."""
     collection, meshes = _add_objects(context, "Many Objects",
-                                      many_objects_objects(patch_size or 0.25))
+                                      many_objects_objects(patch_size or 0.25,
+                                                           conforming=conforming))
     _add_lamp(collection, "Area", "AREA", (2.5, 2.0, 2.78), energy=300.0, size=1.0,
               color=(1.0, 0.97, 0.9))
     _add_lamp(collection, "Point", "POINT", (0.8, 3.2, 2.2), energy=150.0,
@@ -212,6 +262,10 @@ def build_floor(context, lamp, patch_size=None):
 
 
 SCENES = {"sun_room": build_sun_room, "many_objects": build_many_objects,
+          "sun_room_rotated": lambda context, patch_size=None: build_sun_room(
+              context, patch_size, conforming=False),
+          "many_objects_rotated": lambda context, patch_size=None: build_many_objects(
+              context, patch_size, conforming=False),
           **{f"floor_{k}": (lambda context, patch_size=None, k=k: build_floor(context, k,
                                                                            patch_size))
              for k in FLOOR_LAMPS}}

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.lamps import Lamp, direct_irradiance
+from ..core.lamps import KINDS, Lamp, direct_irradiance
 
 # Shadow-ray points per patch and lamp: this fraction of the form-factor rays, within bounds.
 LAMP_SAMPLES_FRACTION = 0.25
@@ -52,9 +52,9 @@ def _lamp_from(light, matrix, notes):
     if power < 0:
         notes.append(f"lamp {name}: negative power is not supported; left out")
         return None
-    kind = {"POINT": "POINT", "SPOT": "SPOT", "AREA": "AREA", "SUN": "SUN"}.get(light.type)
-    if kind is None:
-        notes.append(f"lamp {name}: type {light.type} is not supported; left out")
+    kind = light.type
+    if kind not in KINDS:
+        notes.append(f"lamp {name}: type {kind} is not supported; left out")
         return None
     kw = dict(position=m[:3, 3], direction=-m[:3, 2], axes=m[:3, :3].T,
               normalize=bool(getattr(light, "normalize", True)),
