@@ -8,7 +8,8 @@ and ``formfactors_accuracy.png`` to ``--out``:
   of thousands of triangles, in one run (``ratio`` = pipeline / raw);
 - ``accuracy``: the closed cube of PAPER.md section 6 (216, 486, 1014 patches) for
   shooting, shooting with reciprocity and quadrature: each face's row sum and the
-  face-to-face factors against the analytic values, relative errors, spread over seeds.
+  face-to-face factors against the analytic values, relative errors, spread over seeds;
+- ``memory``: the estimate made before computing against the measured peak.
 
 Run: ``make bench-formfactors`` or ``python benchmarks/bench_formfactors.py --out out/bench``
 (``--quick`` for a smaller, faster run). The scene builders here are also used by the tests.
@@ -210,6 +211,29 @@ def cube_study(divisions=(6, 9, 13), rays=(250, 1000, 4000), seeds=5, quadrature
     return rows
 
 
+def memory_check(cases):
+    """Estimated bytes against the peak NumPy allocations (tracemalloc) of each case.
+
+    ``cases``: (label, patches, keyword arguments of ``compute_form_factors``).
+    """
+    import tracemalloc
+
+    from radiosity_addon.core.formfactors import compute_form_factors
+
+    rows = []
+    for label, patches, kw in cases:
+        tracemalloc.start()
+        try:
+            ff = compute_form_factors(patches, **kw)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        rows.append({"case": label, "patches": patches.n, "storage": ff.stats["storage"],
+                     "estimator": ff.estimator, "estimated_bytes": ff.stats["estimated_bytes"],
+                     "peak_bytes": peak, "matrix_bytes": ff.stats["bytes"]})
+    return rows
+
+
 def _face_table(cube, ff):
     face = cube_face_errors(cube, ff)
     return dict(face, seconds=ff.stats["seconds"])
@@ -273,6 +297,12 @@ def markdown(result):
         lines.append(f"| {r['patches']} | {r['estimator']} | {r['rays_per_patch']} | "
                      f"{pct(r, 'row_sum_err')} | {pct(r, 'opposite_err')} | "
                      f"{pct(r, 'adjacent_err')} | {r['seconds']:.2f} |")
+    lines += ["", "| case | patches | estimator | storage | estimated MB | peak MB "
+              "(tracemalloc) | matrix MB |", "|---|---|---|---|---|---|---|"]
+    for m in result["memory"]:
+        lines.append(f"| {m['case']} | {m['patches']} | {m['estimator']} | {m['storage']} | "
+                     f"{m['estimated_bytes'] / 2 ** 20:.1f} | {m['peak_bytes'] / 2 ** 20:.1f} | "
+                     f"{m['matrix_bytes'] / 2 ** 20:.1f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -296,12 +326,18 @@ def main(argv=None):
     # One worker on each side: less exposed to other processes on a shared machine.
     tp_one = throughput(room, runs[0], repeats, threads=1)
     acc = cube_study(**acc_kw)
+    quads = room_scene(div=32 if args.quick else 48, group=1)  # one patch per quad
+    mem = memory_check([
+        ("room, one patch per quad, 256 rays", quads, dict(rays_per_patch=256)),
+        ("the same with reciprocity", quads, dict(rays_per_patch=256, reciprocity=True)),
+        ("room, 2048 rays", room, dict(rays_per_patch=2048)),
+        ("cube 216, quadrature", cube_scene(6), dict(estimator="quadrature"))])
     result = {"pipeline_rays_per_s": tp["pipeline_rays_per_s"],
               "raw_rays_per_s": tp["raw_rays_per_s"], "ratio": tp["ratio"],
               "scene": {"triangles": tp["triangles"], "patches": tp["patches"]},
               "rays": tp["rays"], "rays_per_patch": tp["rays_per_patch"],
               "throughput": tp, "throughput_short": tp_short,
-              "throughput_one_thread": tp_one, "accuracy": acc,
+              "throughput_one_thread": tp_one, "accuracy": acc, "memory": mem,
               "analytic": {"opposite": CUBE_OPPOSITE, "adjacent": CUBE_ADJACENT},
               "seconds": time.perf_counter() - t0,
               # Other processes on a shared machine slow both sides, the pipeline more.

@@ -36,9 +36,12 @@ _SMALL_N = 2048
 # "auto" uses quadrature while its visibility rays, (Gauss points)^2 at most, stay
 # below this (about a second here, see the docs).
 _QUADRATURE_MAX_RAYS = 1 << 22
+# Rows and columns of the blocks dense reciprocity averages at a time.
+_RECIPROCITY_BLOCK = 1024
 # Bytes per stored CSR entry while it is built (batch parts, then the concatenation),
-# and while reciprocity transposes and adds (COO keys, sort order, two copies).
-_CSR_BUILD_BYTES, _CSR_RECIPROCITY_BYTES = 16, 64
+# and while reciprocity transposes and adds (COO keys, sort order, two copies: the
+# peak measured with tracemalloc on 18 432 patches x 256 rays was 154 bytes per entry).
+_CSR_BUILD_BYTES, _CSR_RECIPROCITY_BYTES = 16, 160
 
 
 class FormFactorMemoryError(MemoryError):
@@ -137,7 +140,7 @@ def compute_form_factors(patches, *, estimator="auto", rays_per_patch=256, recip
     else:
         ff = shoot(patches, N, seed=seed, caster=caster, progress=progress, storage=storage)
     if reciprocity:
-        ff = apply_reciprocity(ff, patches.area)
+        ff = apply_reciprocity(ff, patches.area, overwrite=True)
     ff.stats.update(estimator_reason=why_est, storage_reason=why_storage,
                     estimated_bytes=need, reciprocity=bool(reciprocity))
     return ff
@@ -153,7 +156,9 @@ def estimate_bytes(n, rays_per_patch, *, estimator="shooting", storage="dense",
         return 12 * n * n + working_bytes()
     work = 2 * threads * _BATCH_RAYS * _BYTES_PER_RAY
     if storage == "dense":
-        return 4 * n * n + 4 * n * skydirs.NBINS + work
+        # Reciprocity works in place, block pair by block pair (float64 temporaries).
+        extra = 4 * 8 * _RECIPROCITY_BLOCK ** 2 if reciprocity else 0
+        return 4 * n * n + 4 * n * skydirs.NBINS + work + extra
     # Shooting stores at most one entry per ray, and a row has at most n columns.
     nnz = n * min(rays_per_patch, n) + n * min(rays_per_patch, skydirs.NBINS)
     extra = _CSR_RECIPROCITY_BYTES * n * min(rays_per_patch, n) if reciprocity else 0
@@ -215,7 +220,7 @@ def _memory_message(n, N, estimator, tried, need, budget):
             f"memory budget of {gb(budget)}: " + "; or ".join(hints) + ".")
 
 
-def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100):
+def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100, overwrite=False):
     """FormFactors that satisfy reciprocity, with the row sums ``ff`` had.
 
     First A_i F_ij and A_j F_ji are replaced by their mean: both estimate the same
@@ -225,6 +230,7 @@ def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100):
     so the rows are then rebalanced symmetrically, F_ij <- d_i F_ij d_j (which keeps
     reciprocity), with d from the square-root Sinkhorn iteration
     d <- sqrt(d * r / (F d)) until every row sum is within ``tol`` of r. ``sky`` is kept.
+    ``overwrite=True`` lets a dense ``ff.matrix`` be changed in place (no n^2 copy).
     """
     area = np.asarray(area, dtype=np.float64)
     target = np.asarray(ff.row_sums(), dtype=np.float64)
@@ -233,7 +239,8 @@ def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100):
         K = M.scale(area)
         M = K.add(K.transpose()).scale(0.5 / area)
     else:
-        M = DenseMatrix(_symmetrize_dense(np.array(M.to_dense(), dtype=np.float32), area))
+        F = M.to_dense() if overwrite else np.array(M.to_dense())
+        M = DenseMatrix(_symmetrize_dense(F, area))
     d = np.ones(len(area))
     for _ in range(maxiter):
         got = np.asarray(M.matmul(d), dtype=np.float64)
@@ -250,7 +257,7 @@ def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100):
     return FormFactors(M, ff.sky, ff.rays_per_patch, ff.estimator, stats, ff.sky_bins)
 
 
-def _symmetrize_dense(F, area, block=1024):
+def _symmetrize_dense(F, area, block=_RECIPROCITY_BLOCK):
     """In place: F_ij = (A_i F_ij + A_j F_ji) / (2 A_i), block pair by block pair."""
     n = len(F)
     for i in range(0, n, block):

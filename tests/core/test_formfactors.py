@@ -151,6 +151,22 @@ def test_memory_refusal_comes_before_any_allocation(monkeypatch):
     assert issubclass(FormFactorMemoryError, MemoryError)
 
 
+@pytest.mark.parametrize("kw", [dict(storage="dense"), dict(storage="csr"),
+                                dict(storage="csr", reciprocity=True),
+                                dict(storage="dense", reciprocity=True)])
+def test_memory_estimate_bounds_the_peak(kw):
+    import tracemalloc
+
+    cube = cube_scene(16)  # 1536 patches, 64 rays each: sparse rows
+    tracemalloc.start()
+    try:
+        ff = compute_form_factors(cube, estimator="shooting", rays_per_patch=64, **kw)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert ff.stats["bytes"] < peak <= ff.stats["estimated_bytes"]
+
+
 def test_storage_and_estimator_choice():
     assert plan_storage(1000, 256)[0] == "dense"
     assert plan_storage(50_000, 256)[0] == "csr"
