@@ -104,8 +104,9 @@ def throughput(patches, rays_per_patch, repeats=5, threads=None):
 
     The raw run traces the exact rays the pipeline generates, pre-built in the same
     batches and traced by the same worker threads (``RayCaster.map``), so the ratio
-    isolates what generation and accumulation cost. Runs alternate; each side keeps its best time (the machine is
-    shared, and the best time is the least disturbed one).
+    isolates what generation and accumulation cost. Runs alternate; each side keeps its
+    best time (the machine is shared, and the best time is the least disturbed one).
+    ``cpu_ratio`` compares process CPU seconds the same way.
     """
     from radiosity_addon.core import formfactors
     from radiosity_addon.core.raycast import RayCaster

@@ -3,7 +3,8 @@
 Quirks handled here (see FACTS.md): embreex wants float32 (N, 3) arrays, tnear is fixed
 at 0 so origins are offset by the caller's scale-aware epsilon, OCCLUDED answers
 0 for "occluded" and -1 for "free", and one ``run()`` uses one core but releases the
-GIL, so batches are split over threads.
+GIL, so batches are split over threads (``map`` runs whole batches of work, generation
+included, on a persistent pool).
 """
 
 from __future__ import annotations
