@@ -372,9 +372,8 @@ class _Shooter:
         facing = normal[:, 0] * dt[0]
         facing += normal[:, 1] * dt[1]
         facing += normal[:, 2] * dt[2]
-        key = hit[:, 3].astype(self.row_key.dtype)
-        key[facing > 0] = n + 1  # the back of a surface: absorbed, counted in column n + 1
-        key += self.row_key[:P * N]
+        # The back of a surface absorbs the ray: counted in column n + 1.
+        key = np.where(facing > 0, np.int32(n + 1), hit[:, 3]) + self.row_key[:P * N]
         esc = np.flatnonzero(prim < 0)
         sky_key = esc // N * skydirs.NBINS + skydirs.bin_index(d[esc])
         scale = np.float32(1.0 / N)
