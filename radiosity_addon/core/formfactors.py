@@ -401,6 +401,8 @@ class _Shooter:
                               (np.bincount(sr, minlength=P), sc, scnt * scale))
 
     def _dense_sky(self, p0, p1, sky_key):
+        if len(sky_key) == 0:  # closed around these patches: the rows stay zero
+            return
         counts = np.bincount(sky_key, minlength=(p1 - p0) * skydirs.NBINS)
         np.multiply(counts.reshape(p1 - p0, skydirs.NBINS), np.float32(1.0 / self.N),
                     out=self.bins[p0:p1], casting="unsafe")
