@@ -89,7 +89,9 @@ class RaySampler:
         self.N = N = int(rays_per_patch)
         tp = patches.tri_patch
         # Scene readers emit triangles patch by patch: sort only when they did not.
-        order = np.arange(len(tp)) if (tp[1:] >= tp[:-1]).all() else np.argsort(tp, kind="stable")
+        in_order = bool((tp[1:] >= tp[:-1]).all())
+        order = np.arange(len(tp)) if in_order else np.argsort(tp, kind="stable")
+        tris = patches.triangles if in_order else patches.triangles[order]
         tp = tp[order]
         self.tri_sorted = order
         self.tri_first = np.searchsorted(tp, np.arange(self.n + 1))
@@ -100,16 +102,22 @@ class RaySampler:
         hi[self.tri_first[1:] - 1] = 1.0
         self.hi = hi
         vt = (patches.vertices - np.asarray(centre, dtype=np.float64)).T
-        v0, v1, v2 = (vt[:, patches.triangles[order, k]] for k in range(3))
+        v0, v1, v2 = (np.take(vt, tris[:, k], axis=1) for k in range(3))
         e1, e2 = v1 - v0, v2 - v0
         normal = triangle_normals(e1, e2)
         # Unit normal (3, nt) of every triangle in the PatchSet's own order.
-        self.tri_normal = np.empty_like(normal)
-        self.tri_normal[:, order] = normal
+        if in_order:
+            self.tri_normal = normal
+        else:
+            self.tri_normal = np.empty_like(normal)
+            self.tri_normal[:, order] = normal
         # Per triangle: lifted corner (3), edges (3 + 3), area slice start, 1 / its width.
-        self.table = np.concatenate(
-            [v0 + epsilon * normal, e1, e2, (hi - frac)[None],
-             1.0 / np.maximum(frac, 1e-300)[None]]).astype(np.float32)
+        table = np.empty((11, len(tp)), np.float32)
+        np.multiply(normal, epsilon, out=table[0:3], casting="unsafe")
+        table[0:3] += v0
+        table[3:6], table[6:9], table[9] = e1, e2, hi - frac
+        np.divide(1.0, np.maximum(frac, 1e-300), out=table[10], casting="unsafe")
+        self.table = table
         self.frames = tangent_frames(patches.normal)
         base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
