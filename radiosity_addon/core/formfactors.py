@@ -104,8 +104,8 @@ def compute_form_factors(patches, *, estimator="auto", rays_per_patch=256, recip
         Replace A_i F_ij and A_j F_ji by their mean, keeping the row sums
         (``apply_reciprocity``).
     storage : {"auto", "dense", "csr"}
-        ``"auto"``: dense up to 2048 patches or while CSR would not save half the
-        memory, CSR beyond. Quadrature is always dense.
+        ``"auto"``: dense up to 2048 patches or while CSR would not store the matrix
+        in under half the bytes, CSR beyond. Quadrature is always dense.
     memory_budget : int
         Bytes the computation may use; above it ``FormFactorMemoryError`` is raised
         before anything large is allocated.
@@ -190,9 +190,10 @@ def plan_storage(n, rays_per_patch, *, estimator="shooting", storage="auto",
         order, reason = ["dense"], "quadrature is dense"
     elif n <= _SMALL_N:
         order, reason = ["dense", "csr"], f"n={n} <= {_SMALL_N}: dense is small"
-    elif need["csr"] < need["dense"] / 2:
+    elif 8 * min(rays_per_patch, n) < 4 * n / 2:
+        # The stored matrix decides (the solvers keep it); the peak is checked below.
         order, reason = ["csr", "dense"], (f"at most {rays_per_patch} entries per row of "
-                                           f"{n}: CSR needs under half the memory")
+                                           f"{n}: CSR stores under half of dense")
     else:
         order, reason = ["dense", "csr"], "rows may be dense: dense is no larger"
     for s in order:
