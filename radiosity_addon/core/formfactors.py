@@ -367,6 +367,7 @@ class _Shooter:
         return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
 
     def _count(self, p0, p1, prim, d):
+        """Count the hits ``prim`` of directions ``d`` into rows p0..p1-1 (see ``batch``)."""
         N, n, P = self.N, self.n, p1 - p0
         hit = np.take(self.hit_table, prim, axis=0)
         normal, dt = hit.view(np.float32), d.T
