@@ -209,30 +209,38 @@ def error_measures(values, ref, weight):
                           / (weight[:, None] * ref).sum())}
 
 
-def speedups(cycles_runs, addon_runs, key="rms"):
-    """For each Cycles run: seconds the add-on needs to reach its error, and the ratio.
-
-    The add-on's time at an error level is interpolated log-log along its run curve
-    (runs in increasing time); None where the add-on never gets that low.
-    """
-    a = sorted(addon_runs, key=lambda r: r["seconds"])
+def time_to_reach(runs, target, key="rms"):
+    """Seconds a side needs to reach error ``target``: log-log interpolation along its
+    runs (in increasing time), None if none of them gets that low."""
+    a = sorted(runs, key=lambda r: r["seconds"])
     ts = np.array([r["seconds"] for r in a])
     es = np.minimum.accumulate(np.array([r[key] for r in a]))
+    if not (es <= target).any():
+        return None
+    k = int(np.argmax(es <= target))
+    if k == 0 or es[k] >= es[k - 1]:
+        return float(ts[k])
+    f = np.log(es[k - 1] / target) / np.log(es[k - 1] / es[k])
+    return float(np.exp(np.log(ts[k - 1]) + f * np.log(ts[k] / ts[k - 1])))
+
+
+def speedups(cycles_runs, addon_runs, key="rms"):
+    """Cycles' seconds over the add-on's at the same error, from both sides' runs.
+
+    For each run of one side: its error, its seconds, the seconds the other side needs
+    for that error (``time_to_reach``) and the ratio Cycles / add-on (None when the
+    other side never gets that low in its runs).
+    """
     out = []
-    for run in cycles_runs:
-        target = run[key]
-        k = int(np.argmax(es <= target)) if (es <= target).any() else None
-        if k is None:
-            t = None
-        elif k == 0:
-            t = float(ts[0])
-        else:
-            # Between runs k-1 (error above target) and k (at or below): log-log line.
-            f = np.log(es[k - 1] / target) / np.log(es[k - 1] / es[k]) if es[k] < es[k - 1] else 1
-            t = float(np.exp(np.log(ts[k - 1]) + f * np.log(ts[k] / ts[k - 1])))
-        out.append({"cycles_samples": run["samples"], "error": target,
-                    "cycles_seconds": run["seconds"], "addon_seconds": t,
-                    "ratio": None if t is None else run["seconds"] / t})
+    for side, runs, other in (("cycles", cycles_runs, addon_runs),
+                              ("addon", addon_runs, cycles_runs)):
+        for run in runs:
+            t = time_to_reach(other, run[key], key)
+            ratio = None if t is None else (run["seconds"] / t if side == "cycles"
+                                            else t / run["seconds"])
+            out.append({"run": f"{side} {run.get('samples', run.get('rays'))}",
+                        "error": run[key], "seconds": run["seconds"],
+                        "other_seconds": t, "ratio": ratio})
     return out
 
 
@@ -383,6 +391,12 @@ def markdown(result):
                         f"{r['rms_interior']:.4f} | {r['rms_net_interior']:.4f} | "
                         f"{r['max_interior']:.3f} | {r['rms']:.4f} | {r['max']:.3f} | "
                         f"{r['bias']:+.4f} |")
+    rows += ["", "| run | RMS interior | its seconds | the other side's seconds for it | "
+             "Cycles / add-on |", "|---|---|---|---|---|"]
+    for r in result["speedup_rms_interior"]:
+        other = "not reached" if r["other_seconds"] is None else f"{r['other_seconds']:.2f}"
+        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.1f}x"
+        rows.append(f"| {r['run']} | {r['error']:.4f} | {r['seconds']:.2f} | {other} | {ratio} |")
     return "\n".join(rows)
 
 
@@ -431,8 +445,8 @@ def main(argv=None):
     print(markdown(result))
     for row in result["speedup_rms_interior"]:
         ratio = "not reached" if row["ratio"] is None else f"{row['ratio']:.1f}x"
-        print(f"{label}: Cycles {row['cycles_samples']} samples, rms {row['error']:.4f} in "
-              f"{row['cycles_seconds']:.2f} s; add-on: {ratio}")
+        print(f"{label}: {row['run']}: rms {row['error']:.4f} in {row['seconds']:.2f} s; "
+              f"the other side: {row['other_seconds']}; Cycles / add-on: {ratio}")
     return 0
 
 
