@@ -14,6 +14,7 @@ computation that would not fit the memory budget.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from contextlib import closing
 from dataclasses import dataclass, field
@@ -23,7 +24,7 @@ import numpy as np
 from . import skydirs
 from .matrix import DenseMatrix
 from .raycast import RayCaster
-from .sampling import RaySampler
+from .sampling import RaySampler, Workspace
 from .sparse import CSRMatrix
 
 # Rays per batch: large enough that NumPy's per-call cost vanishes, small enough that
@@ -351,6 +352,7 @@ class _Shooter:
         self.bins = (np.zeros((self.n, skydirs.NBINS), np.float32)
                      if storage == "dense" else None)
         self.back_hits = 0
+        self._local = threading.local()  # one Workspace per worker thread
 
     def batch(self, span):
         """Generate, trace and count the rays of patches span[0]..span[1]-1.
@@ -358,24 +360,32 @@ class _Shooter:
         Returns (back hits, entries, CSR parts or None, seconds of the three stages).
         """
         p0, p1 = span
+        ws = getattr(self._local, "workspace", None)
+        if ws is None:
+            ws = self._local.workspace = Workspace()
         t0 = time.perf_counter()
-        o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1])
+        o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws)
         t1 = time.perf_counter()
         prim = self.caster.trace_local(o, d)
         t2 = time.perf_counter()
-        counted = self._count(p0, p1, prim, d)
+        counted = self._count(p0, p1, prim, d, ws)
         return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
 
-    def _count(self, p0, p1, prim, d):
+    def _count(self, p0, p1, prim, d, ws):
         """Count the hits ``prim`` of directions ``d`` into rows p0..p1-1 (see ``batch``)."""
         N, n, P = self.N, self.n, p1 - p0
-        hit = np.take(self.hit_table, prim, axis=0)
+        M = P * N
+        hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32))
         normal, dt = hit.view(np.float32), d.T
-        facing = normal[:, 0] * dt[0]
-        facing += normal[:, 1] * dt[1]
-        facing += normal[:, 2] * dt[2]
+        facing = np.multiply(normal[:, 0], dt[0], out=ws.get("facing", (M,), np.float32))
+        tmp = ws.get("tmp", (M,), np.float32)
+        facing += np.multiply(normal[:, 1], dt[1], out=tmp)
+        facing += np.multiply(normal[:, 2], dt[2], out=tmp)
         # The back of a surface absorbs the ray: counted in column n + 1.
-        key = np.where(facing > 0, np.int32(n + 1), hit[:, 3]) + self.row_key[:P * N]
+        key = ws.get("key", (M,), self.row_key.dtype)
+        np.copyto(key, hit[:, 3])
+        np.putmask(key, np.greater(facing, 0.0, out=ws.get("back", (M,), bool)), n + 1)
+        key += self.row_key[:M]
         esc = np.flatnonzero(prim < 0)
         sky_key = esc // N * skydirs.NBINS + skydirs.bin_index(d[esc])
         scale = np.float32(1.0 / N)

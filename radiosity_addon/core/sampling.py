@@ -122,6 +122,7 @@ class RaySampler:
         base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
         self.u1 = base[:, 0]
+        self.rank = np.arange(N)
         # Twice in a row; in the first copy u1 - 1, so that slice + shift needs no mod.
         self.template = np.stack([np.r_[base[:, 0] - 1.0, base[:, 0]],
                                   np.tile(base[:, 1], 2)]).astype(np.float32)
@@ -133,15 +134,18 @@ class RaySampler:
         local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1.0 - u3)], axis=1)
         self.local = np.tile(local, (2, 1)).astype(np.float32)
 
-    def rays(self, p0, p1, shifts):
+    def rays(self, p0, p1, shifts, workspace=None):
         """Origins and directions (M, 3) float32 of patches p0..p1-1, patch-major.
 
         ``shifts`` (p1 - p0, 4) in [0, 1) are the patches' Cranley-Patterson shifts of
         position (columns 0, 1) and azimuth (column 3); column 2 is unused (the
         elevation shift is the sampler's). Origins are a transposed view of a
-        C-contiguous (3, M) array, directions are C-contiguous.
+        C-contiguous (3, M) array, directions are C-contiguous. With a ``Workspace``
+        both live in it until its next use.
         """
+        ws = workspace or Workspace()
         N, P = self.N, p1 - p0
+        M = P * N
         s = np.asarray(shifts, dtype=np.float64)
         t0, t1 = self.tri_first[p0], self.tri_first[p1]
         local = np.repeat(np.arange(P), np.diff(self.tri_first[p0:p1 + 1]))
@@ -152,21 +156,24 @@ class RaySampler:
         cum[self.tri_first[p0 + 1:p1 + 1] - 1 - t0] = N
         counts = np.diff(cum, prepend=0)
         counts[self.tri_first[p0:p1] - t0] = cum[self.tri_first[p0:p1] - t0]
+        # np.repeat has no ``out``: this one array is fresh (np.take into the workspace
+        # measured slower, its loops run over 4-byte chunks).
         cols = np.repeat(self.table[:, t0:t1], counts, axis=1)  # (11, M)
-        c0 = np.minimum(c0, N)
-        window = np.lib.stride_tricks.sliding_window_view(self.template, N, axis=1)
-        u1, u2 = window[:, c0]  # each (P, N), in increasing shifted u1
+        # Template index of every ray: its patch's slice start plus its rank.
+        idx = np.add(np.minimum(c0, N)[:, None], self.rank, out=ws.get("idx", (P, N), np.intp))
+        u = np.take(self.template, idx, axis=1, out=ws.get("u", (2, P, N), np.float32))
         s32 = s.astype(np.float32)
-        u1 += s32[:, 0, None]
-        u2 = _shift(u2, s32[:, 1])
+        u[0] += s32[:, 0, None]
+        u[1] += s32[:, 1, None]
+        u[1] -= np.greater_equal(u[1], 1.0, out=ws.get("wrap", (P, N), bool))
         # Square-root warp of the unit square onto the triangle (area-uniform). Every
         # step writes into arrays of this batch that are no longer needed: no temporaries
-        # (memory traffic, not arithmetic, is what generation costs).
-        a = u1.reshape(-1)
+        # (memory traffic and fresh pages, not arithmetic, are what generation costs).
+        a = u[0].reshape(-1)
         a -= cols[9]
         a *= cols[10]
         np.sqrt(np.maximum(a, 0.0, out=a), out=a)
-        b = np.multiply(a, u2.reshape(-1), out=cols[10])
+        b = np.multiply(a, u[1].reshape(-1), out=cols[10])
         a -= b
         # Component-major (3, M): every NumPy loop runs over contiguous rays, and Embree
         # reads the transposed view without a copy.
@@ -182,13 +189,27 @@ class RaySampler:
         f = self.frames[p0:p1]
         frame = np.stack([np.cos(ang) * f[:, 0] + np.sin(ang) * f[:, 1],
                           np.cos(ang) * f[:, 1] - np.sin(ang) * f[:, 0], f[:, 2]], axis=1)
-        rows = np.lib.stride_tricks.sliding_window_view(self.local, N, axis=0)[c0]
-        dirs = np.matmul(rows.transpose(0, 2, 1), frame.astype(np.float32))
+        local = np.take(self.local, idx, axis=0, out=ws.get("local", (P, N, 3), np.float32))
+        dirs = np.matmul(local, frame.astype(np.float32),
+                         out=ws.get("dirs", (P, N, 3), np.float32))
         return origins.T, dirs.reshape(-1, 3)
 
 
-def _shift(u, s):
-    """(u + s) mod 1 for u (P, N) float32 in [0, 1) and per-row shifts s (P,)."""
-    out = u + s[:, None]
-    out -= out >= 1.0
-    return out
+class Workspace:
+    """Arrays reused from batch to batch by one thread.
+
+    Fresh arrays of a few megabytes come from the system as new pages, which the kernel
+    must fault in and zero; reusing them keeps generation and counting at the cost of
+    their arithmetic (measured: about half the generation time).
+    """
+
+    def __init__(self):
+        self._arrays = {}
+
+    def get(self, name, shape, dtype):
+        """An uninitialised array of ``shape`` and ``dtype``, the same memory each time."""
+        size = int(np.prod(shape))
+        a = self._arrays.get(name)
+        if a is None or a.size < size or a.dtype != np.dtype(dtype):
+            a = self._arrays[name] = np.empty(size, dtype)
+        return a[:size].reshape(shape)
