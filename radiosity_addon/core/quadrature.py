@@ -163,9 +163,9 @@ def quadrature(patches, *, rule=DEFAULT_RULE, sky_rays=256, caster=None, progres
     F /= patches.area[:, None]
     M = DenseMatrix(F.astype(np.float32))
     pairs = max(1, np.count_nonzero(F))
-    stats = {"rays": rays, "seconds": time.perf_counter() - t0, "rule": rule,
-             "storage": M.storage, "bytes": M.nbytes, "density": M.density}
     sky, sky_bins = _sky_by_direction(patches, M.row_sums(), sky_rays, caster)
+    stats = {"rays": rays + patches.n * sky_rays, "seconds": time.perf_counter() - t0,
+             "rule": rule, "storage": M.storage, "bytes": M.nbytes, "density": M.density}
     return FormFactors(M, sky, int(round(rays / pairs)), "quadrature", stats, sky_bins)
 
 
