@@ -323,7 +323,10 @@ def main(argv=None):
     else:
         room, runs, acc_kw = room_scene(), (2048, 256), {}
     repeats = 3 if args.quick else 9
-    tp, tp_short = (throughput(room, N, repeats) for N in runs)
+    # The headline run gets more pairs: on a shared machine the best times need a quiet
+    # moment on both sides.
+    tp = throughput(room, runs[0], repeats if args.quick else 15)
+    tp_short = throughput(room, runs[1], repeats)
     # One worker on each side: less exposed to other processes on a shared machine.
     tp_one = throughput(room, runs[0], repeats, threads=1)
     acc = cube_study(**acc_kw)
