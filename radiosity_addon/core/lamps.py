@@ -165,7 +165,7 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
     pos_shift = rng.random((n, 4))
     light_shift = rng.random((len(lamps), n, 2))
     template = _light_points(N)
-    normals = tangent_frames(patches.normal)[:, 2]
+    normals = patches.normal
     step = max(1, _BATCH_RAYS // N)
     for p0 in range(0, n, step):
         p1 = min(n, p0 + step)
