@@ -129,3 +129,17 @@ def test_back_faces_and_empty_lamp_list(floor):
     assert direct_irradiance(p, caster, []).shape == (p.n, 3)
     with pytest.raises(ValueError):
         Lamp("HEMI", (1, 1, 1), 1.0)
+
+
+def test_radiance_factors_follow_cycles():
+    """eval_fac = invarea / pi (Cycles 5.0 ``scene/light.cpp`` and ``kernel/light/area.h``)."""
+    c = (1.0, 0.5, 0.25)
+    area = Lamp("AREA", c, 8.0, shape="ELLIPSE", size=2.0, size_y=1.0)
+    assert area.area == pytest.approx(np.pi / 2)
+    np.testing.assert_allclose(area.radiance(), np.multiply(c, 8.0 / (np.pi * np.pi / 2)))
+    raw = Lamp("AREA", c, 8.0, size=2.0, normalize=False)
+    np.testing.assert_allclose(raw.radiance(), np.multiply(c, 8.0 / np.pi))
+    point = Lamp("POINT", c, 8.0, radius=0.5)
+    np.testing.assert_allclose(point.radiance(), np.multiply(c, 8.0 / (4 * np.pi * 0.25 * np.pi)))
+    sun = Lamp("SUN", c, 3.0, angle=0.1)
+    np.testing.assert_allclose(sun.radiance(), np.multiply(c, 3.0 / (np.pi * np.sin(0.05) ** 2)))
