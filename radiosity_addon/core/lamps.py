@@ -19,7 +19,8 @@ derivations are in ``docs/units.md``):
 
 ``direct_irradiance`` estimates, for every patch, the irradiance H (W/m^2) that reaches
 it straight from the lamps: stratified points on the patch (``sampling.RaySampler``),
-one light sample per point and lamp, one shadow ray each. The radiosity system then
+one light sample per point and lamp, one shadow ray each; ``irradiance_at`` does the
+same at given points (e.g. vertices). The radiosity system then
 takes ``E = Le + rho * H / pi`` (radiance units, like the rest of the solve).
 """
 
@@ -157,33 +158,77 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
     """
     n, N = patches.n, max(1, int(samples))
     H = np.zeros((n, 3))
-    lamps = [lp for lp in lamps if lp.power != 0 and np.any(lp.color != 0)]
+    lamps = _lit(lamps)
     if not lamps:
         return H
     rng = np.random.default_rng(seed)
     sampler = RaySampler(patches, N, caster.shift, caster.epsilon)
     pos_shift = rng.random((n, 4))
     light_shift = rng.random((len(lamps), n, 2))
-    template = _light_points(N)
-    normals = patches.normal
     step = max(1, _BATCH_RAYS // N)
     for p0 in range(0, n, step):
         p1 = min(n, p0 + step)
         o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
         x = o.astype(np.float64) + caster.shift
-        nrm = np.repeat(normals[p0:p1], N, axis=0)
-        for k, lamp in enumerate(lamps):
-            u = ((template[None] + light_shift[k, p0:p1, None]) % 1.0).reshape(-1, 2)
-            w, dist, weight = _light_sample(lamp, x, u)
-            cos_x = np.einsum("ij,ij->i", w, nrm)
-            live = np.flatnonzero((weight > 0) & (cos_x > 0))
-            if len(live) == 0:
-                continue
-            seen = (caster.visible(x[live], w[live], dist[live]) if lamp.cast_shadow
-                    else np.ones(len(live), dtype=bool))
-            contrib = np.zeros(len(x))
-            contrib[live[seen]] = weight[live[seen]] * cos_x[live[seen]]
-            H[p0:p1] += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
+        nrm = np.repeat(patches.normal[p0:p1], N, axis=0)
+        H[p0:p1] = _estimate(x, nrm, caster, lamps, light_shift[:, p0:p1], N)
+    return H
+
+
+def irradiance_at(points, normals, caster, lamps, *, samples=16, seed=0):
+    """Irradiance (W/m^2) from ``lamps`` at single points, shadows included.
+
+    The point version of ``direct_irradiance`` (e.g. at mesh vertices, where a patch
+    average would blur a shadow edge): ``samples`` light samples per point.
+
+    Parameters
+    ----------
+    points, normals : (m, 3) float
+        World positions on the surfaces and their unit front normals; shadow rays start
+        ``caster.epsilon`` above the points.
+    caster : RayCaster
+    lamps : sequence of Lamp
+    samples : int
+    seed : int
+
+    Returns
+    -------
+    (m, 3) float64
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    m, N = len(points), max(1, int(samples))
+    lamps = _lit(lamps)
+    if not lamps or m == 0:
+        return np.zeros((m, 3))
+    light_shift = np.random.default_rng(seed).random((len(lamps), m, 2))
+    x = np.repeat(points + caster.epsilon * normals, N, axis=0)
+    return _estimate(x, np.repeat(normals, N, axis=0), caster, lamps, light_shift, N)
+
+
+def _lit(lamps):
+    return [lp for lp in lamps if lp.power != 0 and np.any(lp.color != 0)]
+
+
+def _estimate(x, nrm, caster, lamps, light_shift, N):
+    """(len(x) / N, 3) mean irradiance of consecutive groups of N points ``x``.
+
+    ``light_shift`` (lamps, groups, 2) shifts each group's stratified light samples.
+    """
+    H = np.zeros((len(x) // N, 3))
+    template = _light_points(N)
+    for k, lamp in enumerate(lamps):
+        u = ((template[None] + light_shift[k, :, None]) % 1.0).reshape(-1, 2)
+        w, dist, weight = _light_sample(lamp, x, u)
+        cos_x = np.einsum("ij,ij->i", w, nrm)
+        live = np.flatnonzero((weight > 0) & (cos_x > 0))
+        if len(live) == 0:
+            continue
+        seen = (caster.visible(x[live], w[live], dist[live]) if lamp.cast_shadow
+                else np.ones(len(live), dtype=bool))
+        contrib = np.zeros(len(x))
+        contrib[live[seen]] = weight[live[seen]] * cos_x[live[seen]]
+        H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
     return H
 
 

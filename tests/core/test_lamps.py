@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from radiosity_addon.core.cornell import grid_quad
-from radiosity_addon.core.lamps import Lamp, direct_irradiance, spot_attenuation
+from radiosity_addon.core.lamps import Lamp, direct_irradiance, irradiance_at, spot_attenuation
 from radiosity_addon.core.patches import PatchSet
 from radiosity_addon.core.raycast import RayCaster
 
@@ -143,3 +143,16 @@ def test_radiance_factors_follow_cycles():
     np.testing.assert_allclose(point.radiance(), np.multiply(c, 8.0 / (4 * np.pi * 0.25 * np.pi)))
     sun = Lamp("SUN", c, 3.0, angle=0.1)
     np.testing.assert_allclose(sun.radiance(), np.multiply(c, 3.0 / (np.pi * np.sin(0.05) ** 2)))
+
+
+def test_irradiance_at_points_matches_closed_form_and_shadows():
+    blocker = ([[-0.1, -0.1, 1], [-0.1, 0.1, 1], [0.1, 0.1, 1], [0.1, -0.1, 1]], 1, 1)
+    p = _patches([FLOOR, blocker])
+    caster = RayCaster(p.vertices, p.triangles)
+    pts = np.array([[0.0, 0.0, 0.0], [0.3, 0.2, 0.0], [0.3, 0.2, 0.0]])
+    nrm = np.array([[0, 0, 1.0], [0, 0, 1.0], [0, 0, -1.0]])
+    lamp = Lamp("POINT", (1, 1, 1), 100.0, (0, 0, 2))
+    H = irradiance_at(pts, nrm, caster, [lamp])[:, 0]
+    d2 = 0.13 + 4.0
+    assert H[0] == 0 and H[2] == 0
+    assert H[1] == pytest.approx(100 / (4 * np.pi) * 2 / np.sqrt(d2) / d2, rel=1e-4)
