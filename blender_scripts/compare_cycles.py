@@ -45,6 +45,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import load_addon, script_args  # noqa: E402
 
 CYCLES_ATTR = "CyclesBake"
+# Result sides: Cycles, the add-on, and the add-on with direct light at the vertices.
+SIDES = ("cycles", "addon", "addon_vertex_direct")
 ADDON_ATTR = "Radiosity"
 # Relative errors are taken against max(|ref|, this fraction of the mean |ref|).
 REL_FLOOR = 0.01
@@ -151,6 +153,52 @@ def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0):
     t = time.perf_counter()
     report = bake(context, objects, settings)
     return read_colours(objects, name), time.perf_counter() - t, report
+
+
+def vertex_direct(context, objects, values, rays, *, seed=0):
+    """Prototype, not in the bake: the add-on's POINT values with the lamps' direct light
+    evaluated at each vertex instead of averaged over the patches around it.
+
+    ``values`` are the add-on's baked vertex values at ``rays`` rays per patch. The
+    patch-averaged direct term ``rho H / pi`` (recomputed exactly as the bake does, same
+    seed) is taken out of them and ``rho_v H(vertex) / pi`` put in (``core.lamps.
+    irradiance_at``, 64 light samples per vertex). Returns (values, extra seconds).
+    """
+    from radiosity_addon.blender import attributes
+    from radiosity_addon.blender.lighting import LAMP_SAMPLES_FRACTION, LAMP_SAMPLES_RANGE
+    from radiosity_addon.blender.lighting import scene_lamps
+    from radiosity_addon.blender.scene_read import read_scene
+    from radiosity_addon.core.lamps import direct_irradiance, irradiance_at
+    from radiosity_addon.core.raycast import RayCaster
+
+    t = time.perf_counter()
+    scene = read_scene(context, objects)
+    p = scene.patches
+    lamps = scene_lamps(context)
+    if not lamps:
+        return values, 0.0
+    caster = RayCaster(p.vertices, p.triangles)
+    samples = int(np.clip(round(rays * LAMP_SAMPLES_FRACTION), *LAMP_SAMPLES_RANGE))
+    direct = p.rho * direct_irradiance(p, caster, lamps, samples=samples, seed=seed) / np.pi
+    out, first = [], 0
+    for ob, placed in zip(objects, scene.objects):
+        mesh, mapping = ob.data, placed.mapping
+        sl = slice(placed.first_patch, placed.first_patch + placed.patches)
+        m = np.array(ob.matrix_world)
+        co = np.empty(3 * len(mesh.vertices))
+        mesh.vertices.foreach_get("co", co)
+        nrm = np.empty(3 * len(mesh.vertices))
+        mesh.vertices.foreach_get("normal", nrm)
+        pts = co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
+        nrm = nrm.reshape(-1, 3) @ np.linalg.inv(m[:3, :3])
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True).clip(1e-300)
+        rho_v = attributes.per_domain(mesh, p.rho[sl], "POINT", mapping)
+        avg = attributes.per_domain(mesh, direct[sl], "POINT", mapping)
+        H_v = irradiance_at(pts, nrm, caster, lamps, samples=64, seed=seed)
+        n = len(mesh.vertices)
+        out.append(values[first:first + n] - avg + rho_v * H_v / np.pi)
+        first += n
+    return np.concatenate(out), time.perf_counter() - t
 
 
 # ---------------------------------------------------------------- error measures
@@ -268,16 +316,25 @@ def build_scene(context, which, patch_size=None):
 
 
 def compare(context, objects, *, cycles_samples, reference_samples, reference_runs=1,
-            rays=(256,), keep_specular=False, bounces=64, progress=print):
-    """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays"."""
+            rays=(256,), keep_specular=False, bounces=64, vertex_light=False,
+            progress=print):
+    """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays".
+
+    ``vertex_light`` adds the prototype ``vertex_direct`` for each add-on run (side
+    "addon_vertex_direct").
+    """
     materials = {s.material for ob in objects for s in ob.material_slots if s.material}
     if not keep_specular:
         lambertian_principled(materials)
     weight, emits, boundary, owner = vertex_weights(objects)
-    addon_runs, addon_values = [], []
+    addon_runs, addon_values, proto_runs, proto_values = [], [], [], []
     for r in rays:
         values, seconds, report = addon_bake(context, objects, r)
         addon_values.append(values)
+        if vertex_light:
+            v2, extra = vertex_direct(context, objects, values, r)
+            proto_values.append(v2)
+            proto_runs.append({"rays": r, "seconds": seconds + extra, "extra_seconds": extra})
         addon_runs.append({"rays": r, "seconds": seconds, "patches": report["patches"],
                            "method": report["method"], "iterations": report["iterations"],
                            "phases": report["seconds"], "notes": report["notes"]})
@@ -302,10 +359,14 @@ def compare(context, objects, *, cycles_samples, reference_samples, reference_ru
             "cycles": cycles_runs, "addon": addon_runs,
             "settings": {"bounces": bounces, "keep_specular": keep_specular,
                          "rel_floor": REL_FLOOR}}
+    if vertex_light:
+        meta["addon_vertex_direct"] = proto_runs
     arrays = {"weight": weight, "emits": emits, "boundary": boundary, "owner": owner,
               "reference_runs": np.array(refs),
               "cycles_values": np.array(cycles_values).reshape(-1, *weight.shape, 3),
               "addon_values": np.array(addon_values).reshape(-1, *weight.shape, 3)}
+    if vertex_light:
+        arrays["addon_vertex_direct_values"] = np.array(proto_values)
     return evaluate(meta, arrays)
 
 
@@ -333,8 +394,9 @@ def evaluate(meta, arrays):
             spread = [error_measures(v[m], ref[m], weight[m])["rms"] for v in refs]
             noise[name] = float(np.mean(spread) / np.sqrt(len(refs) - 1))
     result["reference"]["noise_rms"] = noise
-    for side, values in (("cycles", arrays["cycles_values"]), ("addon", arrays["addon_values"])):
-        for run, v in zip(result[side], values):
+    sides = [side for side in SIDES if f"{side}_values" in arrays and side in result]
+    for side in sides:
+        for run, v in zip(result[side], arrays[f"{side}_values"]):
             for name, m in sets.items():
                 e = error_measures(v[m], ref[m], weight[m])
                 # Reference noise is independent of the run's error: remove it in quadrature.
@@ -347,7 +409,7 @@ def evaluate(meta, arrays):
         if m.any():
             per_object[name] = {"vertices": int(m.sum()), **{
                 side: error_measures(arrays[f"{side}_values"][-1][m], ref[m], weight[m])
-                for side in ("cycles", "addon") if len(arrays[f"{side}_values"])}}
+                for side in sides if len(arrays[f"{side}_values"])}}
     result.update(vertices=int(keep.sum()), vertices_interior=int(sets["interior"].sum()),
                   per_object_interior=per_object,
                   vertices_left_out_emitting=int(arrays["emits"].sum()),
@@ -355,6 +417,9 @@ def evaluate(meta, arrays):
                   speedup_rms=speedups(result["cycles"], result["addon"], "rms"),
                   speedup_rms_interior=speedups(result["cycles"], result["addon"],
                                                 "rms_interior"),
+                  **({"speedup_rms_interior_vertex_direct": speedups(
+                      result["cycles"], result["addon_vertex_direct"], "rms_interior")}
+                     if "addon_vertex_direct" in sides else {}),
                   arrays=arrays)
     return result
 
@@ -373,8 +438,10 @@ def save(result, out_dir, label):
         np.savez_compressed(os.path.join(out_dir, f"{label}.npz"), **arrays)
     with open(os.path.join(out_dir, f"{label}.json"), "w") as fh:
         json.dump(result, fh, indent=1)
-    series = [(name, [r["seconds"] for r in result[key]], [r["rms_interior"] for r in result[key]])
-              for name, key in (("Cycles (samples)", "cycles"), ("add-on (rays/patch)", "addon"))]
+    names = {"cycles": "Cycles (samples)", "addon": "add-on (rays/patch)",
+             "addon_vertex_direct": "add-on, direct light at vertices (prototype)"}
+    series = [(names[key], [r["seconds"] for r in result[key]],
+               [r["rms_interior"] for r in result[key]]) for key in SIDES if key in result]
     save_line_plot(os.path.join(out_dir, f"{label}.png"), series,
                    title=f"{label}: RMS relative error vs converged Cycles",
                    xlabel="seconds", ylabel="RMS relative error (interior vertices)",
@@ -385,8 +452,9 @@ def markdown(result):
     """The runs of ``result`` as a Markdown table (for docs/accuracy.md)."""
     rows = ["| run | seconds | RMS interior | RMS interior, net | max interior | "
             "RMS all | max all | bias |", "|---|---|---|---|---|---|---|---|"]
-    for side, key, unit in (("Cycles", "cycles", "samples"), ("add-on", "addon", "rays")):
-        for r in result[key]:
+    for side, key, unit in (("Cycles", "cycles", "samples"), ("add-on", "addon", "rays"),
+                            ("add-on, vertex direct", "addon_vertex_direct", "rays")):
+        for r in result.get(key, []):
             rows.append(f"| {side} {r[unit]} {unit} | {r['seconds']:.2f} | "
                         f"{r['rms_interior']:.4f} | {r['rms_net_interior']:.4f} | "
                         f"{r['max_interior']:.3f} | {r['rms']:.4f} | {r['max']:.3f} | "
@@ -412,6 +480,8 @@ def main(argv=None):
     parser.add_argument("--rays", type=_ints, default=[64, 256, 1024, 4096])
     parser.add_argument("--bounces", type=int, default=64)
     parser.add_argument("--keep-specular", action="store_true")
+    parser.add_argument("--vertex-light", action="store_true",
+                        help="also score the prototype with direct light at the vertices")
     parser.add_argument("--out", default="docs/results/accuracy")
     parser.add_argument("--label", default=None, help="output file name (default: scene)")
     parser.add_argument("--rescore", action="store_true",
@@ -428,8 +498,7 @@ def main(argv=None):
             meta = json.load(fh)
         arrays = dict(np.load(os.path.join(args.out, f"{label}.npz")))
         arrays.setdefault("owner", vertex_weights(objects)[3])
-        keep = ("objects", "reference", "cycles", "addon", "settings", "scene",
-                "patch_size", "command")
+        keep = ("objects", "reference", "settings", "scene", "patch_size", "command", *SIDES)
         result = evaluate({k: meta[k] for k in keep if k in meta}, arrays)
         save(result, args.out, label)
         print(markdown(result))
@@ -437,7 +506,8 @@ def main(argv=None):
     result = compare(bpy.context, objects, cycles_samples=args.cycles_samples,
                      reference_samples=args.reference_samples,
                      reference_runs=args.reference_runs, rays=args.rays,
-                     keep_specular=args.keep_specular, bounces=args.bounces)
+                     keep_specular=args.keep_specular, bounces=args.bounces,
+                     vertex_light=args.vertex_light)
     result.update(scene=args.scene, patch_size=args.patch_size,
                   command="python blender_scripts/compare_cycles.py " + " ".join(
                       script_args(argv)))
