@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from ..core import formfactors
+from ..core.emitters import emitter_irradiance
 from ..core.ffcache import cached_form_factors
 from ..core.history import max_unshot_power
 from ..core.patches import PatchError
@@ -26,7 +27,7 @@ from ..core.solvers import METHODS, SolveError, choose_method, solve
 from ..core.solvers.base import CANCELLED, Cancelled
 from ..core.system import RadiositySystem
 from . import attributes
-from .lighting import has_light, light_scene
+from .lighting import has_light, lamp_samples, light_scene
 from .scene_read import SceneReadError, read_scene
 
 RUNNING, FINISHED = "RUNNING", "FINISHED"
@@ -293,8 +294,15 @@ class BakeJob:
         self.lighting = light_scene(context, self.scene, caster=self.caster,
                                     form_factors=self.ff)
         self.notes += self.lighting.notes
-        self.system = RadiositySystem(self.ff, self.patches.rho, self.lighting.emission,
-                                      self.patches.area)
+        # The first bounce from emissive patches is gathered with shadow rays, not
+        # carried by F (core/emitters.py): the system solves B1 = B - Le.
+        p = self.patches
+        samples = lamp_samples(context, self.ff)
+        H_e = emitter_irradiance(p, self.caster, samples=samples, seed=self.s["seed"])
+        self.lighting.sources["emitter_samples"] = samples if p.emission.any() else 0
+        self.system = RadiositySystem(self.ff, p.rho,
+                                      self.lighting.emission - p.emission + p.rho * H_e / np.pi,
+                                      p.area)
 
     def _solve_with(self, method, phase):
         # Progress: how far the residual has come down, in decades, towards the target.
@@ -317,6 +325,7 @@ class BakeJob:
             raise Cancelled("bake cancelled")
         if not np.isfinite(result.B).all():
             raise BakeError(f"the solve produced non-finite values: {result.message}")
+        result.B = result.B + self.patches.emission
         return result
 
     def _solve(self, _):
