@@ -461,10 +461,13 @@ def markdown(result):
                         f"{r['bias']:+.4f} |")
     rows += ["", "| run | RMS interior | its seconds | the other side's seconds for it | "
              "Cycles / add-on |", "|---|---|---|---|---|"]
-    for r in result["speedup_rms_interior"]:
-        other = "not reached" if r["other_seconds"] is None else f"{r['other_seconds']:.2f}"
-        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.1f}x"
-        rows.append(f"| {r['run']} | {r['error']:.4f} | {r['seconds']:.2f} | {other} | {ratio} |")
+    for key, tag in (("speedup_rms_interior", ""),
+                     ("speedup_rms_interior_vertex_direct", " vs vertex direct")):
+        for r in result.get(key, []):
+            other = "not reached" if r["other_seconds"] is None else f"{r['other_seconds']:.2f}"
+            ratio = "-" if r["ratio"] is None else f"{r['ratio']:.1f}x"
+            rows.append(f"| {r['run']}{tag} | {r['error']:.4f} | {r['seconds']:.2f} | {other} | "
+                        f"{ratio} |")
     return "\n".join(rows)
 
 
