@@ -46,7 +46,7 @@ from _common import load_addon, script_args  # noqa: E402
 
 CYCLES_ATTR = "CyclesBake"
 # Result sides: Cycles, the add-on, and the add-on with direct light at the vertices.
-SIDES = ("cycles", "addon", "addon_vertex_direct")
+SIDES = ("cycles", "addon", "addon_per_patch", "addon_vertex_direct")
 ADDON_ATTR = "Radiosity"
 # Relative errors are taken against max(|ref|, this fraction of the mean |ref|).
 REL_FLOOR = 0.01
@@ -139,11 +139,17 @@ def cycles_bake(context, objects, samples, *, seed=0, bounces=64, name=CYCLES_AT
     return read_colours(objects, name), time.perf_counter() - t
 
 
-def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0):
-    """The add-on's bake at ``rays`` rays per patch: (values, seconds, report)."""
-    from radiosity_addon.blender.bake import bake
+def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0, direct_at_vertices=True):
+    """The add-on's bake at ``rays`` rays per patch: (values, seconds, report).
 
+    ``direct_at_vertices`` off: the direct light averaged over the patches (the bake
+    before it evaluated the direct light at the vertices).
+    """
+    from radiosity_addon.blender.bake import bake, clear_stored_form_factors
+
+    clear_stored_form_factors()  # each run pays for its form factors
     settings = context.scene.radiosity
+    settings.direct_at_vertices = bool(direct_at_vertices)
     settings.rays_per_patch = int(rays)
     settings.attribute_name = name
     settings.domain = "POINT"
@@ -156,10 +162,12 @@ def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0):
 
 
 def vertex_direct(context, objects, values, rays, *, seed=0):
-    """Prototype, not in the bake: the add-on's POINT values with the lamps' direct light
-    evaluated at each vertex instead of averaged over the patches around it.
+    """The prototype of the bake's ``direct_at_vertices``: the add-on's POINT values with
+    the lamps' direct light evaluated at each vertex instead of averaged over the patches
+    around it (kept to compare with the bake's own version).
 
-    ``values`` are the add-on's baked vertex values at ``rays`` rays per patch. The
+    ``values`` are the add-on's per-patch vertex values (``direct_at_vertices`` off) at
+    ``rays`` rays per patch. The
     patch-averaged direct term ``rho H / pi`` (recomputed exactly as the bake does, same
     seed) is taken out of them and ``rho_v H(vertex) / pi`` put in (``core.lamps.
     irradiance_at``, 64 light samples per vertex). Returns (values, extra seconds).
@@ -320,21 +328,26 @@ def compare(context, objects, *, cycles_samples, reference_samples, reference_ru
             progress=print):
     """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays".
 
-    ``vertex_light`` adds the prototype ``vertex_direct`` for each add-on run (side
-    "addon_vertex_direct").
+    ``vertex_light`` adds, for each add-on run, the bake with the direct light averaged
+    over the patches (side "addon_per_patch") and the prototype ``vertex_direct`` on it
+    (side "addon_vertex_direct").
     """
     materials = {s.material for ob in objects for s in ob.material_slots if s.material}
     if not keep_specular:
         lambertian_principled(materials)
     weight, emits, boundary, owner = vertex_weights(objects)
     addon_runs, addon_values, proto_runs, proto_values = [], [], [], []
+    patch_runs, patch_values = [], []
     for r in rays:
         values, seconds, report = addon_bake(context, objects, r)
         addon_values.append(values)
         if vertex_light:
-            v2, extra = vertex_direct(context, objects, values, r)
+            v1, s1, _ = addon_bake(context, objects, r, direct_at_vertices=False)
+            patch_values.append(v1)
+            patch_runs.append({"rays": r, "seconds": s1})
+            v2, extra = vertex_direct(context, objects, v1, r)
             proto_values.append(v2)
-            proto_runs.append({"rays": r, "seconds": seconds + extra, "extra_seconds": extra})
+            proto_runs.append({"rays": r, "seconds": s1 + extra, "extra_seconds": extra})
         addon_runs.append({"rays": r, "seconds": seconds, "patches": report["patches"],
                            "method": report["method"], "iterations": report["iterations"],
                            "phases": report["seconds"], "notes": report["notes"]})
@@ -361,12 +374,14 @@ def compare(context, objects, *, cycles_samples, reference_samples, reference_ru
                          "rel_floor": REL_FLOOR}}
     if vertex_light:
         meta["addon_vertex_direct"] = proto_runs
+        meta["addon_per_patch"] = patch_runs
     arrays = {"weight": weight, "emits": emits, "boundary": boundary, "owner": owner,
               "reference_runs": np.array(refs),
               "cycles_values": np.array(cycles_values).reshape(-1, *weight.shape, 3),
               "addon_values": np.array(addon_values).reshape(-1, *weight.shape, 3)}
     if vertex_light:
         arrays["addon_vertex_direct_values"] = np.array(proto_values)
+        arrays["addon_per_patch_values"] = np.array(patch_values)
     return evaluate(meta, arrays)
 
 
@@ -439,6 +454,7 @@ def save(result, out_dir, label):
     with open(os.path.join(out_dir, f"{label}.json"), "w") as fh:
         json.dump(result, fh, indent=1)
     names = {"cycles": "Cycles (samples)", "addon": "add-on (rays/patch)",
+             "addon_per_patch": "add-on, direct light per patch",
              "addon_vertex_direct": "add-on, direct light at vertices (prototype)"}
     series = [(names[key], [r["seconds"] for r in result[key]],
                [r["rms_interior"] for r in result[key]]) for key in SIDES if key in result]
@@ -453,6 +469,7 @@ def markdown(result):
     rows = ["| run | seconds | RMS interior | RMS interior, net | max interior | "
             "RMS all | max all | bias |", "|---|---|---|---|---|---|---|---|"]
     for side, key, unit in (("Cycles", "cycles", "samples"), ("add-on", "addon", "rays"),
+                            ("add-on, per patch", "addon_per_patch", "rays"),
                             ("add-on, vertex direct", "addon_vertex_direct", "rays")):
         for r in result.get(key, []):
             rows.append(f"| {side} {r[unit]} {unit} | {r['seconds']:.2f} | "
@@ -484,7 +501,8 @@ def main(argv=None):
     parser.add_argument("--bounces", type=int, default=64)
     parser.add_argument("--keep-specular", action="store_true")
     parser.add_argument("--vertex-light", action="store_true",
-                        help="also score the prototype with direct light at the vertices")
+                        help="also score the bake with the direct light per patch and the "
+                             "prototype with it at the vertices")
     parser.add_argument("--out", default="docs/results/accuracy")
     parser.add_argument("--label", default=None, help="output file name (default: scene)")
     parser.add_argument("--rescore", action="store_true",

@@ -34,14 +34,28 @@ def polygon_mapping(mesh):
     return np.arange(len(loop_poly)), loop_poly, area[loop_poly]
 
 
-def per_domain(mesh, values, domain, mapping=None):
+def corner_means(values, mapping, corners):
+    """(corners, k) weighted means of per-patch ``values`` (npatch, k) at each corner.
+
+    ``mapping`` as in ``per_domain``; corners without a patch get zeros.
+    """
+    loops, patch, weight = mapping
+    values = np.asarray(values, dtype=np.float64).reshape(len(values), -1)
+    out = np.stack([np.bincount(loops, weight * values[patch, c], minlength=corners)
+                    for c in range(values.shape[1])], axis=1)
+    cw = np.bincount(loops, weight, minlength=corners)
+    return out / np.where(cw > 0, cw, 1.0)[:, None]
+
+
+def per_domain(mesh, values, domain, mapping=None, corner_extra=None):
     """Expand per-patch values (npatch, 3) to the attribute domain's elements.
 
     ``mapping`` holds (corner, patch, weight) triples (default: one patch per polygon,
     weighted by its area). CORNER: each face corner gets the weighted mean of its
     patches (flat per patch). POINT: the weighted mean over every corner of the vertex
     (smooth across the faces of one mesh). Corners without a patch (zero-area faces)
-    take their vertex's value.
+    take their vertex's value. ``corner_extra`` (corners, 3), optional, is added to
+    each corner's value before the vertex mean (e.g. light evaluated at the corner).
     """
     loops, patch, weight = polygon_mapping(mesh) if mapping is None else mapping
     nl, nv = len(mesh.loops), len(mesh.vertices)
@@ -50,6 +64,8 @@ def per_domain(mesh, values, domain, mapping=None):
     corner = np.stack([np.bincount(loops, weight * values[patch, c], minlength=nl)
                        for c in range(values.shape[1])], axis=1)
     cw = np.bincount(loops, weight, minlength=nl)
+    if corner_extra is not None:
+        corner += cw[:, None] * corner_extra
     point = np.stack([np.bincount(loop_vert, corner[:, c], minlength=nv)
                       for c in range(values.shape[1])], axis=1)
     pw = np.bincount(loop_vert, cw, minlength=nv)
@@ -61,21 +77,23 @@ def per_domain(mesh, values, domain, mapping=None):
     return corner
 
 
-def write_colors(ob, name, values, domain="POINT", mapping=None):
+def write_colors(ob, name, values, domain="POINT", mapping=None, corner_extra=None):
     """Store per-patch RGB ``values`` on ``ob``'s mesh as attribute ``name``.
 
-    ``mapping`` as in ``per_domain`` (default: ``values`` are per polygon). The
+    ``mapping`` and ``corner_extra`` as in ``per_domain`` (default: ``values`` are per
+    polygon). The
     attribute is created if needed and made active for display; attributes of other
     names are not touched.
     """
     if domain not in DOMAINS:
         raise ValueError(f"domain must be one of {DOMAINS}")
     values = np.asarray(values, dtype=np.float64)
-    if not np.isfinite(values).all():
+    if not np.isfinite(values).all() or (corner_extra is not None
+                                         and not np.isfinite(corner_extra).all()):
         raise ColourAttributeError(f"{ob.name}: refusing to write non-finite colours")
     mesh = ob.data
     check_writable(ob, name, domain)
-    rgb = per_domain(mesh, values, domain, mapping)
+    rgb = per_domain(mesh, values, domain, mapping, corner_extra)
     rgba = np.ones((len(rgb), 4), dtype=np.float32)
     rgba[:, :3] = rgb
     attr = mesh.color_attributes.get(name) or mesh.color_attributes.new(name, "FLOAT_COLOR", domain)

@@ -17,9 +17,10 @@ import time
 import numpy as np
 
 from ..core import formfactors
-from ..core.emitters import emitter_irradiance
+from ..core.emitters import emitter_irradiance, emitter_irradiance_at
 from ..core.ffcache import cached_form_factors
 from ..core.history import max_unshot_power
+from ..core.lamps import irradiance_at
 from ..core.patches import PatchError
 from ..core.raycast import RayCaster
 from ..core.sampling import tangent_frames
@@ -45,6 +46,9 @@ FF_KEYS = ("estimator", "rays_per_patch", "seed", "reciprocity", "storage")
 _HISTORY_POINTS = 400
 # Objects hit from behind by more than this fraction of probe rays get a note.
 _BACK_FRACTION = 0.75
+# Direct light at vertices is evaluated this fraction of the way from each corner's
+# vertex towards its face's centre: inside the face, off the seam with its neighbours.
+_CORNER_PULL = 0.02
 
 _STORE = {}  # the last form factors: key, ff, caster
 
@@ -303,6 +307,53 @@ class BakeJob:
         self.system = RadiositySystem(self.ff, p.rho,
                                       self.lighting.emission - p.emission + p.rho * H_e / np.pi,
                                       p.area)
+        # Direct irradiance per patch (lamps + emitters; the world stays per patch).
+        self.direct = self.lighting.lamp_irradiance + H_e
+        self.corner_direct = None
+        if (self.mode != "compare" and self.s["domain"] == "POINT"
+                and self.s.get("direct_at_vertices", True)):
+            self.corner_direct = self._corner_direct(samples)
+
+    def _corner_direct(self, samples):
+        """{object name: (corners, 3) direct irradiance at its corners}, for POINT output.
+
+        Each corner is evaluated at its vertex pulled slightly towards its face's centre,
+        with the face's normal: a vertex shared by faces of different orientation gets
+        each face's light, and the seam itself (where rays leak) is avoided.
+        """
+        p, lamps = self.patches, self.lighting.lamps
+        # An interior vertex has about 4 corners: together they take about ``samples``.
+        N = max(8, -(-samples // 4))
+        if not lamps and not p.emission.any():
+            return None
+        targets = [o for o in self.scene.objects if o.writable and o.corner_points is not None]
+        pts, nrms, where = [], [], []
+        for o in targets:
+            sl = slice(o.first_patch, o.first_patch + o.patches)
+            nl = len(o.corner_points)
+            centre = attributes.corner_means(p.centroid[sl], o.mapping, nl)
+            normal = attributes.corner_means(p.normal[sl], o.mapping, nl)
+            length = np.linalg.norm(normal, axis=1)
+            has = np.bincount(o.loops, o.weight, minlength=nl) > 0
+            idx = np.flatnonzero(has & (length > 1e-12))
+            x = o.corner_points[idx]
+            pts.append(x + _CORNER_PULL * (centre[idx] - x))
+            nrms.append(normal[idx] / length[idx, None])
+            where.append((nl, idx))
+        if not targets:
+            return None
+        pts, nrms = np.concatenate(pts), np.concatenate(nrms)
+        seed = self.s["seed"]
+        H = (irradiance_at(pts, nrms, self.caster, lamps, samples=N, seed=seed)
+             + emitter_irradiance_at(pts, nrms, p, self.caster, samples=N, seed=seed))
+        self.lighting.sources["vertex_light_samples"] = N
+        out, first = {}, 0
+        for o, (nl, idx) in zip(targets, where):
+            Hc = np.zeros((nl, 3))
+            Hc[idx] = H[first:first + len(idx)]
+            first += len(idx)
+            out[o.name] = Hc
+        return out
 
     def _solve_with(self, method, phase):
         # Progress: how far the residual has come down, in decades, towards the target.
@@ -350,9 +401,16 @@ class BakeJob:
 
     def _write(self, context):
         self.progress("write colours", 0.0)
-        s, B = self.s, self.result.B
+        s, B, rho = self.s, self.result.B, self.patches.rho
         values = B if s["output"] == "RADIOSITY" else lighting_only(
             self.system, B, self.patches.emission)
+        corner_direct = getattr(self, "corner_direct", None)
+        # With direct light at the vertices, the patches' own direct term comes out of
+        # the per-patch values and the corners' goes in (before the vertex mean). For
+        # lighting only, where rho = 0 no direct term was known per patch: none is added.
+        scale = rho if s["output"] == "RADIOSITY" else (rho > 0).astype(np.float64)
+        if corner_direct is not None:
+            values = values - scale * self.direct / np.pi
         targets = [p for p in self.scene.objects if p.writable]
         obs = []
         for p in targets:
@@ -363,9 +421,15 @@ class BakeJob:
         saved = attributes.snapshot(obs, s["attribute_name"])
         try:
             for p, ob in zip(targets, obs):
-                attributes.write_colors(ob, s["attribute_name"],
-                                        values[p.first_patch:p.first_patch + p.patches],
-                                        s["domain"], p.mapping)
+                sl = slice(p.first_patch, p.first_patch + p.patches)
+                extra = None
+                if corner_direct is not None and p.name in corner_direct:
+                    Hc = corner_direct[p.name]
+                    extra = attributes.corner_means(scale[sl], p.mapping, len(Hc)) * Hc / np.pi
+                elif corner_direct is not None:  # no corners: keep the patch values
+                    values[sl] += scale[sl] * self.direct[sl] / np.pi
+                attributes.write_colors(ob, s["attribute_name"], values[sl], s["domain"],
+                                        p.mapping, extra)
         except Exception as exc:
             attributes.restore(obs, s["attribute_name"], saved)
             if isinstance(exc, attributes.ColourAttributeError):

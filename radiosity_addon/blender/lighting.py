@@ -30,6 +30,8 @@ class Lighting:
     emission: np.ndarray  # (n, 3) the right-hand side E of the solve
     notes: list = field(default_factory=list)
     sources: dict = field(default_factory=dict)  # what contributed, for the report
+    lamps: list = field(default_factory=list)  # the core Lamps that lit the scene
+    lamp_irradiance: np.ndarray = None  # (n, 3) their direct irradiance H_lamps per patch
 
 
 def _rgb(value):
@@ -174,6 +176,7 @@ def light_scene(context, scene_data, caster=None, form_factors=None):
     E = patches.emission.copy()
     sources = {"emissive_patches": int((patches.emission > 0).any(axis=1).sum())}
     lamps = scene_lamps(context, notes)
+    H = np.zeros_like(E)
     if lamps:
         if caster is None:
             from ..core.raycast import RayCaster
@@ -195,4 +198,4 @@ def light_scene(context, scene_data, caster=None, form_factors=None):
             sky = np.asarray(form_factors.sky, dtype=np.float64)
             E += patches.rho * L_world[None, :] * sky[:, None]
             sources.update(world_radiance=L_world.tolist(), sky_mean=float(sky.mean()))
-    return Lighting(E, notes, sources)
+    return Lighting(E, notes, sources, lamps, H)

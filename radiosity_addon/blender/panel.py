@@ -123,6 +123,9 @@ class RADIOSITY_PT_output(_Sidebar, bpy.types.Panel):
         settings = context.scene.radiosity
         for name in ("attribute_name", "domain", "output"):
             layout.prop(settings, name)
+        row = layout.row()
+        row.active = settings.domain == "POINT"
+        row.prop(settings, "direct_at_vertices")
 
 
 class RADIOSITY_PT_results(_Sidebar, bpy.types.Panel):

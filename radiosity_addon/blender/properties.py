@@ -89,6 +89,11 @@ class RadiositySettings(bpy.types.PropertyGroup):
         ("POINT", "Smooth", "Per vertex: averaged over the faces of one surface around it"),
         ("CORNER", "Flat", "Per face corner: the patches of that face only"),
     ])
+    direct_at_vertices: BoolProperty(
+        name="Direct Light at Vertices", default=True,
+        description="Smooth domain: evaluate the direct light of lamps and emitters at each "
+                    "vertex instead of averaging it over the patches (sharp sun patches, "
+                    "shadows and contact lines at vertex resolution)")
     output: EnumProperty(name="Write", default="RADIOSITY", items=[
         ("RADIOSITY", "Radiosity", "Light leaving each surface: albedo x lighting + emission"),
         ("LIGHTING", "Lighting", "Light arriving at each surface, without the albedo "

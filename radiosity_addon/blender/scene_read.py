@@ -30,7 +30,8 @@ class ObjectPatches:
     """Where one object's patches sit in the patch arrays, and how they map to its corners.
 
     ``loops``, ``patch`` and ``weight`` list (face corner, local patch, weight) triples:
-    a corner's colour is the weighted mean of its patches'. Instances have no corners.
+    a corner's colour is the weighted mean of its patches'. ``corner_points`` (corners,
+    3) are the world positions of the corners' vertices. Instances have no corners.
     """
 
     name: str
@@ -40,6 +41,7 @@ class ObjectPatches:
     patch: np.ndarray
     weight: np.ndarray
     writable: bool = True
+    corner_points: np.ndarray = None
 
     @property
     def mapping(self):
@@ -212,8 +214,11 @@ def read_scene(context, objects, *, patch_size=None, instancers=()):
         first = sum(len(p[3]) for p in parts)
         parts.append((points, small, tri_patch + first, albedo[mats], emit[mats], label))
         if original is not None:
+            corner_points = np.zeros((len(loop_poly), 3))
+            corner_points[tri_loops.ravel()] = co[tri.ravel()]
             placed.append(ObjectPatches(original.name, first, len(mats), *mapping,
-                                        writable=not _linked(original)))
+                                        writable=not _linked(original),
+                                        corner_points=corner_points))
 
     for ob in objects:
         ob_eval = ob.evaluated_get(depsgraph)

@@ -53,3 +53,18 @@ def test_any_sample_count(samples):
     ps = _scene()
     H = emitter_irradiance(ps, RayCaster(ps.vertices, ps.triangles), samples=samples)
     assert H.shape == (2, 3) and np.isfinite(H).all()
+
+
+def test_point_version_at_the_centre():
+    # Below the centre of the unit emitter at height 1: H = pi L F, F = 4 x corner factor
+    # of a 0.5 x 0.5 rectangle at unit height = 0.23938.
+    from radiosity_addon.core.emitters import emitter_irradiance_at
+
+    ps = _scene()
+    caster = RayCaster(ps.vertices, ps.triangles)
+    pts = [[0.5, 0.5, 0.0], [5.0, 5.0, 0.0]]
+    H = emitter_irradiance_at(pts, [[0, 0, 1], [0, 0, 1]], ps, caster, samples=4096)
+    np.testing.assert_allclose(H[0] / np.pi, 0.23938 * np.array([1, 2, 3]), rtol=0.01)
+    assert H.shape == (2, 3) and np.isfinite(H).all() and (H[1] < H[0]).all()
+    dark = emitter_irradiance_at(pts, [[0, 0, -1], [0, 0, -1]], ps, caster, samples=16)
+    assert (dark == 0).all()
