@@ -32,7 +32,7 @@ DATE = dt.date(2024, 10, 15)
 
 def contact_sheet(paths, labels, columns=6):
     """Tile the PNG images at ``paths`` into one (h, w, 4) image with a label on each."""
-    from radiosity_addon.core.plot import _draw_text
+    from radiosity_addon.core.plot import draw_text
     from radiosity_addon.core.png import read_png
 
     tiles = [read_png(p)[..., :3] for p in paths]
@@ -43,7 +43,7 @@ def contact_sheet(paths, labels, columns=6):
         y, x = 4 + (k // columns) * (h + 4), 4 + (k % columns) * (w + 4)
         sheet[y:y + h, x:x + w] = tile
         sheet[y + 2:y + 13, x + 2:x + 8 + 6 * len(label)] = 0
-        _draw_text(sheet, label, x + 5, y + 4, color=(255, 255, 255))
+        draw_text(sheet, label, x + 5, y + 4, color=(255, 255, 255))
     return np.concatenate([sheet, np.full(sheet.shape[:2] + (1,), 255, np.uint8)], axis=2)
 
 

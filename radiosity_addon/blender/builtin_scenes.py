@@ -8,7 +8,8 @@ import numpy as np
 from ..core import cornell
 
 
-def _principled(name, base, emission=(0, 0, 0), strength=0.0):
+def principled_material(name, base, emission=(0, 0, 0), strength=0.0):
+    """A rough Principled BSDF material with the given base colour and emission."""
     mat = bpy.data.materials.new(name)
     if mat.node_tree is None:
         mat.use_nodes = True
@@ -21,7 +22,8 @@ def _principled(name, base, emission=(0, 0, 0), strength=0.0):
     return mat
 
 
-def _mesh_object(collection, name, vertices, faces):
+def mesh_object(collection, name, vertices, faces):
+    """A mesh object from vertex and face arrays, linked to ``collection``."""
     mesh = bpy.data.meshes.new(name)
     mesh.from_pydata(vertices.tolist(), [], faces.tolist())
     mesh.validate()
@@ -40,8 +42,8 @@ def build_cornell_box(context, patch_size=0.025):
         if key not in materials:
             label = "Light" if so.emission_strength else {
                 cornell.RED: "Red", cornell.GREEN: "Green"}.get(so.base_color, "White")
-            materials[key] = _principled(f"Cornell {label}", *key)
-        ob = _mesh_object(collection, so.name, so.vertices, so.faces)
+            materials[key] = principled_material(f"Cornell {label}", *key)
+        ob = mesh_object(collection, so.name, so.vertices, so.faces)
         ob.data.materials.append(materials[key])
         objects.append(ob)
     eye, target, fov = cornell.camera()

@@ -33,7 +33,7 @@ from ..core.ffcache import cache_key
 from ..core import window_room
 from . import attributes, handlers, lighting
 from .bake import FF_KEYS, BakeError, BakeJob
-from .builtin_scenes import _mesh_object, _principled
+from .builtin_scenes import mesh_object, principled_material
 
 SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE")
 # Horizontal illuminance of the overcast sky when none is given: the 10 klx design sky.
@@ -137,8 +137,8 @@ def build_window_room(context, patch_size=0.25, *, sun_strength=3.0):
     objects, materials = [], {}
     for so in window_room.window_room(patch_size):
         if so.base_color not in materials:
-            materials[so.base_color] = _principled(f"Room {so.name}", so.base_color)
-        ob = _mesh_object(collection, so.name, so.vertices, so.faces)
+            materials[so.base_color] = principled_material(f"Room {so.name}", so.base_color)
+        ob = mesh_object(collection, so.name, so.vertices, so.faces)
         ob.data.materials.append(materials[so.base_color])
         objects.append(ob)
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))

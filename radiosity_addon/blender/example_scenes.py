@@ -9,7 +9,7 @@
 - ``floor_<lamp>``: one white 4 x 4 m floor under one lamp (``FLOOR_LAMPS``) or a
   uniform world: the units of each light source, alone (``docs/units.md``).
 
-Every face is a grid cell of about ``patch_size`` metres (``core.cornell.grid_quad``),
+Every face is a grid cell of about ``patch_size`` metres (``core.cornell.grid``),
 faces point into the free space, and nothing is coplanar with anything else (Cycles'
 bake rays pass through coincident faces, FACTS.md). Boxes have no bottom face; by
 default they stand on grid lines and the floor is cut under them.
@@ -20,29 +20,14 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..core.cornell import SceneObject, grid_quad
-from .builtin_scenes import _mesh_object, _principled
+from ..core.cornell import SceneObject, grid, merge
+from .builtin_scenes import mesh_object, principled_material
 
 WHITE = (0.8, 0.8, 0.8)
 RED, GREEN = (0.7, 0.1, 0.08), (0.12, 0.55, 0.12)
 BLUE, YELLOW = (0.12, 0.2, 0.65), (0.75, 0.65, 0.12)
 
 
-def _grid(corners, patch_size):
-    """``grid_quad`` with cells of about ``patch_size`` along both edges."""
-    c = np.asarray(corners, dtype=np.float64)
-    nu = max(1, int(round(np.linalg.norm(c[1] - c[0]) / patch_size)))
-    nv = max(1, int(round(np.linalg.norm(c[3] - c[0]) / patch_size)))
-    return grid_quad(c, nu, nv)
-
-
-def _merge(parts):
-    verts, faces, offset = [], [], 0
-    for v, f in parts:
-        verts.append(v)
-        faces.append(f + offset)
-        offset += len(v)
-    return np.concatenate(verts), np.concatenate(faces)
 
 
 def _rect(axis, value, lo, hi, inward):
@@ -75,10 +60,10 @@ def room(size, patch_size, colours, window=None):
             (wx0, wz0), (wx1, wz1) = window
             pieces = [((0, 0), (sx, wz0)), ((0, wz1), (sx, sz)),
                       ((0, wz0), (wx0, wz1)), ((wx1, wz0), (sx, wz1))]
-            v, f = _merge([_grid(_rect(axis, value, a, b, inward), patch_size)
+            v, f = merge([grid(_rect(axis, value, a, b, inward), patch_size)
                            for a, b in pieces])
         else:
-            v, f = _grid(_rect(axis, value, lo, hi, inward), patch_size)
+            v, f = grid(_rect(axis, value, lo, hi, inward), patch_size)
         objects.append(SceneObject(f"Wall_{name}", v, f, colours[name]))
     return objects
 
@@ -86,12 +71,12 @@ def room(size, patch_size, colours, window=None):
 def box(name, centre, size, angle, colour, patch_size):
     """A box standing on z = 0 (top and four sides, facing out), turned ``angle`` about z."""
     sx, sy, sz = size
-    parts = [_grid(_rect(2, sz, (-sx / 2, -sy / 2), (sx / 2, sy / 2), 1), patch_size)]
+    parts = [grid(_rect(2, sz, (-sx / 2, -sy / 2), (sx / 2, sy / 2), 1), patch_size)]
     for axis, half, span in ((0, sx / 2, sy), (1, sy / 2, sx)):
         for sign in (-1, 1):
-            parts.append(_grid(_rect(axis, sign * half, (-span / 2, 0), (span / 2, sz), sign),
+            parts.append(grid(_rect(axis, sign * half, (-span / 2, 0), (span / 2, sz), sign),
                                patch_size))
-    v, f = _merge(parts)
+    v, f = merge(parts)
     c, s = np.cos(angle), np.sin(angle)
     v = v @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]) + [centre[0], centre[1], 0.0]
     return SceneObject(name, v, f, colour)
@@ -173,9 +158,9 @@ def _add_objects(context, collection_name, objects):
     materials, meshes = {}, []
     for so in objects:
         if so.base_color not in materials:
-            materials[so.base_color] = _principled(f"{collection_name} {len(materials)}",
+            materials[so.base_color] = principled_material(f"{collection_name} {len(materials)}",
                                                    so.base_color)
-        ob = _mesh_object(collection, so.name, so.vertices, so.faces)
+        ob = mesh_object(collection, so.name, so.vertices, so.faces)
         ob.data.materials.append(materials[so.base_color])
         meshes.append(ob)
     return collection, meshes
@@ -248,7 +233,7 @@ FLOOR_LAMPS = {
 
 def build_floor(context, lamp, patch_size=None):
     """A white floor under the lamp ``FLOOR_LAMPS[lamp]``; returns the floor mesh."""
-    floor = SceneObject("Floor", *_grid(_rect(2, 0.0, (-2, -2), (2, 2), 1), patch_size or 0.25),
+    floor = SceneObject("Floor", *grid(_rect(2, 0.0, (-2, -2), (2, 2), 1), patch_size or 0.25),
                         WHITE)
     collection, meshes = _add_objects(context, "Floor", [floor])
     spec = FLOOR_LAMPS[lamp]

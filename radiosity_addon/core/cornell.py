@@ -70,7 +70,8 @@ def _facing(corners, toward):
     return c if np.dot(normal, toward - c.mean(axis=0)) > 0 else c[::-1]
 
 
-def _merge(parts):
+def merge(parts):
+    """One (vertices, faces) from several, face indices shifted."""
     verts, faces, offset = [], [], 0
     for v, f in parts:
         verts.append(v)
@@ -79,11 +80,12 @@ def _merge(parts):
     return np.concatenate(verts), np.concatenate(faces)
 
 
-def _divisions(corners, patch_size):
-    c = np.asarray(corners)
+def grid(corners, patch_size):
+    """``grid_quad`` with cells of about ``patch_size`` along both edges."""
+    c = np.asarray(corners, dtype=np.float64)
     nu = max(1, int(round(np.linalg.norm(c[1] - c[0]) / patch_size)))
     nv = max(1, int(round(np.linalg.norm(c[3] - c[0]) / patch_size)))
-    return nu, nv
+    return grid_quad(c, nu, nv)
 
 
 def cornell_box(patch_size=0.025):
@@ -94,12 +96,12 @@ def cornell_box(patch_size=0.025):
     objects = []
     for name, (corners, colour) in _WALLS.items():
         q = _facing(_to_blender(corners), centre)
-        v, f = grid_quad(q, *_divisions(q, patch_size))
+        v, f = grid(q, patch_size)
         objects.append(SceneObject(name, v, f, colour))
     light = np.array(_LIGHT, dtype=np.float64)
     light[:, 1] -= LIGHT_DROP_MM
     q = _facing(_to_blender(light), centre)
-    v, f = grid_quad(q, *_divisions(q, patch_size))
+    v, f = grid(q, patch_size)
     objects.append(SceneObject("Light", v, f, WHITE, LIGHT_COLOUR, LIGHT_STRENGTH))
     for name, (foot, height) in _BLOCKS.items():
         foot = np.asarray(foot, dtype=np.float64)
@@ -111,8 +113,8 @@ def cornell_box(patch_size=0.025):
         parts = []
         for quad in quads:
             q = _facing(_to_blender(quad), 2 * _to_blender(quad).mean(axis=0) - inner)
-            parts.append(grid_quad(q, *_divisions(q, patch_size)))
-        v, f = _merge(parts)
+            parts.append(grid(q, patch_size))
+        v, f = merge(parts)
         objects.append(SceneObject(name, v, f, WHITE))
     return objects
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plot import _draw_text
+from .plot import draw_text
 from .png import write_png
 
 # Control colours of the scale, sRGB 0..255, evenly spaced in t in [0, 1].
@@ -79,9 +79,9 @@ def legend(lo, hi, *, title="", log=False, size=(120, 360)) -> np.ndarray:
         pos = _position(tick, lo, hi, log)
         y = int(round(bottom - 1 - pos * (bottom - top - 1)))
         img[y, x1:x1 + 5] = 0
-        _draw_text(img, _label(tick), x1 + 8, y, va="center")
+        draw_text(img, _label(tick), x1 + 8, y, va="center")
     if title:
-        _draw_text(img, title, w // 2, 8, ha="center")
+        draw_text(img, title, w // 2, 8, ha="center")
     return np.concatenate([img, np.full((h, w, 1), 255, np.uint8)], axis=2)
 
 

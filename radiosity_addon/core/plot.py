@@ -95,7 +95,7 @@ def _blit(canvas, mask, x, y, color):
     canvas[y0:y1, x0:x1][sub] = color
 
 
-def _draw_text(canvas, text, x, y, color=_INK, scale=1, ha="left", va="top", rotate=False):
+def draw_text(canvas, text, x, y, color=_INK, scale=1, ha="left", va="top", rotate=False):
     """Draw ``text`` anchored at (x, y).
 
     ``ha`` is "left", "center" or "right"; ``va`` is "top", "center" or
@@ -371,26 +371,26 @@ def line_plot(series, *, title="", xlabel="seconds", ylabel="", logy=True, logx=
     for k, (px, lab) in enumerate(zip(xt_px, xaxis.labels)):
         _fill_rect(canvas, px, y1 + 1, px, y1 + _TICK, _FRAME)
         if k % x_every == 0:
-            _draw_text(canvas, lab, px, y1 + _TICK + 4, ha="center")
+            draw_text(canvas, lab, px, y1 + _TICK + 4, ha="center")
     y_every = _thin(len(yt_px), abs(yt_px[1] - yt_px[0]) if len(yt_px) > 1 else 0, _CAP_H)
     for k, (py, lab) in enumerate(zip(yt_px, yaxis.labels)):
         _fill_rect(canvas, x0 - _TICK, py, x0 - 1, py, _FRAME)
         if k % y_every == 0:
-            _draw_text(canvas, lab, x0 - _TICK - 4, py, ha="right", va="center")
+            draw_text(canvas, lab, x0 - _TICK - 4, py, ha="right", va="center")
     for px in to_px(xaxis, xaxis.minor, False):
         _fill_rect(canvas, px, y1 + 1, px, y1 + _MINOR_TICK, _FRAME)
     for py in to_px(yaxis, yaxis.minor, True):
         _fill_rect(canvas, x0 - _MINOR_TICK, py, x0 - 1, py, _FRAME)
 
     if all_x.size == 0:
-        _draw_text(canvas, "no data", (x0 + x1) // 2, (y0 + y1) // 2, scale=2,
+        draw_text(canvas, "no data", (x0 + x1) // 2, (y0 + y1) // 2, scale=2,
                    ha="center", va="center")
     if title:
-        _draw_text(canvas, title, (x0 + x1) // 2, _PAD, scale=2, ha="center")
+        draw_text(canvas, title, (x0 + x1) // 2, _PAD, scale=2, ha="center")
     if xlabel:
-        _draw_text(canvas, xlabel, (x0 + x1) // 2, height - 1 - _PAD - 2, ha="center", va="bottom")
+        draw_text(canvas, xlabel, (x0 + x1) // 2, height - 1 - _PAD - 2, ha="center", va="bottom")
     if ylabel:
-        _draw_text(canvas, ylabel, _PAD, (y0 + y1) // 2, ha="left", va="center", rotate=True)
+        draw_text(canvas, ylabel, _PAD, (y0 + y1) // 2, ha="left", va="center", rotate=True)
 
     if data:
         _draw_legend(canvas, hit, box, [label for label, _, _ in data], markers)
@@ -420,7 +420,7 @@ def _draw_legend(canvas, hit, box, labels, markers):
         if markers:
             _stamp(canvas, np.array([lx + pad + swatch // 2]), np.array([cy]),
                    _disc_offsets(_MARKER_RADIUS), color, (lx, ly, lx + lw - 1, ly + lh - 1))
-        _draw_text(canvas, lab, lx + pad + swatch + 5, cy, ha="left", va="center")
+        draw_text(canvas, lab, lx + pad + swatch + 5, cy, ha="left", va="center")
 
 
 def save_line_plot(path, series, **kw):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cornell import SceneObject, _merge, grid_quad
+from .cornell import SceneObject, grid_quad, merge
 
 FLOOR = (0.3, 0.25, 0.2)
 WALL = (0.7, 0.7, 0.68)
@@ -49,4 +49,4 @@ def window_room(patch_size=0.25, *, width=4.0, depth=6.0, height=3.0,
                    patch_size)
              for i in range(3) for k in range(3) if (i, k) != (1, 1)]
     walls["SouthWall"] = (south, WALL)
-    return [SceneObject(name, *_merge(parts), colour) for name, (parts, colour) in walls.items()]
+    return [SceneObject(name, *merge(parts), colour) for name, (parts, colour) in walls.items()]
