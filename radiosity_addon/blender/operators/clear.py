@@ -6,7 +6,7 @@ import bpy
 
 from .. import display
 from ..bake import clear_stored_form_factors
-from ..scene_read import SceneReadError, taking_part
+from .running import meshes_or_report
 
 
 class RADIOSITY_OT_clear(bpy.types.Operator):
@@ -18,10 +18,8 @@ class RADIOSITY_OT_clear(bpy.types.Operator):
 
     def execute(self, context):
         settings = context.scene.radiosity
-        try:
-            objects = taking_part(context, settings.source, settings.collection)[0]
-        except SceneReadError as exc:
-            self.report({"ERROR"}, str(exc))
+        objects = meshes_or_report(self, context)
+        if objects is None:
             return {"CANCELLED"}
         display.hide(objects)
         removed = 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 
 from .. import display
-from ..scene_read import SceneReadError, taking_part
+from .running import meshes_or_report
 
 
 def shown(objects):
@@ -21,10 +21,8 @@ class RADIOSITY_OT_toggle_display(bpy.types.Operator):
 
     def execute(self, context):
         settings = context.scene.radiosity
-        try:
-            objects = taking_part(context, settings.source, settings.collection)[0]
-        except SceneReadError as exc:
-            self.report({"ERROR"}, str(exc))
+        objects = meshes_or_report(self, context)
+        if objects is None:
             return {"CANCELLED"}
         if shown(objects):
             display.hide(objects)

@@ -24,6 +24,16 @@ _TICK = 0.1
 _ACTIVE = {}  # the job the UI is running: {"job": BakeJob}
 
 
+def meshes_or_report(operator, context):
+    """The meshes taking part per the scene's settings, or None after reporting why not."""
+    settings = context.scene.radiosity
+    try:
+        return taking_part(context, settings.source, settings.collection)[0]
+    except SceneReadError as exc:
+        operator.report({"ERROR"}, str(exc))
+        return None
+
+
 def running_job():
     """The ``BakeJob`` running in the UI, or None."""
     return _ACTIVE.get("job")
