@@ -50,7 +50,9 @@ _BACK_FRACTION = 0.75
 # vertex towards its face's centre: inside the face, off the seam with its neighbours.
 _CORNER_PULL = 0.02
 
-_STORE = {}  # the last form factors: key, ff, caster
+_STORE = {}  # the last form factors: key, ff, caster, covered
+# Weight, in the vertex means, of a covered patch against an open one of the same area.
+_COVERED_WEIGHT = 1e-3
 
 
 class BakeError(RuntimeError):
@@ -107,11 +109,10 @@ def _compute_form_factors(patches, s, caster, progress):
                         "patches or raise the memory budget") from exc
 
 
-def facing_notes(patches, caster):
-    """Notes on objects whose surfaces are mostly seen from behind (flipped normals).
+def _back_probes(patches, caster):
+    """Five probe rays per patch: (first triangle hit (5n,), hit its back (5n,) bool).
 
-    A few probe rays leave every patch along and around its normal; an object that
-    most of them reach on its back side probably has its normals pointing inwards.
+    The rays leave each patch's centre along its normal and at 45 degrees around it.
     """
     f = tangent_frames(patches.normal)
     s = np.sqrt(0.5)
@@ -119,10 +120,22 @@ def facing_notes(patches, caster):
                                        for axis in (0, 1) for sign in (1, -1)])
     origins = np.tile(patches.centroid + 4 * caster.epsilon * patches.normal, (5, 1))
     prim = caster.intersect(origins, dirs)
-    hit = prim >= 0
+    hit = np.flatnonzero(prim >= 0)
     v = patches.vertices[patches.triangles[prim[hit]]]
-    back = (np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]) * dirs[hit]).sum(axis=1) > 0
+    back = np.zeros(len(prim), dtype=bool)
+    back[hit] = (np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]) * dirs[hit]).sum(axis=1) > 0
+    return prim, back
+
+
+def facing_notes(patches, prim, back):
+    """Notes on objects whose surfaces are mostly seen from behind (flipped normals).
+
+    ``prim``, ``back`` are ``_back_probes``' answer: an object that most of the probes
+    reaching it reach on its back side probably has its normals pointing inwards.
+    """
+    hit = prim >= 0
     names = np.asarray(patches.names, dtype=object)[patches.tri_patch[prim[hit]]]
+    back = back[hit]
     notes = []
     for name in dict.fromkeys(names):
         mine = names == name
@@ -131,6 +144,13 @@ def facing_notes(patches, caster):
                          "its back side; its normals probably point the wrong way (Edit Mode "
                          "> Mesh > Normals > Recalculate Outside)")
     return notes
+
+
+def covered(back, n):
+    """Patches facing the inside of another object (a lamp's back 1 mm away, a block
+    standing on them): most of their five probes hit a back face. They receive no
+    light; a vertex they share with open patches takes the open patches' value."""
+    return back.reshape(5, n).sum(axis=0) >= 3
 
 
 def lighting_only(system, B, emission):
@@ -277,6 +297,7 @@ class BakeJob:
         self.progress("form factors", 0.0)
         if _STORE.get("key") == self.key:
             self.ff, self.caster, self.ff_source = _STORE["ff"], _STORE["caster"], "memory"
+            self.covered = _STORE["covered"]
             return
         if self.mode == "resolve":
             raise BakeError("no stored form factors match this scene: its geometry or the "
@@ -289,9 +310,11 @@ class BakeJob:
                 patches, s, self.caster, lambda f: self.progress("form factors", f)),
             cache_dir=s["cache_dir"] or None, settings={k: s[k] for k in FF_KEYS})
         self.ff_source = "disk cache" if hit else "computed"
-        self.notes += facing_notes(patches, self.caster)
+        prim, back = _back_probes(patches, self.caster)
+        self.notes += facing_notes(patches, prim, back)
+        self.covered = covered(back, patches.n)
         _STORE.clear()
-        _STORE.update(key=self.key, ff=self.ff, caster=self.caster)
+        _STORE.update(key=self.key, ff=self.ff, caster=self.caster, covered=self.covered)
 
     def _lighting(self, context):
         self.progress("lighting", 0.0)
@@ -422,14 +445,17 @@ class BakeJob:
         try:
             for p, ob in zip(targets, obs):
                 sl = slice(p.first_patch, p.first_patch + p.patches)
+                loops, patch, weight = p.mapping
+                mapping = (loops, patch,
+                           weight * np.where(self.covered[sl][patch], _COVERED_WEIGHT, 1.0))
                 extra = None
                 if corner_direct is not None and p.name in corner_direct:
                     Hc = corner_direct[p.name]
-                    extra = attributes.corner_means(scale[sl], p.mapping, len(Hc)) * Hc / np.pi
+                    extra = attributes.corner_means(scale[sl], mapping, len(Hc)) * Hc / np.pi
                 elif corner_direct is not None:  # no corners: keep the patch values
                     values[sl] += scale[sl] * self.direct[sl] / np.pi
                 attributes.write_colors(ob, s["attribute_name"], values[sl], s["domain"],
-                                        p.mapping, extra)
+                                        mapping, extra)
         except Exception as exc:
             attributes.restore(obs, s["attribute_name"], saved)
             if isinstance(exc, attributes.ColourAttributeError):

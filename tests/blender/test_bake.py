@@ -92,3 +92,42 @@ def test_display_material_on_and_off(cornell):
     assert all(ob.data.materials[0].name == own[ob.name][0] for ob in objects)
     display.hide(objects)
     assert {ob.name: [s.material.name for s in ob.material_slots] for ob in objects} == own
+
+
+def test_covered_patches_found_and_left_out_of_vertex_means():
+    from radiosity_addon.blender.bake import _back_probes, covered
+    from radiosity_addon.core.cornell import cornell_box, to_patches
+    from radiosity_addon.core.raycast import RayCaster
+
+    ps = to_patches(cornell_box(0.05))
+    prim, back = _back_probes(ps, RayCaster(ps.vertices, ps.triangles))
+    hidden = covered(back, ps.n)
+    names = np.asarray(ps.names)
+    light = ps.centroid[names == "Light"]
+    lo, hi = light.min(axis=0), light.max(axis=0)
+    ceiling = names == "Ceiling"
+    above = ceiling & (ps.centroid[:, :2] > lo[:2]).all(axis=1) & \
+        (ps.centroid[:, :2] < hi[:2]).all(axis=1)
+    assert above.any() and hidden[above].all()
+    # Open ceiling away from the light, and the walls, are not covered.
+    assert not hidden[ceiling & ~above].any() or hidden[ceiling].mean() < 0.1
+    assert not hidden[np.isin(names, ["BackWall", "RedWall", "GreenWall"])].any()
+
+
+def test_ceiling_beside_the_light_is_not_darkened(empty_scene):
+    from radiosity_addon.blender.builtin_scenes import build_cornell_box
+
+    # At 2.5 cm faces the light's rim falls inside ceiling faces that it half covers.
+    objects = build_cornell_box(bpy.context, patch_size=0.025)
+    empty_scene.radiosity.rays_per_patch = 128
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    by_name = {ob.name: ob for ob in objects}
+    c, p = _corner_colours(by_name["Ceiling"]), _vertex_positions(by_name["Ceiling"])
+    light = _vertex_positions(by_name["Light"])
+    lo, hi = light.min(axis=0)[:2], light.max(axis=0)[:2]
+    inside = (p[:, :2] > lo + 0.005).all(axis=1) & (p[:, :2] < hi - 0.005).all(axis=1)
+    ring = ~inside & (p[:, :2] > lo - 0.03).all(axis=1) & (p[:, :2] < hi + 0.03).all(axis=1)
+    assert ring.any()
+    # Vertices around the light's rim take the open ceiling's value, not an average
+    # with the dark ceiling hidden behind the light.
+    assert c[ring].sum(axis=1).min() > 0.8 * np.median(c[~inside].sum(axis=1))
