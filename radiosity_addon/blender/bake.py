@@ -51,7 +51,7 @@ _BACK_FRACTION = 0.75
 _CORNER_PULL = 0.02
 
 _STORE = {}  # the last form factors: key, ff, caster, covered
-# Weight, in the vertex means, of a covered patch against an open one of the same area.
+# Weight, in a corner's mean, of a patch of the other kind (covered or open).
 _COVERED_WEIGHT = 1e-3
 
 
@@ -109,22 +109,31 @@ def _compute_form_factors(patches, s, caster, progress):
                         "patches or raise the memory budget") from exc
 
 
-def _back_probes(patches, caster):
-    """Five probe rays per patch: (first triangle hit (5n,), hit its back (5n,) bool).
+def _back_probes(patches, points, normals, caster):
+    """Five probe rays per point (``patches``: the triangles ``caster`` holds): (first triangle hit (5m,), hit its back (5m,) bool).
 
-    The rays leave each patch's centre along its normal and at 45 degrees around it.
+    The rays leave each point along its unit normal and at 45 degrees around it.
     """
-    f = tangent_frames(patches.normal)
+    f = tangent_frames(normals)
     s = np.sqrt(0.5)
     dirs = np.concatenate([f[:, 2]] + [s * f[:, 2] + sign * s * f[:, axis]
                                        for axis in (0, 1) for sign in (1, -1)])
-    origins = np.tile(patches.centroid + 4 * caster.epsilon * patches.normal, (5, 1))
+    origins = np.tile(points + 4 * caster.epsilon * normals, (5, 1))
     prim = caster.intersect(origins, dirs)
     hit = np.flatnonzero(prim >= 0)
     v = patches.vertices[patches.triangles[prim[hit]]]
     back = np.zeros(len(prim), dtype=bool)
     back[hit] = (np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]) * dirs[hit]).sum(axis=1) > 0
-    return prim, back
+    return prim, back, origins, dirs
+
+
+def _covered_at(patches, points, normals, caster):
+    """Points facing the back of a surface closer than two patch sizes (a lamp hanging
+    1 mm below the ceiling), by most of their five probes. Farther backs (a one-sided
+    plate over the floor) leave the point open: light still comes in from the sides."""
+    _, back, origins, dirs = _back_probes(patches, points, normals, caster)
+    near = caster.distance(origins, dirs) < 2.0 * np.sqrt(np.median(patches.area))
+    return (back & near).reshape(5, -1).sum(axis=0) >= 3
 
 
 def facing_notes(patches, prim, back):
@@ -144,13 +153,6 @@ def facing_notes(patches, prim, back):
                          "its back side; its normals probably point the wrong way (Edit Mode "
                          "> Mesh > Normals > Recalculate Outside)")
     return notes
-
-
-def covered(back, n):
-    """Patches facing the inside of another object (a lamp's back 1 mm away, a block
-    standing on them): most of their five probes hit a back face. They receive no
-    light; a vertex they share with open patches takes the open patches' value."""
-    return back.reshape(5, n).sum(axis=0) >= 3
 
 
 def lighting_only(system, B, emission):
@@ -310,9 +312,9 @@ class BakeJob:
                 patches, s, self.caster, lambda f: self.progress("form factors", f)),
             cache_dir=s["cache_dir"] or None, settings={k: s[k] for k in FF_KEYS})
         self.ff_source = "disk cache" if hit else "computed"
-        prim, back = _back_probes(patches, self.caster)
+        prim, back = _back_probes(patches, patches.centroid, patches.normal, self.caster)[:2]
         self.notes += facing_notes(patches, prim, back)
-        self.covered = covered(back, patches.n)
+        self.covered = _covered_at(patches, patches.centroid, patches.normal, self.caster)
         _STORE.clear()
         _STORE.update(key=self.key, ff=self.ff, caster=self.caster, covered=self.covered)
 
@@ -337,6 +339,32 @@ class BakeJob:
                 and self.s.get("direct_at_vertices", True)):
             self.corner_direct = self._corner_direct(samples)
 
+    def _corner_frames(self, o):
+        """Corners of object ``o`` with a patch: (indices, points pulled slightly towards
+        their face's centre, the face's unit normal)."""
+        p = self.patches
+        sl = slice(o.first_patch, o.first_patch + o.patches)
+        nl = len(o.corner_points)
+        centre = attributes.corner_means(p.centroid[sl], o.mapping, nl)
+        normal = attributes.corner_means(p.normal[sl], o.mapping, nl)
+        length = np.linalg.norm(normal, axis=1)
+        has = np.bincount(o.loops, o.weight, minlength=nl) > 0
+        idx = np.flatnonzero(has & (length > 1e-12))
+        x = o.corner_points[idx]
+        return idx, x + _CORNER_PULL * (centre[idx] - x), normal[idx] / length[idx, None]
+
+    def _corner_mapping(self, o):
+        """``o.mapping`` with each corner's weights moved to patches of its own kind."""
+        loops, patch, weight = o.mapping
+        cov = self.covered[o.first_patch:o.first_patch + o.patches]
+        if not cov.any() or o.corner_points is None:
+            return o.mapping
+        idx, x, nrm = self._corner_frames(o)
+        corner_cov = np.zeros(len(o.corner_points), dtype=bool)
+        corner_cov[idx] = _covered_at(self.patches, x, nrm, self.caster)
+        return loops, patch, weight * np.where(cov[patch] == corner_cov[loops], 1.0,
+                                               _COVERED_WEIGHT)
+
     def _corner_direct(self, samples):
         """{object name: (corners, 3) direct irradiance at its corners}, for POINT output.
 
@@ -352,17 +380,10 @@ class BakeJob:
         targets = [o for o in self.scene.objects if o.writable and o.corner_points is not None]
         pts, nrms, where = [], [], []
         for o in targets:
-            sl = slice(o.first_patch, o.first_patch + o.patches)
-            nl = len(o.corner_points)
-            centre = attributes.corner_means(p.centroid[sl], o.mapping, nl)
-            normal = attributes.corner_means(p.normal[sl], o.mapping, nl)
-            length = np.linalg.norm(normal, axis=1)
-            has = np.bincount(o.loops, o.weight, minlength=nl) > 0
-            idx = np.flatnonzero(has & (length > 1e-12))
-            x = o.corner_points[idx]
-            pts.append(x + _CORNER_PULL * (centre[idx] - x))
-            nrms.append(normal[idx] / length[idx, None])
-            where.append((nl, idx))
+            idx, x, nrm = self._corner_frames(o)
+            pts.append(x)
+            nrms.append(nrm)
+            where.append((len(o.corner_points), idx))
         if not targets:
             return None
         pts, nrms = np.concatenate(pts), np.concatenate(nrms)
@@ -445,9 +466,7 @@ class BakeJob:
         try:
             for p, ob in zip(targets, obs):
                 sl = slice(p.first_patch, p.first_patch + p.patches)
-                loops, patch, weight = p.mapping
-                mapping = (loops, patch,
-                           weight * np.where(self.covered[sl][patch], _COVERED_WEIGHT, 1.0))
+                mapping = self._corner_mapping(p)
                 extra = None
                 if corner_direct is not None and p.name in corner_direct:
                     Hc = corner_direct[p.name]

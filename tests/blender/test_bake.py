@@ -95,13 +95,12 @@ def test_display_material_on_and_off(cornell):
 
 
 def test_covered_patches_found_and_left_out_of_vertex_means():
-    from radiosity_addon.blender.bake import _back_probes, covered
+    from radiosity_addon.blender.bake import _covered_at
     from radiosity_addon.core.cornell import cornell_box, to_patches
     from radiosity_addon.core.raycast import RayCaster
 
     ps = to_patches(cornell_box(0.05))
-    prim, back = _back_probes(ps, RayCaster(ps.vertices, ps.triangles))
-    hidden = covered(back, ps.n)
+    hidden = _covered_at(ps, ps.centroid, ps.normal, RayCaster(ps.vertices, ps.triangles))
     names = np.asarray(ps.names)
     light = ps.centroid[names == "Light"]
     lo, hi = light.min(axis=0), light.max(axis=0)
@@ -125,9 +124,11 @@ def test_ceiling_beside_the_light_is_not_darkened(empty_scene):
     c, p = _corner_colours(by_name["Ceiling"]), _vertex_positions(by_name["Ceiling"])
     light = _vertex_positions(by_name["Light"])
     lo, hi = light.min(axis=0)[:2], light.max(axis=0)[:2]
-    inside = (p[:, :2] > lo + 0.005).all(axis=1) & (p[:, :2] < hi - 0.005).all(axis=1)
+    inside = (p[:, :2] > lo - 0.002).all(axis=1) & (p[:, :2] < hi + 0.002).all(axis=1)
     ring = ~inside & (p[:, :2] > lo - 0.03).all(axis=1) & (p[:, :2] < hi + 0.03).all(axis=1)
     assert ring.any()
     # Vertices around the light's rim take the open ceiling's value, not an average
-    # with the dark ceiling hidden behind the light.
-    assert c[ring].sum(axis=1).min() > 0.8 * np.median(c[~inside].sum(axis=1))
+    # with the dark ceiling hidden behind the light; those behind it stay dark.
+    open_median = np.median(c[~inside].sum(axis=1))
+    assert c[ring].sum(axis=1).min() > 0.8 * open_median
+    assert np.median(c[inside].sum(axis=1)) < 0.05 * open_median
