@@ -110,9 +110,10 @@ def _compute_form_factors(patches, s, caster, progress):
 
 
 def _back_probes(patches, points, normals, caster):
-    """Five probe rays per point (``patches``: the triangles ``caster`` holds): (first triangle hit (5m,), hit its back (5m,) bool).
+    """Five probe rays per point, each leaving it along its unit normal or at 45 degrees
+    around it: (first triangle hit, whether that is its back, distance), each (5m,).
 
-    The rays leave each point along its unit normal and at 45 degrees around it.
+    ``patches`` holds the triangles ``caster`` traces.
     """
     f = tangent_frames(normals)
     s = np.sqrt(0.5)
@@ -124,15 +125,15 @@ def _back_probes(patches, points, normals, caster):
     v = patches.vertices[patches.triangles[prim[hit]]]
     back = np.zeros(len(prim), dtype=bool)
     back[hit] = (np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]) * dirs[hit]).sum(axis=1) > 0
-    return prim, back, origins, dirs
+    return prim, back, caster.distance(origins, dirs)
 
 
-def _covered_at(patches, points, normals, caster):
-    """Points facing the back of a surface closer than two patch sizes (a lamp hanging
-    1 mm below the ceiling), by most of their five probes. Farther backs (a one-sided
-    plate over the floor) leave the point open: light still comes in from the sides."""
-    _, back, origins, dirs = _back_probes(patches, points, normals, caster)
-    near = caster.distance(origins, dirs) < 2.0 * np.sqrt(np.median(patches.area))
+def covered(patches, back, dist):
+    """Which probed points face the back of a surface closer than two patch sizes (a
+    lamp hanging 1 mm below the ceiling), by most of their five probes (``_back_probes``'
+    answer). Farther backs (a one-sided plate over the floor) leave the point open:
+    light still comes in from the sides."""
+    near = dist < 2.0 * np.sqrt(np.median(patches.area))
     return (back & near).reshape(5, -1).sum(axis=0) >= 3
 
 
@@ -312,9 +313,9 @@ class BakeJob:
                 patches, s, self.caster, lambda f: self.progress("form factors", f)),
             cache_dir=s["cache_dir"] or None, settings={k: s[k] for k in FF_KEYS})
         self.ff_source = "disk cache" if hit else "computed"
-        prim, back = _back_probes(patches, patches.centroid, patches.normal, self.caster)[:2]
+        prim, back, dist = _back_probes(patches, patches.centroid, patches.normal, self.caster)
         self.notes += facing_notes(patches, prim, back)
-        self.covered = _covered_at(patches, patches.centroid, patches.normal, self.caster)
+        self.covered = covered(patches, back, dist)
         _STORE.clear()
         _STORE.update(key=self.key, ff=self.ff, caster=self.caster, covered=self.covered)
 
@@ -361,7 +362,8 @@ class BakeJob:
             return o.mapping
         idx, x, nrm = self._corner_frames(o)
         corner_cov = np.zeros(len(o.corner_points), dtype=bool)
-        corner_cov[idx] = _covered_at(self.patches, x, nrm, self.caster)
+        corner_cov[idx] = covered(self.patches,
+                                  *_back_probes(self.patches, x, nrm, self.caster)[1:])
         return loops, patch, weight * np.where(cov[patch] == corner_cov[loops], 1.0,
                                                _COVERED_WEIGHT)
 
