@@ -215,23 +215,18 @@ def vertex_weights(objects):
     """Per vertex: its share of the faces' area, whether a face around it emits,
     whether it lies on a mesh boundary (an edge with one face), and its object's index."""
     from radiosity_addon.blender.materials import read_material
+    from radiosity_addon.blender.scene_read import read_array
 
     weights, emits, boundary, owner = [], [], [], []
     for k, ob in enumerate(objects):
         mesh = ob.data
-        npoly, nl, nv = len(mesh.polygons), len(mesh.loops), len(mesh.vertices)
-        area = np.empty(npoly)
-        mesh.polygons.foreach_get("area", area)
-        total = np.empty(npoly, dtype=np.int64)
-        mesh.polygons.foreach_get("loop_total", total)
-        mat_index = np.empty(npoly, dtype=np.int64)
-        mesh.polygons.foreach_get("material_index", mat_index)
-        loop_vert = np.empty(nl, dtype=np.int64)
-        mesh.loops.foreach_get("vertex_index", loop_vert)
-        loop_edge = np.empty(nl, dtype=np.int64)
-        mesh.loops.foreach_get("edge_index", loop_edge)
-        edge_verts = np.empty(2 * len(mesh.edges), dtype=np.int64)
-        mesh.edges.foreach_get("vertices", edge_verts)
+        npoly, nv = len(mesh.polygons), len(mesh.vertices)
+        area = read_array(mesh.polygons, "area", np.float64)
+        total = read_array(mesh.polygons, "loop_total")
+        mat_index = read_array(mesh.polygons, "material_index")
+        loop_vert = read_array(mesh.loops, "vertex_index")
+        loop_edge = read_array(mesh.loops, "edge_index")
+        edge_verts = read_array(mesh.edges, "vertices", width=2)
         # World-space area: scale by the object's matrix (uniform scale assumed here).
         scale = abs(np.linalg.det(np.array(ob.matrix_world)[:3, :3])) ** (2 / 3)
         slots = [s.material for s in ob.material_slots] or [None]

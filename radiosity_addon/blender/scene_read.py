@@ -87,24 +87,25 @@ def bakeable_objects(context, selected_only=False):
     return taking_part(context, "SELECTED" if selected_only else "VISIBLE")[0]
 
 
+def read_array(seq, attr, dtype=np.int64, width=1):
+    """``seq``'s property ``attr`` for every element, copied out with ``foreach_get``."""
+    out = np.empty(len(seq) * width, dtype=dtype)
+    seq.foreach_get(attr, out)
+    return out
+
+
 def _mesh_arrays(ob_eval, matrix):
     """World-space arrays of an evaluated object's mesh, copied out of Blender."""
     mesh = ob_eval.to_mesh()
     try:
         mesh.calc_loop_triangles()
-        nv, nt, npoly = len(mesh.vertices), len(mesh.loop_triangles), len(mesh.polygons)
-        co = np.empty(nv * 3, dtype=np.float64)
-        mesh.vertices.foreach_get("co", co)
-        tri = np.empty(nt * 3, dtype=np.int64)
-        mesh.loop_triangles.foreach_get("vertices", tri)
-        tri_loops = np.empty(nt * 3, dtype=np.int64)
-        mesh.loop_triangles.foreach_get("loops", tri_loops)
-        tri_poly = np.empty(nt, dtype=np.int64)
-        mesh.loop_triangles.foreach_get("polygon_index", tri_poly)
-        mat_index = np.empty(npoly, dtype=np.int64)
-        mesh.polygons.foreach_get("material_index", mat_index)
-        totals = np.empty(npoly, dtype=np.int64)
-        mesh.polygons.foreach_get("loop_total", totals)
+        npoly = len(mesh.polygons)
+        co = read_array(mesh.vertices, "co", np.float64, 3)
+        tri = read_array(mesh.loop_triangles, "vertices", width=3)
+        tri_loops = read_array(mesh.loop_triangles, "loops", width=3)
+        tri_poly = read_array(mesh.loop_triangles, "polygon_index")
+        mat_index = read_array(mesh.polygons, "material_index")
+        totals = read_array(mesh.polygons, "loop_total")
     finally:
         ob_eval.to_mesh_clear()
     m = np.array(matrix, dtype=np.float64)
