@@ -29,6 +29,13 @@ seam between two surfaces), the same RMS net of the reference's own noise, and t
 mean bias ``sum w (ours - ref) / sum w ref``. Writes DIR/<label>.json, DIR/<label>.npz
 (every baked value, to re-score) and DIR/<label>.png (error against seconds, one curve
 for Cycles and one for the add-on) and prints a Markdown table.
+
+``--cycles-from LABEL`` bakes only the add-on side and takes the Cycles runs and the
+reference from DIR/LABEL.json + .npz, an earlier run of the same scene (it refuses
+another scene: other scene name or patch size recorded, other objects, vertex counts or
+vertex areas). The JSON records that run's label and command under "cycles_from", the
+add-on's settings and the checkout's commit, and the complete command of this run.
+``--rescore`` re-scores a saved run without baking.
 """
 
 from __future__ import annotations
@@ -50,6 +57,8 @@ SIDES = ("cycles", "addon", "addon_per_patch", "addon_vertex_direct")
 ADDON_ATTR = "Radiosity"
 # Relative errors are taken against max(|ref|, this fraction of the mean |ref|).
 REL_FLOOR = 0.01
+# The built-in Cornell box's patch size when none is given (metres).
+CORNELL_PATCH_SIZE = 0.05
 
 
 def _ints(text):
@@ -312,41 +321,50 @@ def build_scene(context, which, patch_size=None):
     if which == "cornell":
         from radiosity_addon.blender.builtin_scenes import build_cornell_box
 
-        return build_cornell_box(bpy.context, patch_size or 0.05)
+        return build_cornell_box(bpy.context, patch_size or CORNELL_PATCH_SIZE)
     from radiosity_addon.blender import example_scenes
 
     return example_scenes.build(bpy.context, which, patch_size)
 
 
-def compare(context, objects, *, cycles_samples, reference_samples, reference_runs=1,
-            rays=(256,), keep_specular=False, bounces=64, vertex_light=False,
-            progress=print):
-    """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays".
+def addon_side(context, objects, rays, *, vertex_light=False, progress=print):
+    """The add-on's bakes at each of ``rays``: (meta, arrays) parts of ``compare``'s input.
 
-    ``vertex_light`` adds, for each add-on run, the bake with the direct light averaged
-    over the patches (side "addon_per_patch") and the prototype ``vertex_direct`` on it
+    ``vertex_light`` adds, for each run, the bake with the direct light averaged over
+    the patches (side "addon_per_patch") and the prototype ``vertex_direct`` on it
     (side "addon_vertex_direct").
     """
-    materials = {s.material for ob in objects for s in ob.material_slots if s.material}
-    if not keep_specular:
-        lambertian_principled(materials)
-    weight, emits, boundary, owner = vertex_weights(objects)
-    addon_runs, addon_values, proto_runs, proto_values = [], [], [], []
-    patch_runs, patch_values = [], []
+    runs, values_by_side = {"addon": []}, {"addon": []}
+    if vertex_light:
+        runs.update(addon_per_patch=[], addon_vertex_direct=[])
+        values_by_side.update(addon_per_patch=[], addon_vertex_direct=[])
     for r in rays:
         values, seconds, report = addon_bake(context, objects, r)
-        addon_values.append(values)
+        values_by_side["addon"].append(values)
+        runs["addon"].append({"rays": r, "seconds": seconds, "patches": report["patches"],
+                              "method": report["method"], "iterations": report["iterations"],
+                              "phases": report["seconds"], "notes": report["notes"]})
         if vertex_light:
             v1, s1, _ = addon_bake(context, objects, r, direct_at_vertices=False)
-            patch_values.append(v1)
-            patch_runs.append({"rays": r, "seconds": s1})
+            values_by_side["addon_per_patch"].append(v1)
+            runs["addon_per_patch"].append({"rays": r, "seconds": s1})
             v2, extra = vertex_direct(context, objects, v1, r)
-            proto_values.append(v2)
-            proto_runs.append({"rays": r, "seconds": s1 + extra, "extra_seconds": extra})
-        addon_runs.append({"rays": r, "seconds": seconds, "patches": report["patches"],
-                           "method": report["method"], "iterations": report["iterations"],
-                           "phases": report["seconds"], "notes": report["notes"]})
+            values_by_side["addon_vertex_direct"].append(v2)
+            runs["addon_vertex_direct"].append({"rays": r, "seconds": s1 + extra,
+                                                "extra_seconds": extra})
         progress(f"add-on {r} rays/patch: {seconds:.2f} s")
+    context.scene.radiosity.direct_at_vertices = True  # record the "addon" runs' settings
+    n = len(values_by_side["addon"][0]) if rays else 0
+    meta = {**runs, "addon_settings": settings_dict(context.scene.radiosity),
+            "code": code_version()}
+    arrays = {f"{side}_values": np.array(v).reshape(-1, n, 3)
+              for side, v in values_by_side.items()}
+    return meta, arrays
+
+
+def cycles_side(context, objects, materials, *, cycles_samples, reference_samples,
+                reference_runs=1, bounces=64, progress=print):
+    """Cycles' bakes and its converged reference: (meta, arrays) parts of ``compare``'s input."""
     one_sided_emitters(materials)
     refs, ref_seconds = [], 0.0
     for k in range(reference_runs):
@@ -355,29 +373,118 @@ def compare(context, objects, *, cycles_samples, reference_samples, reference_ru
         refs.append(values)
         ref_seconds += seconds
         progress(f"reference {reference_samples} samples, seed {1000 + k}: {seconds:.1f} s")
-    cycles_runs, cycles_values = [], []
+    runs, values = [], []
     for s in cycles_samples:
-        values, seconds = cycles_bake(context, objects, s, bounces=bounces)
-        cycles_values.append(values)
-        cycles_runs.append({"samples": s, "seconds": seconds})
+        v, seconds = cycles_bake(context, objects, s, bounces=bounces)
+        values.append(v)
+        runs.append({"samples": s, "seconds": seconds})
         progress(f"cycles {s} samples: {seconds:.2f} s")
-    meta = {"objects": [ob.name for ob in objects],
-            "reference": {"samples": reference_samples, "runs": reference_runs,
-                          "seconds": ref_seconds},
-            "cycles": cycles_runs, "addon": addon_runs,
+    meta = {"reference": {"samples": reference_samples, "runs": reference_runs,
+                          "seconds": ref_seconds}, "cycles": runs}
+    n = len(refs[0])
+    return meta, {"reference_runs": np.array(refs),
+                  "cycles_values": np.array(values).reshape(-1, n, 3)}
+
+
+def saved_cycles_side(out_dir, label, objects, scene, patch_size):
+    """The Cycles side of the saved comparison ``out_dir``/``label`` (.json + .npz), for
+    ``--cycles-from``: (meta, arrays, settings) like ``cycles_side`` plus its settings.
+
+    Raises ValueError unless it was made on the same scene: same ``scene`` and
+    ``patch_size`` recorded, same objects, vertex counts per object and vertex areas.
+    """
+    path = os.path.join(out_dir, label)
+    try:
+        with open(path + ".json") as fh:
+            meta = json.load(fh)
+        arrays = dict(np.load(path + ".npz"))
+    except FileNotFoundError as exc:
+        raise ValueError(f"--cycles-from {label}: no saved comparison ({exc.filename})")
+    weight, _, _, owner = vertex_weights(objects)
+    names = [ob.name for ob in objects]
+    problems = []
+    if meta.get("scene") != scene or meta.get("patch_size") != patch_size:
+        problems.append(f"it is --scene {meta.get('scene')} --patch-size "
+                        f"{meta.get('patch_size')}, this run --scene {scene} "
+                        f"--patch-size {patch_size}")
+    if meta["objects"] != names:
+        problems.append(f"objects {meta['objects']} there, {names} here")
+    elif len(arrays["weight"]) != len(weight) or (
+            "owner" in arrays and not np.array_equal(arrays["owner"], owner)):
+        counts = np.bincount(arrays.get("owner", np.zeros(0, int)), minlength=len(names))
+        problems.append(f"vertices per object {counts.tolist()} there, "
+                        f"{np.bincount(owner, minlength=len(names)).tolist()} here")
+    elif not np.allclose(arrays["weight"], weight, rtol=1e-5, atol=1e-9):
+        problems.append("same vertex counts but other vertex areas (other geometry)")
+    if problems:
+        raise ValueError(f"--cycles-from {label}: not the same scene: " + "; ".join(problems))
+    part = {"reference": {k: meta["reference"][k] for k in ("samples", "runs", "seconds")},
+            "cycles": [{"samples": r["samples"], "seconds": r["seconds"]}
+                       for r in meta["cycles"]],
+            "cycles_from": {"label": label, "command": meta.get("command"),
+                            **({"origin": meta["cycles_from"]} if "cycles_from" in meta
+                               else {})}}
+    return part, {k: arrays[k] for k in ("reference_runs", "cycles_values")}, meta["settings"]
+
+
+def compare(context, objects, *, cycles_samples=(), reference_samples=None,
+            reference_runs=1, rays=(256,), keep_specular=False, bounces=64,
+            vertex_light=False, saved_cycles=None, progress=print):
+    """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays".
+
+    ``saved_cycles`` is a (meta, arrays) pair from ``saved_cycles_side``: the Cycles side
+    is taken from it instead of baked (the Cycles options are then unused).
+    ``vertex_light``: see ``addon_side``.
+    """
+    materials = {s.material for ob in objects for s in ob.material_slots if s.material}
+    if not keep_specular:
+        lambertian_principled(materials)
+    weight, emits, boundary, owner = vertex_weights(objects)
+    addon_meta, addon_arrays = addon_side(context, objects, rays, vertex_light=vertex_light,
+                                          progress=progress)
+    if saved_cycles is None:
+        cycles_meta, cycles_arrays = cycles_side(
+            context, objects, materials, cycles_samples=cycles_samples,
+            reference_samples=reference_samples, reference_runs=reference_runs,
+            bounces=bounces, progress=progress)
+    else:
+        cycles_meta, cycles_arrays = saved_cycles
+    meta = {"objects": [ob.name for ob in objects], **cycles_meta, **addon_meta,
             "settings": {"bounces": bounces, "keep_specular": keep_specular,
                          "rel_floor": REL_FLOOR}}
-    if vertex_light:
-        meta["addon_vertex_direct"] = proto_runs
-        meta["addon_per_patch"] = patch_runs
     arrays = {"weight": weight, "emits": emits, "boundary": boundary, "owner": owner,
-              "reference_runs": np.array(refs),
-              "cycles_values": np.array(cycles_values).reshape(-1, *weight.shape, 3),
-              "addon_values": np.array(addon_values).reshape(-1, *weight.shape, 3)}
-    if vertex_light:
-        arrays["addon_vertex_direct_values"] = np.array(proto_values)
-        arrays["addon_per_patch_values"] = np.array(patch_values)
+              **cycles_arrays, **addon_arrays}
     return evaluate(meta, arrays)
+
+
+def settings_dict(settings):
+    """The plain (bool, int, float, string, enum) properties of ``settings``, as JSON."""
+    out = {}
+    for prop in settings.bl_rna.properties:
+        if prop.type not in {"BOOLEAN", "INT", "FLOAT", "STRING", "ENUM"} or (
+                getattr(prop, "is_array", False) or prop.identifier == "last_report"):
+            continue
+        value = getattr(settings, prop.identifier)
+        out[prop.identifier] = sorted(value) if isinstance(value, set) else value
+    return out
+
+
+def code_version():
+    """The checkout's commit and the add-on files modified in the working tree."""
+    import subprocess
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+    def git(*cmd):
+        try:
+            return subprocess.run(["git", *cmd], cwd=root, capture_output=True, text=True,
+                                  check=True).stdout
+        except (OSError, subprocess.CalledProcessError):
+            return ""
+
+    status = git("status", "--porcelain", "--", "radiosity_addon")
+    return {"commit": git("rev-parse", "HEAD").strip() or None,
+            "modified": [line[3:] for line in status.splitlines()]}
 
 
 def evaluate(meta, arrays):
@@ -483,50 +590,113 @@ def markdown(result):
     return "\n".join(rows)
 
 
-def main(argv=None):
+# Defaults of the Cycles options; with --cycles-from they come from the saved run.
+CYCLES_DEFAULTS = {"cycles_samples": [16, 64, 256, 1024], "reference_samples": 4096,
+                   "reference_runs": 2, "bounces": 64, "keep_specular": False}
+
+
+def command_line(args, label):
+    """The complete command that reproduces a run of ``args`` (every option spelled out)."""
+    parts = ["--scene", args.scene]
+    if args.patch_size is not None:
+        parts += ["--patch-size", f"{args.patch_size:g}"]
+    if args.cycles_from:
+        parts += ["--cycles-from", args.cycles_from]
+    else:
+        parts += ["--cycles-samples", ",".join(map(str, args.cycles_samples)),
+                  "--reference-samples", str(args.reference_samples),
+                  "--reference-runs", str(args.reference_runs), "--bounces", str(args.bounces)]
+        parts += ["--keep-specular"] if args.keep_specular else []
+    parts += ["--rays", ",".join(map(str, args.rays))]
+    parts += ["--vertex-light"] if args.vertex_light else []
+    parts += ["--out", args.out, "--label", label]
+    return " ".join([".venv/bin/python blender_scripts/compare_cycles.py", *parts])
+
+
+def rescore(objects, out_dir, label):
+    """Re-score the saved bakes ``out_dir``/``label`` (the owner index is rebuilt from the
+    scene if missing) and save them again."""
+    with open(os.path.join(out_dir, f"{label}.json")) as fh:
+        meta = json.load(fh)
+    arrays = dict(np.load(os.path.join(out_dir, f"{label}.npz")))
+    arrays.setdefault("owner", vertex_weights(objects)[3])
+    keep = ("objects", "reference", "settings", "scene", "patch_size", "command",
+            "cycles_from", "addon_settings", "code", *SIDES)
+    result = evaluate({k: meta[k] for k in keep if k in meta}, arrays)
+    save(result, out_dir, label)
+    return result
+
+
+def parse_args(argv):
     parser = argparse.ArgumentParser(prog="compare_cycles.py",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--scene", default="cornell",
                         help="cornell, sun_room, many_objects or a .blend file")
-    parser.add_argument("--patch-size", type=float, default=None, help="metres (built-ins)")
-    parser.add_argument("--cycles-samples", type=_ints, default=[16, 64, 256, 1024])
-    parser.add_argument("--reference-samples", type=int, default=4096)
-    parser.add_argument("--reference-runs", type=int, default=2)
+    parser.add_argument("--patch-size", type=float, default=None,
+                        help=f"metres (built-ins; cornell: {CORNELL_PATCH_SIZE})")
+    parser.add_argument("--cycles-samples", type=_ints, default=None,
+                        help=f"default {','.join(map(str, CYCLES_DEFAULTS['cycles_samples']))}")
+    parser.add_argument("--reference-samples", type=int, default=None,
+                        help=f"default {CYCLES_DEFAULTS['reference_samples']}")
+    parser.add_argument("--reference-runs", type=int, default=None,
+                        help=f"default {CYCLES_DEFAULTS['reference_runs']}")
     parser.add_argument("--rays", type=_ints, default=[64, 256, 1024, 4096])
-    parser.add_argument("--bounces", type=int, default=64)
-    parser.add_argument("--keep-specular", action="store_true")
+    parser.add_argument("--bounces", type=int, default=None,
+                        help=f"Cycles' diffuse bounces, default {CYCLES_DEFAULTS['bounces']}")
+    parser.add_argument("--keep-specular", action="store_true", default=None)
     parser.add_argument("--vertex-light", action="store_true",
                         help="also score the bake with the direct light per patch and the "
                              "prototype with it at the vertices")
+    parser.add_argument("--cycles-from", metavar="LABEL", default=None,
+                        help="take the Cycles runs and the reference from DIR/LABEL.json + "
+                             ".npz (an earlier run of the same scene) and bake only the "
+                             "add-on")
     parser.add_argument("--out", default="docs/results/accuracy")
     parser.add_argument("--label", default=None, help="output file name (default: scene)")
     parser.add_argument("--rescore", action="store_true",
                         help="re-score DIR/<label>.json + .npz instead of baking")
     args = parser.parse_args(script_args(argv))
+    if args.cycles_from:
+        given = [f"--{k.replace('_', '-')}" for k in CYCLES_DEFAULTS
+                 if getattr(args, k) is not None]
+        if given:
+            parser.error(f"{', '.join(given)}: with --cycles-from the Cycles options come "
+                         f"from the saved run")
+        if args.rescore:
+            parser.error("--rescore re-scores a saved run; it takes no --cycles-from")
+    for key, value in CYCLES_DEFAULTS.items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    if args.scene == "cornell" and args.patch_size is None:
+        args.patch_size = CORNELL_PATCH_SIZE
+    return parser, args
+
+
+def main(argv=None):
+    parser, args = parse_args(argv)
 
     import bpy
 
     label = args.label or os.path.splitext(os.path.basename(args.scene))[0]
     objects = build_scene(bpy.context, args.scene, args.patch_size)
     if args.rescore:
-        # Re-score saved bakes (the owner index is rebuilt from the scene if missing).
-        with open(os.path.join(args.out, f"{label}.json")) as fh:
-            meta = json.load(fh)
-        arrays = dict(np.load(os.path.join(args.out, f"{label}.npz")))
-        arrays.setdefault("owner", vertex_weights(objects)[3])
-        keep = ("objects", "reference", "settings", "scene", "patch_size", "command", *SIDES)
-        result = evaluate({k: meta[k] for k in keep if k in meta}, arrays)
-        save(result, args.out, label)
-        print(markdown(result))
+        print(markdown(rescore(objects, args.out, label)))
         return 0
+    saved = None
+    if args.cycles_from:
+        try:
+            *saved, settings = saved_cycles_side(args.out, args.cycles_from, objects,
+                                                 args.scene, args.patch_size)
+        except ValueError as exc:
+            parser.error(str(exc))
+        args.bounces, args.keep_specular = settings["bounces"], settings["keep_specular"]
     result = compare(bpy.context, objects, cycles_samples=args.cycles_samples,
                      reference_samples=args.reference_samples,
                      reference_runs=args.reference_runs, rays=args.rays,
                      keep_specular=args.keep_specular, bounces=args.bounces,
-                     vertex_light=args.vertex_light)
+                     vertex_light=args.vertex_light, saved_cycles=saved)
     result.update(scene=args.scene, patch_size=args.patch_size,
-                  command="python blender_scripts/compare_cycles.py " + " ".join(
-                      script_args(argv)))
+                  command=command_line(args, label))
     save(result, args.out, label)
     print(markdown(result))
     for row in result["speedup_rms_interior"]:
