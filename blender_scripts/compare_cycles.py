@@ -28,7 +28,9 @@ over interior ones (not on a mesh boundary, where Cycles' vertex bake leaks thro
 seam between two surfaces), the same RMS net of the reference's own noise, and the
 mean bias ``sum w (ours - ref) / sum w ref``. Writes DIR/<label>.json, DIR/<label>.npz
 (every baked value, to re-score) and DIR/<label>.png (error against seconds, one curve
-for Cycles and one for the add-on) and prints a Markdown table.
+for Cycles and one for the add-on) and prints a Markdown table. ``--vertex-light`` adds
+the add-on with the light averaged over the patches (its vertex settings off) as a
+third side and curve.
 
 ``--cycles-from LABEL`` bakes only the add-on side and takes the Cycles runs and the
 reference from DIR/LABEL.json + .npz, an earlier run of the same scene (it refuses
@@ -52,8 +54,11 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import load_addon, script_args  # noqa: E402
 
 CYCLES_ATTR = "CyclesBake"
-# Result sides: Cycles, the add-on, and the add-on with direct light at the vertices.
-SIDES = ("cycles", "addon", "addon_per_patch", "addon_vertex_direct")
+# Result sides: Cycles, the add-on, and the add-on with the light averaged over patches.
+SIDES = ("cycles", "addon", "addon_per_patch")
+# The bake's settings that evaluate light at the vertices (Smooth domain): "addon" runs
+# with their defaults, "addon_per_patch" with all of them off.
+VERTEX_SETTINGS = ("direct_at_vertices", "indirect_at_vertices")
 ADDON_ATTR = "Radiosity"
 # Relative errors are taken against max(|ref|, this fraction of the mean |ref|).
 REL_FLOOR = 0.01
@@ -148,17 +153,20 @@ def cycles_bake(context, objects, samples, *, seed=0, bounces=64, name=CYCLES_AT
     return read_colours(objects, name), time.perf_counter() - t
 
 
-def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0, direct_at_vertices=True):
+def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0, per_patch=False):
     """The add-on's bake at ``rays`` rays per patch: (values, seconds, report).
 
-    ``direct_at_vertices`` off: the direct light averaged over the patches (the bake
-    before it evaluated the direct light at the vertices).
+    The ``VERTEX_SETTINGS`` the add-on has take their defaults, or with ``per_patch``
+    are all off: the light averaged over the patches around each vertex.
     """
     from radiosity_addon.blender.bake import bake, clear_stored_form_factors
 
     clear_stored_form_factors()  # each run pays for its form factors
     settings = context.scene.radiosity
-    settings.direct_at_vertices = bool(direct_at_vertices)
+    props = settings.bl_rna.properties
+    for key in VERTEX_SETTINGS:
+        if key in props:
+            setattr(settings, key, False if per_patch else props[key].default)
     settings.rays_per_patch = int(rays)
     settings.attribute_name = name
     settings.domain = "POINT"
@@ -168,54 +176,6 @@ def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0, direct_at_ver
     t = time.perf_counter()
     report = bake(context, objects, settings)
     return read_colours(objects, name), time.perf_counter() - t, report
-
-
-def vertex_direct(context, objects, values, rays, *, seed=0):
-    """The prototype of the bake's ``direct_at_vertices``: the add-on's POINT values with
-    the lamps' direct light evaluated at each vertex instead of averaged over the patches
-    around it (kept to compare with the bake's own version).
-
-    ``values`` are the add-on's per-patch vertex values (``direct_at_vertices`` off) at
-    ``rays`` rays per patch. The
-    patch-averaged direct term ``rho H / pi`` (recomputed exactly as the bake does, same
-    seed) is taken out of them and ``rho_v H(vertex) / pi`` put in (``core.lamps.
-    irradiance_at``, 64 light samples per vertex). Returns (values, extra seconds).
-    """
-    from radiosity_addon.blender import attributes
-    from radiosity_addon.blender.lighting import LAMP_SAMPLES_FRACTION, LAMP_SAMPLES_RANGE
-    from radiosity_addon.blender.lighting import scene_lamps
-    from radiosity_addon.blender.scene_read import read_scene
-    from radiosity_addon.core.lamps import direct_irradiance, irradiance_at
-    from radiosity_addon.core.raycast import RayCaster
-
-    t = time.perf_counter()
-    scene = read_scene(context, objects)
-    p = scene.patches
-    lamps = scene_lamps(context)
-    if not lamps:
-        return values, 0.0
-    caster = RayCaster(p.vertices, p.triangles)
-    samples = int(np.clip(round(rays * LAMP_SAMPLES_FRACTION), *LAMP_SAMPLES_RANGE))
-    direct = p.rho * direct_irradiance(p, caster, lamps, samples=samples, seed=seed) / np.pi
-    out, first = [], 0
-    for ob, placed in zip(objects, scene.objects):
-        mesh, mapping = ob.data, placed.mapping
-        sl = slice(placed.first_patch, placed.first_patch + placed.patches)
-        m = np.array(ob.matrix_world)
-        co = np.empty(3 * len(mesh.vertices))
-        mesh.vertices.foreach_get("co", co)
-        nrm = np.empty(3 * len(mesh.vertices))
-        mesh.vertices.foreach_get("normal", nrm)
-        pts = co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
-        nrm = nrm.reshape(-1, 3) @ np.linalg.inv(m[:3, :3])
-        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True).clip(1e-300)
-        rho_v = attributes.per_domain(mesh, p.rho[sl], "POINT", mapping)
-        avg = attributes.per_domain(mesh, direct[sl], "POINT", mapping)
-        H_v = irradiance_at(pts, nrm, caster, lamps, samples=64, seed=seed)
-        n = len(mesh.vertices)
-        out.append(values[first:first + n] - avg + rho_v * H_v / np.pi)
-        first += n
-    return np.concatenate(out), time.perf_counter() - t
 
 
 # ---------------------------------------------------------------- error measures
@@ -330,36 +290,28 @@ def build_scene(context, which, patch_size=None):
 def addon_side(context, objects, rays, *, vertex_light=False, progress=print):
     """The add-on's bakes at each of ``rays``: (meta, arrays) parts of ``compare``'s input.
 
-    ``vertex_light`` adds, for each run, the bake with the direct light averaged over
-    the patches (side "addon_per_patch") and the prototype ``vertex_direct`` on it
-    (side "addon_vertex_direct").
+    ``vertex_light`` adds, for each run, the bake with the light averaged over the
+    patches (side "addon_per_patch", ``addon_bake(per_patch=True)``).
     """
-    runs, values_by_side = {"addon": []}, {"addon": []}
-    if vertex_light:
-        runs.update(addon_per_patch=[], addon_vertex_direct=[])
-        values_by_side.update(addon_per_patch=[], addon_vertex_direct=[])
+    sides = ("addon", "addon_per_patch") if vertex_light else ("addon",)
+    runs, values = {side: [] for side in sides}, {side: [] for side in sides}
     for r in rays:
-        values, seconds, report = addon_bake(context, objects, r)
-        values_by_side["addon"].append(values)
-        runs["addon"].append({"rays": r, "seconds": seconds, "patches": report["patches"],
-                              "method": report["method"], "iterations": report["iterations"],
-                              "phases": report["seconds"], "notes": report["notes"]})
-        if vertex_light:
-            v1, s1, _ = addon_bake(context, objects, r, direct_at_vertices=False)
-            values_by_side["addon_per_patch"].append(v1)
-            runs["addon_per_patch"].append({"rays": r, "seconds": s1})
-            v2, extra = vertex_direct(context, objects, v1, r)
-            values_by_side["addon_vertex_direct"].append(v2)
-            runs["addon_vertex_direct"].append({"rays": r, "seconds": s1 + extra,
-                                                "extra_seconds": extra})
-        progress(f"add-on {r} rays/patch: {seconds:.2f} s")
-    context.scene.radiosity.direct_at_vertices = True  # record the "addon" runs' settings
-    n = len(values_by_side["addon"][0]) if rays else 0
-    meta = {**runs, "addon_settings": settings_dict(context.scene.radiosity),
-            "code": code_version()}
-    arrays = {f"{side}_values": np.array(v).reshape(-1, n, 3)
-              for side, v in values_by_side.items()}
-    return meta, arrays
+        for side in sides:
+            v, seconds, report = addon_bake(context, objects, r,
+                                            per_patch=side == "addon_per_patch")
+            values[side].append(v)
+            runs[side].append({"rays": r, "seconds": seconds, "patches": report["patches"],
+                               "method": report["method"],
+                               "iterations": report["iterations"],
+                               "phases": report["seconds"], "notes": report["notes"]})
+            progress(f"{side} {r} rays/patch: {seconds:.2f} s")
+    settings = settings_dict(context.scene.radiosity)
+    settings.update({k: context.scene.radiosity.bl_rna.properties[k].default
+                     for k in VERTEX_SETTINGS if k in settings})  # the "addon" runs'
+    n = len(values["addon"][0]) if rays else 0
+    meta = {**runs, "addon_settings": settings, "code": code_version()}
+    return meta, {f"{side}_values": np.array(v).reshape(-1, n, 3)
+                  for side, v in values.items()}
 
 
 def cycles_side(context, objects, materials, *, cycles_samples, reference_samples,
@@ -534,9 +486,9 @@ def evaluate(meta, arrays):
                   speedup_rms=speedups(result["cycles"], result["addon"], "rms"),
                   speedup_rms_interior=speedups(result["cycles"], result["addon"],
                                                 "rms_interior"),
-                  **({"speedup_rms_interior_vertex_direct": speedups(
-                      result["cycles"], result["addon_vertex_direct"], "rms_interior")}
-                     if "addon_vertex_direct" in sides else {}),
+                  **({"speedup_rms_interior_per_patch": speedups(
+                      result["cycles"], result["addon_per_patch"], "rms_interior")}
+                     if "addon_per_patch" in sides else {}),
                   arrays=arrays)
     return result
 
@@ -556,8 +508,7 @@ def save(result, out_dir, label):
     with open(os.path.join(out_dir, f"{label}.json"), "w") as fh:
         json.dump(result, fh, indent=1)
     names = {"cycles": "Cycles (samples)", "addon": "add-on (rays/patch)",
-             "addon_per_patch": "add-on, direct light per patch",
-             "addon_vertex_direct": "add-on, direct light at vertices (prototype)"}
+             "addon_per_patch": "add-on, light per patch (rays/patch)"}
     series = [(names[key], [r["seconds"] for r in result[key]],
                [r["rms_interior"] for r in result[key]]) for key in SIDES if key in result]
     save_line_plot(os.path.join(out_dir, f"{label}.png"), series,
@@ -571,8 +522,7 @@ def markdown(result):
     rows = ["| run | seconds | RMS interior | RMS interior, net | max interior | "
             "RMS all | max all | bias |", "|---|---|---|---|---|---|---|---|"]
     for side, key, unit in (("Cycles", "cycles", "samples"), ("add-on", "addon", "rays"),
-                            ("add-on, per patch", "addon_per_patch", "rays"),
-                            ("add-on, vertex direct", "addon_vertex_direct", "rays")):
+                            ("add-on, per patch", "addon_per_patch", "rays")):
         for r in result.get(key, []):
             rows.append(f"| {side} {r[unit]} {unit} | {r['seconds']:.2f} | "
                         f"{r['rms_interior']:.4f} | {r['rms_net_interior']:.4f} | "
@@ -581,7 +531,7 @@ def markdown(result):
     rows += ["", "| run | RMS interior | its seconds | the other side's seconds for it | "
              "Cycles / add-on |", "|---|---|---|---|---|"]
     for key, tag in (("speedup_rms_interior", ""),
-                     ("speedup_rms_interior_vertex_direct", " vs vertex direct")):
+                     ("speedup_rms_interior_per_patch", " vs per patch")):
         for r in result.get(key, []):
             other = "not reached" if r["other_seconds"] is None else f"{r['other_seconds']:.2f}"
             ratio = "-" if r["ratio"] is None else f"{r['ratio']:.1f}x"
@@ -645,8 +595,8 @@ def parse_args(argv):
                         help=f"Cycles' diffuse bounces, default {CYCLES_DEFAULTS['bounces']}")
     parser.add_argument("--keep-specular", action="store_true", default=None)
     parser.add_argument("--vertex-light", action="store_true",
-                        help="also score the bake with the direct light per patch and the "
-                             "prototype with it at the vertices")
+                        help="also bake with the light averaged over the patches "
+                             f"({', '.join(VERTEX_SETTINGS)} off): side 'add-on, per patch'")
     parser.add_argument("--cycles-from", metavar="LABEL", default=None,
                         help="take the Cycles runs and the reference from DIR/LABEL.json + "
                              ".npz (an earlier run of the same scene) and bake only the "
