@@ -185,6 +185,8 @@ def light_scene(context, scene_data, caster=None, form_factors=None):
         samples = lamp_samples(context, form_factors)
         seed = int(getattr(getattr(context.scene, "radiosity", None), "seed", 0))
         H = direct_irradiance(patches, caster, lamps, samples=samples, seed=seed)
+        if form_factors is not None:
+            H = form_factors.open_mean(H)
         E += patches.rho * H / np.pi
         sources.update(lamps=len(lamps), lamp_samples=samples,
                        lamp_kinds=sorted({lp.kind for lp in lamps}),

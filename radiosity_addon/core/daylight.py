@@ -155,8 +155,8 @@ class FrameSolver:
         """Irradiance (n, 3) straight from the lamps and the sky of ``light`` (a Daylight)."""
         H = np.zeros((self.patches.n, 3))
         if light.lamps:
-            H += direct_irradiance(self.patches, self.caster, light.lamps,
-                                   samples=self.samples, seed=self.seed)
+            H += self.ff.open_mean(direct_irradiance(self.patches, self.caster, light.lamps,
+                                                     samples=self.samples, seed=self.seed))
         if light.sky is not None:
             H += sky_irradiance(self.ff, light.sky)
         if not np.isfinite(H).all():

@@ -29,7 +29,7 @@ from .matrix import DenseMatrix
 from .sparse import CSRMatrix
 
 # Bumped whenever the file layout or the meaning of a stored field changes.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 def cache_key(patches, settings) -> str:

@@ -4,7 +4,9 @@ Shooting (the report's SR, stratified): F_ij = (rays from i whose first hit is t
 front of j) / (rays shot from i). Rays that hit nothing left the scene: their fraction
 is the patch's view of the sky, also kept per direction bin (``skydirs``). Rays that hit
 the back of a surface are absorbed there (one-sided surfaces) and counted in
-``stats["back_hits"]``.
+``stats["back_hits"]``, unless they started inside a closed object (the part of a floor
+patch under a box): those are dropped and the row is the fraction of the rest
+(``FormFactors.open``, ``stats["dropped"]``).
 
 Quadrature (the report's PDM) lives in ``quadrature.py``; ``compute_form_factors``
 chooses between them, picks dense or CSR storage and refuses, before allocating, a
@@ -43,6 +45,8 @@ _RECIPROCITY_BLOCK = 1024
 # and while reciprocity transposes and adds (COO keys, sort order, two copies: the
 # peak measured with tracemalloc on 18 432 patches x 256 rays was 154 bytes per entry).
 _CSR_BUILD_BYTES, _CSR_RECIPROCITY_BYTES = 16, 160
+# Elevation of the probe that tells a ray started inside a closed object (radians).
+_PROBE_ELEVATION = np.radians(2.0)
 
 
 class FormFactorMemoryError(MemoryError):
@@ -67,6 +71,9 @@ class FormFactors:
     sky_bins : (n, skydirs.NBINS) float32 ndarray or CSRMatrix, optional
         Fraction of patch i's rays that escaped through direction bin k (rows sum to
         ``sky``). Quadrature fills it from a short shooting pass.
+    open : (n,) float64, optional
+        Fraction of each patch's rays that did not start inside a closed object: about
+        the fraction of its area in the open (None: all of it).
     """
 
     matrix: object
@@ -75,6 +82,7 @@ class FormFactors:
     estimator: str = "shooting"
     stats: dict = field(default_factory=dict)
     sky_bins: object = None
+    open: np.ndarray = None
 
     @property
     def n(self) -> int:
@@ -86,6 +94,17 @@ class FormFactors:
     def matmul(self, x):
         """F @ x for x of shape (n,) or (n, c)."""
         return self.matrix.matmul(x)
+
+    def open_mean(self, H):
+        """Means ``H`` (n,) or (n, c) over whole patches as means over their open parts.
+
+        Direct light averaged over a patch is zero on the part inside a closed object;
+        the rows of F see from the open part only, so the light must be its mean too.
+        """
+        if self.open is None:
+            return H
+        o = self.open.reshape((-1,) + (1,) * (np.ndim(H) - 1))
+        return np.where(o > 0, H / np.maximum(o, 1e-12), 0.0)
 
 
 def compute_form_factors(patches, *, estimator="auto", rays_per_patch=256, reciprocity=False,
@@ -233,8 +252,12 @@ def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100, overwrite=False):
     reciprocity), with d from the square-root Sinkhorn iteration
     d <- sqrt(d * r / (F d)) until every row sum is within ``tol`` of r. ``sky`` is kept.
     ``overwrite=True`` lets a dense ``ff.matrix`` be changed in place (no n^2 copy).
+    A patch partly inside a closed object exchanges light through its open part only:
+    its area counts times ``ff.open``.
     """
     area = np.asarray(area, dtype=np.float64)
+    if ff.open is not None:
+        area = area * np.maximum(ff.open, 1e-12)
     target = np.asarray(ff.row_sums(), dtype=np.float64)
     M = ff.matrix
     if M.storage == "csr":
@@ -256,7 +279,8 @@ def apply_reciprocity(ff, area, *, tol=1e-6, maxiter=100, overwrite=False):
         M.array *= d[:, None].astype(np.float32)
         M.array *= d[None, :].astype(np.float32)
     stats = _storage_stats(M, dict(ff.stats))
-    return FormFactors(M, ff.sky, ff.rays_per_patch, ff.estimator, stats, ff.sky_bins)
+    return FormFactors(M, ff.sky, ff.rays_per_patch, ff.estimator, stats, ff.sky_bins,
+                       ff.open)
 
 
 def _symmetrize_dense(F, area, block=_RECIPROCITY_BLOCK):
@@ -314,16 +338,22 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
                      sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)
     stats = {"rays": n * N, "seconds": time.perf_counter() - t0, "threads": caster.threads,
-             "back_hits": shooter.back_hits / max(1, n * N), "storage": M.storage,
+             "back_hits": shooter.back_hits / max(1, n * N),
+             "dropped": float(1.0 - shooter.kept.sum() / max(1, n * N)), "storage": M.storage,
              # Seconds summed over the worker threads, per stage.
              "stage_seconds": dict(zip(("generate", "trace", "count"),
                                        shooter.stage_seconds.tolist())),
              "bytes": M.nbytes, "density": shooter.nnz / max(1, n * n)}
-    return FormFactors(M, sky, N, "shooting", stats, sky_bins)
+    return FormFactors(M, sky, N, "shooting", stats, sky_bins, shooter.kept / N)
 
 
 class _Shooter:
-    """Per-batch work of ``shoot``: generate, trace and count on a worker thread."""
+    """Per-batch work of ``shoot``: generate, trace and count on a worker thread.
+
+    Each ray lands in one column of its patch's row: the patch whose front it hits
+    (0..n-1), ``MISS`` (it left the scene), ``BACK`` (the back of a surface absorbed it)
+    or ``DROPPED`` (it started inside a closed object: see ``_inside``).
+    """
 
     def __init__(self, patches, N, seed, caster, storage):
         self.n, self.N, self.storage = patches.n, N, storage
@@ -333,25 +363,29 @@ class _Shooter:
         elevation = rng.random()
         self.shifts = rng.random((patches.n, 4))
         self.sampler = RaySampler(patches, N, caster.shift, caster.epsilon, elevation)
-        # Dense counting (one bincount over P * (n + 2) keys) while n is not much more
+        n = self.n
+        self.MISS, self.BACK, self.DROPPED = n, n + 1, n + 2
+        self.width = n + 3
+        # Dense counting (one bincount over P * width keys) while n is not much more
         # than N; beyond, sorting the keys of the rays costs less than clearing rows.
-        self.dense_keys = self.n + 2 <= 8 * N
+        self.dense_keys = self.width <= 8 * N
         step = max(1, _BATCH_RAYS // N)
-        keys = np.int32 if step * (self.n + 2) < 2 ** 31 else np.int64  # int32 sorts faster
+        # bincount wants intp (other keys are converted first, a pass as long as the
+        # count itself); int32 sorts faster.
+        keys = (np.intp if self.dense_keys or step * self.width >= 2 ** 31 else np.int32)
         # Per triangle, one row (a single np.take per ray): its unit normal as float32
         # bits and its patch (the column it counts in). The extra last row, picked by a
-        # miss's index -1, has a zero normal and the miss column n.
+        # miss's index -1, has a zero normal and the miss column.
         nt = len(patches.triangles)
         self.hit_table = np.zeros((nt + 1, 4), np.int32)
         self.hit_table[:nt, :3] = self.sampler.tri_normal.T.astype(np.float32).view(np.int32)
         self.hit_table[:nt, 3] = patches.tri_patch
-        self.hit_table[nt, 3] = self.n
-        # Key offset of every ray of a batch: its patch's row times the row width n + 2.
-        self.row_key = np.repeat(np.arange(step, dtype=keys) * (self.n + 2), N)
-        self.F = np.zeros((self.n, self.n), np.float32) if storage == "dense" else None
-        self.bins = (np.zeros((self.n, skydirs.NBINS), np.float32)
-                     if storage == "dense" else None)
-        self.back_hits = 0
+        self.hit_table[nt, 3] = self.MISS
+        # Key offset of every ray of a batch: its patch's row times the row width.
+        self.row_key = np.repeat(np.arange(step, dtype=keys) * self.width, N)
+        self.F = np.zeros((n, n), np.float32) if storage == "dense" else None
+        self.bins = np.zeros((n, skydirs.NBINS), np.float32) if storage == "dense" else None
+        self.kept = np.full(n, N, np.int64)  # rays of each patch not dropped
         self._local = threading.local()  # one Workspace per worker thread
 
     def batch(self, span):
@@ -368,12 +402,34 @@ class _Shooter:
         t1 = time.perf_counter()
         prim = self.caster.trace_local(o, d)
         t2 = time.perf_counter()
-        counted = self._count(p0, p1, prim, d, ws)
+        counted = self._count(p0, p1, prim, o, d, ws)
         return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
 
-    def _count(self, p0, p1, prim, d, ws):
-        """Count the hits ``prim`` of directions ``d`` into rows p0..p1-1 (see ``batch``)."""
-        N, n, P = self.N, self.n, p1 - p0
+    def _inside(self, rows, o, d):
+        """Which of these back-hitting rays started inside a closed object.
+
+        A ray that hits the back of a surface either started in the open below a
+        one-sided surface (a plane seen from behind absorbs it) or inside a closed
+        object (part of a floor patch under a box): a probe from the same origin, almost
+        along the surface (2 degrees up, towards the ray's azimuth), tells them apart.
+        Inside a box standing on the floor it meets the box's wall from within (a back
+        again); under a table top it runs out into the room.
+        """
+        nrm = self.sampler.frames[rows, 2].astype(np.float32)
+        t = d - (d * nrm).sum(axis=1, keepdims=True) * nrm
+        length = np.linalg.norm(t, axis=1, keepdims=True)
+        # A ray along the normal has no azimuth: use the frame's first tangent.
+        t = np.where(length > 1e-3, t / np.maximum(length, 1e-30),
+                     self.sampler.frames[rows, 0].astype(np.float32))
+        probe = np.float32(np.cos(_PROBE_ELEVATION)) * t + np.float32(
+            np.sin(_PROBE_ELEVATION)) * nrm
+        prim = self.caster.trace_local(np.ascontiguousarray(o), np.ascontiguousarray(probe))
+        normal = self.hit_table[prim, :3].view(np.float32)
+        return (prim >= 0) & ((normal * probe).sum(axis=1) > 0)
+
+    def _count(self, p0, p1, prim, o, d, ws):
+        """Count the hits ``prim`` of rays ``o``, ``d`` into rows p0..p1-1 (see ``batch``)."""
+        N, P, W = self.N, p1 - p0, self.width
         M = P * N
         hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32))
         normal, dt = hit.view(np.float32), d.T
@@ -381,43 +437,50 @@ class _Shooter:
         tmp = ws.get("tmp", (M,), np.float32)
         facing += np.multiply(normal[:, 1], dt[1], out=tmp)
         facing += np.multiply(normal[:, 2], dt[2], out=tmp)
-        # The back of a surface absorbs the ray: counted in column n + 1.
         key = ws.get("key", (M,), self.row_key.dtype)
         np.copyto(key, hit[:, 3])
-        np.putmask(key, np.greater(facing, 0.0, out=ws.get("back", (M,), bool)), n + 1)
+        back = np.flatnonzero(facing > 0.0)
+        if len(back):
+            inside = self._inside(p0 + back // N, o[back], d[back])
+            key[back] = np.where(inside, self.DROPPED, self.BACK)
         key += self.row_key[:M]
-        esc = np.flatnonzero(prim < 0)
-        sky_key = esc // N * skydirs.NBINS + skydirs.bin_index(d[esc])
-        scale = np.float32(1.0 / N)
         if self.dense_keys:
-            counts = np.bincount(key, minlength=P * (n + 2)).reshape(P, n + 2)
-            back = int(counts[:, n + 1].sum())
-            if self.F is not None:  # dense storage: straight into the batch's rows
-                np.multiply(counts[:, :n], scale, out=self.F[p0:p1], casting="unsafe")
-                self._dense_sky(p0, p1, sky_key)
-                return back, np.count_nonzero(counts[:, :n]), None
-            r, c = np.nonzero(counts[:, :n])
-            cnt = counts[r, c]
+            counts = np.bincount(key, minlength=P * W).reshape(P, W)
+            r, c = np.nonzero(counts[:, :self.n]) if self.F is None else (None, None)
+            cnt = None if r is None else counts[r, c]
+            rows = counts[:, self.MISS:]
         else:
             key.reshape(P, N).sort(axis=1)  # rows are in order already: sort within each
-            r, c, cnt = _distinct(key, n + 2)
-            back = int(cnt[c == n + 1].sum())
-            keep = c < n
+            r, c, cnt = _distinct(key, W)
+            rows = np.zeros((P, 3), np.int64)
+            extra = c >= self.MISS
+            np.add.at(rows, (r[extra], c[extra] - self.MISS), cnt[extra])
+            keep = ~extra
             r, c, cnt = r[keep], c[keep], cnt[keep]
-            if self.F is not None:
-                self.F[p0 + r, c] = cnt * scale
-                self._dense_sky(p0, p1, sky_key)
-                return back, len(c), None
+        # Rays that started inside an object are no samples of the patch's view: each
+        # row is the fraction of the rest (a patch wholly inside keeps a zero row).
+        kept = N - rows[:, 2]
+        self.kept[p0:p1] = kept
+        scale = np.where(kept > 0, 1.0 / np.maximum(kept, 1), 0.0)
+        esc = np.flatnonzero(prim < 0) if rows[:, 0].any() else np.zeros(0, np.intp)
+        sky_key = esc // N * skydirs.NBINS + skydirs.bin_index(d[esc])
+        back_hits = int(rows[:, 1].sum())
+        if self.F is not None:  # dense storage: straight into the batch's rows
+            if self.dense_keys:
+                np.multiply(counts[:, :self.n], scale[:, None], out=self.F[p0:p1],
+                            casting="unsafe")
+                entries = np.count_nonzero(counts[:, :self.n])
+            else:
+                self.F[p0 + r, c] = cnt * scale[r]
+                entries = len(c)
+            if len(sky_key):  # else closed around these patches: the rows stay zero
+                bins = np.bincount(sky_key, minlength=P * skydirs.NBINS)
+                np.multiply(bins.reshape(P, skydirs.NBINS), scale[:, None],
+                            out=self.bins[p0:p1], casting="unsafe")
+            return back_hits, entries, None
         sr, sc, scnt = _distinct(np.sort(sky_key), skydirs.NBINS)
-        return back, len(c), ((np.bincount(r, minlength=P), c, cnt * scale),
-                              (np.bincount(sr, minlength=P), sc, scnt * scale))
-
-    def _dense_sky(self, p0, p1, sky_key):
-        if len(sky_key) == 0:  # closed around these patches: the rows stay zero
-            return
-        counts = np.bincount(sky_key, minlength=(p1 - p0) * skydirs.NBINS)
-        np.multiply(counts.reshape(p1 - p0, skydirs.NBINS), np.float32(1.0 / self.N),
-                    out=self.bins[p0:p1], casting="unsafe")
+        return back_hits, len(c), ((np.bincount(r, minlength=P), c, cnt * scale[r]),
+                                   (np.bincount(sr, minlength=P), sc, scnt * scale[sr]))
 
     def finish(self, parts):
         """The matrix and the sky bins from the batches' results, in batch order."""

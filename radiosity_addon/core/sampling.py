@@ -122,17 +122,21 @@ class RaySampler:
         base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
         self.u1 = base[:, 0]
-        self.rank = np.arange(N)
         # Twice in a row; in the first copy u1 - 1, so that slice + shift needs no mod.
-        self.template = np.stack([np.r_[base[:, 0] - 1.0, base[:, 0]],
-                                  np.tile(base[:, 1], 2)]).astype(np.float32)
+        template = np.stack([np.r_[base[:, 0] - 1.0, base[:, 0]],
+                             np.tile(base[:, 1], 2)]).astype(np.float32)
+        self.windows = np.lib.stride_tricks.sliding_window_view(template, N, axis=1)
         # Local cosine-distributed directions (Malley), the same for every patch: one
         # elevation shift per sampler, the azimuth shift a per-patch frame rotation.
         u3 = (base[:, 2] + elevation_shift) % 1.0
         phi = 2.0 * np.pi * base[:, 3]
         r = np.sqrt(u3)
         local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1.0 - u3)], axis=1)
-        self.local = np.tile(local, (2, 1)).astype(np.float32)
+        # Twice in a row too, windowed like the positions (a patch's rays keep each
+        # template point's position and direction together).
+        local = np.tile(local, (2, 1)).astype(np.float32)
+        self.local_windows = np.lib.stride_tricks.as_strided(
+            local, (N + 1, N, 3), (local.strides[0],) + local.strides, writeable=False)
 
     def rays(self, p0, p1, shifts, workspace=None):
         """Origins and directions (M, 3) float32 of patches p0..p1-1, patch-major.
@@ -159,9 +163,10 @@ class RaySampler:
         # np.repeat has no ``out``: this one array is fresh (np.take into the workspace
         # measured slower, its loops run over 4-byte chunks).
         cols = np.repeat(self.table[:, t0:t1], counts, axis=1)  # (11, M)
-        # Template index of every ray: its patch's slice start plus its rank.
-        idx = np.add(np.minimum(c0, N)[:, None], self.rank, out=ws.get("idx", (P, N), np.intp))
-        u = np.take(self.template, idx, axis=1, out=ws.get("u", (2, P, N), np.float32))
+        # Each patch's template points: one contiguous window (fancy indexing of the
+        # window view copies whole rows, much faster than a per-ray take).
+        start = np.minimum(c0, N)
+        u = self.windows[:, start]  # (2, P, N)
         s32 = s.astype(np.float32)
         u[0] += s32[:, 0, None]
         u[1] += s32[:, 1, None]
@@ -184,13 +189,12 @@ class RaySampler:
         edge2 *= b
         origins += edge2
         # Directions: the shared local set, in each patch's ray order, times its frame
-        # rotated by the azimuth shift (one small matrix product per patch).
+        # rotated by the azimuth shift (one batched matrix product).
         ang = 2.0 * np.pi * s[:, 3, None]
         f = self.frames[p0:p1]
         frame = np.stack([np.cos(ang) * f[:, 0] + np.sin(ang) * f[:, 1],
                           np.cos(ang) * f[:, 1] - np.sin(ang) * f[:, 0], f[:, 2]], axis=1)
-        local = np.take(self.local, idx, axis=0, out=ws.get("local", (P, N, 3), np.float32))
-        dirs = np.matmul(local, frame.astype(np.float32),
+        dirs = np.matmul(self.local_windows[start], frame.astype(np.float32),
                          out=ws.get("dirs", (P, N, 3), np.float32))
         return origins.T, dirs.reshape(-1, 3)
 

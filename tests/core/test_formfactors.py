@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from benchmarks.bench_formfactors import (CUBE_ADJACENT, CUBE_OPPOSITE, cube_face_errors,
-                                          cube_scene, patch_set, quad_grid)
+from benchmarks.bench_formfactors import (CUBE_ADJACENT, CUBE_OPPOSITE, box_grids,
+                                          cube_face_errors, cube_scene, patch_set,
+                                          quad_grid)
 from radiosity_addon.core import skydirs
 from radiosity_addon.core.formfactors import (FormFactorMemoryError, apply_reciprocity,
                                               compute_form_factors, plan_storage, shoot)
@@ -101,6 +102,36 @@ def test_a_blocker_removes_exactly_what_it_hides():
         assert after[1] == 0.0  # the hidden half
         assert after[2] == pytest.approx(before[2], rel=0.01)  # its edge clips a sliver
         assert after[1] + after[2] == pytest.approx(0.5 * CUBE_OPPOSITE, rel=0.05)
+
+
+@pytest.mark.parametrize("storage", ["dense", "csr"])
+def test_rays_starting_inside_a_closed_object_are_dropped(storage):
+    # A closed 2 x 1 x 1 room whose floor is two patches; a box without a bottom (the
+    # floor closes it) stands on floor patch 0 (x < 1) and covers 0.3 of it.
+    not_floor = lambda grids: [g for g in grids if not np.allclose(g[0][:, 2], 0)]  # noqa: E731
+    walls = not_floor(box_grids((0, 0, 0), (2, 1, 1), 1))
+    floor = quad_grid((0, 0, 0), (2, 0, 0), (0, 1, 0), 2, 1)
+    box = not_floor(box_grids((0.2, 0.25, 0.0), (0.8, 0.75, 0.4), 1, inward=False))
+    scene = patch_set([floor] + walls + box)
+    ff = shoot(scene, 4096, seed=1, storage=storage)
+    assert ff.open[0] == pytest.approx(0.7, abs=0.01)
+    assert (ff.open[1:] == 1).all()
+    # Every row, the covered patch's too, is a whole view of a closed room.
+    np.testing.assert_allclose(ff.row_sums(), 1.0, atol=1e-6)
+    assert ff.stats["back_hits"] == 0
+    assert ff.stats["dropped"] == pytest.approx(0.3 / scene.n, abs=0.01 / scene.n)
+    # Reciprocity weighs the covered patch by its open area.
+    rec = apply_reciprocity(ff, scene.area)
+    np.testing.assert_allclose(rec.row_sums(), 1.0, atol=1e-5)
+
+
+def test_the_back_of_an_open_plate_still_absorbs():
+    # A one-sided plate facing up hangs over the floor: rays from the floor that meet
+    # its back side are absorbed (they did not start inside anything).
+    plate = quad_grid((0.25, 0.25, 0.3), (0.5, 0, 0), (0, 0.5, 0), 1, 1)
+    ff = shoot(patch_set([FLOOR, plate]), 2048, seed=0)
+    assert ff.open[0] == 1 and ff.stats["back_hits"] > 0
+    assert ff.row_sums()[0] + ff.sky[0] < 0.9
 
 
 def test_sparse_and_dense_storage_give_the_same_products():
