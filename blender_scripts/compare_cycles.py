@@ -518,16 +518,18 @@ def save(result, out_dir, label):
 
 
 def markdown(result):
-    """The runs of ``result`` as a Markdown table (for docs/accuracy.md)."""
+    """The runs of ``result`` as Markdown tables (for docs/accuracy.md): the runs, the
+    speed-ups at equal interior RMS, and the interior RMS and bias per object."""
     rows = ["| run | seconds | RMS interior | RMS interior, net | max interior | "
-            "RMS all | max all | bias |", "|---|---|---|---|---|---|---|---|"]
+            "bias interior | RMS all | max all | bias all |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for side, key, unit in (("Cycles", "cycles", "samples"), ("add-on", "addon", "rays"),
                             ("add-on, per patch", "addon_per_patch", "rays")):
         for r in result.get(key, []):
             rows.append(f"| {side} {r[unit]} {unit} | {r['seconds']:.2f} | "
                         f"{r['rms_interior']:.4f} | {r['rms_net_interior']:.4f} | "
-                        f"{r['max_interior']:.3f} | {r['rms']:.4f} | {r['max']:.3f} | "
-                        f"{r['bias']:+.4f} |")
+                        f"{r['max_interior']:.3f} | {r['bias_interior']:+.4f} | "
+                        f"{r['rms']:.4f} | {r['max']:.3f} | {r['bias']:+.4f} |")
     rows += ["", "| run | RMS interior | its seconds | the other side's seconds for it | "
              "Cycles / add-on |", "|---|---|---|---|---|"]
     for key, tag in (("speedup_rms_interior", ""),
@@ -537,6 +539,15 @@ def markdown(result):
             ratio = "-" if r["ratio"] is None else f"{r['ratio']:.1f}x"
             rows.append(f"| {r['run']}{tag} | {r['error']:.4f} | {r['seconds']:.2f} | {other} | "
                         f"{ratio} |")
+    sides = [s for s in ("cycles", "addon", "addon_per_patch") if result.get(s)]
+    heads = {"cycles": f"Cycles {result['cycles'][-1]['samples']} RMS" if result["cycles"]
+             else "", "addon": "add-on RMS", "addon_per_patch": "per patch RMS"}
+    rows += ["", "| object | vertices | " + " | ".join(heads[s] for s in sides)
+             + " | add-on bias |", "|---|---|" + "---|" * (len(sides) + 1)]
+    for name, o in result.get("per_object_interior", {}).items():
+        cells = [f"{o[s]['rms']:.4f}" for s in sides]
+        bias = f"{o['addon']['bias']:+.4f}" if "addon" in o else "-"
+        rows.append(f"| {name} | {o['vertices']} | " + " | ".join(cells) + f" | {bias} |")
     return "\n".join(rows)
 
 
