@@ -30,7 +30,8 @@ mean bias ``sum w (ours - ref) / sum w ref``. Writes DIR/<label>.json, DIR/<labe
 (every baked value, to re-score) and DIR/<label>.png (error against seconds, one curve
 for Cycles and one for the add-on) and prints a Markdown table. ``--vertex-light`` adds
 the add-on with the light averaged over the patches (its vertex settings off) as a
-third side and curve.
+third side and curve; ``--setting NAME=VALUE`` sets one of the add-on's settings for
+its runs (e.g. ``indirect_at_vertices=false``).
 
 ``--cycles-from LABEL`` bakes only the add-on side and takes the Cycles runs and the
 reference from DIR/LABEL.json + .npz, an earlier run of the same scene (it refuses
@@ -153,16 +154,18 @@ def cycles_bake(context, objects, samples, *, seed=0, bounces=64, name=CYCLES_AT
     return read_colours(objects, name), time.perf_counter() - t
 
 
-def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0, per_patch=False):
-    """The add-on's bake at ``rays`` rays per patch: (values, seconds, report).
+# Settings the script sets itself for every add-on run.
+SCRIPT_SETTINGS = ("rays_per_patch", "attribute_name", "domain", "seed", "cache_dir")
+
+
+def configure_addon(settings, rays, *, name=ADDON_ATTR, seed=0, per_patch=False,
+                    overrides=None):
+    """Set the add-on's ``settings`` for a run at ``rays`` rays per patch.
 
     The ``VERTEX_SETTINGS`` the add-on has take their defaults, or with ``per_patch``
-    are all off: the light averaged over the patches around each vertex.
+    are all off (the light averaged over the patches around each vertex); then
+    ``overrides`` (name: value, from ``--setting``) apply.
     """
-    from radiosity_addon.blender.bake import bake, clear_stored_form_factors
-
-    clear_stored_form_factors()  # each run pays for its form factors
-    settings = context.scene.radiosity
     props = settings.bl_rna.properties
     for key in VERTEX_SETTINGS:
         if key in props:
@@ -171,8 +174,45 @@ def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0, per_patch=Fal
     settings.attribute_name = name
     settings.domain = "POINT"
     settings.seed = seed
-    if hasattr(settings, "cache_dir"):
+    if "cache_dir" in props:
         settings.cache_dir = ""
+    for key, value in (overrides or {}).items():
+        setattr(settings, key, value)
+
+
+def parse_setting(settings, text):
+    """``NAME=VALUE`` of ``--setting`` as (name, value) of the add-on's ``settings``."""
+    name, sep, raw = text.partition("=")
+    props = settings.bl_rna.properties
+    if not sep or name not in props or name == "rna_type":
+        raise ValueError(f"--setting {text!r}: expected NAME=VALUE with NAME one of the "
+                         f"add-on's settings ({', '.join(settings_dict(settings))})")
+    if name in SCRIPT_SETTINGS:
+        raise ValueError(f"--setting {text!r}: the script sets {name} itself")
+    kind = props[name].type
+    bools = {"1": True, "true": True, "on": True, "0": False, "false": False, "off": False}
+    before = getattr(settings, name)
+    try:
+        value = (bools[raw.lower()] if kind == "BOOLEAN" else int(raw) if kind == "INT"
+                 else float(raw) if kind == "FLOAT" else raw)
+        setattr(settings, name, value)  # checks enum items
+    except (KeyError, ValueError, TypeError) as exc:
+        raise ValueError(f"--setting {text!r}: not a valid {kind.lower()} value ({exc})")
+    finally:
+        setattr(settings, name, before)
+    return name, value
+
+
+def addon_bake(context, objects, rays, *, name=ADDON_ATTR, seed=0, per_patch=False,
+               overrides=None):
+    """The add-on's bake at ``rays`` rays per patch (``configure_addon``): (values,
+    seconds, report)."""
+    from radiosity_addon.blender.bake import bake, clear_stored_form_factors
+
+    clear_stored_form_factors()  # each run pays for its form factors
+    settings = context.scene.radiosity
+    configure_addon(settings, rays, name=name, seed=seed, per_patch=per_patch,
+                    overrides=overrides)
     t = time.perf_counter()
     report = bake(context, objects, settings)
     return read_colours(objects, name), time.perf_counter() - t, report
@@ -287,17 +327,19 @@ def build_scene(context, which, patch_size=None):
     return example_scenes.build(bpy.context, which, patch_size)
 
 
-def addon_side(context, objects, rays, *, vertex_light=False, progress=print):
+def addon_side(context, objects, rays, *, vertex_light=False, overrides=None,
+               progress=print):
     """The add-on's bakes at each of ``rays``: (meta, arrays) parts of ``compare``'s input.
 
     ``vertex_light`` adds, for each run, the bake with the light averaged over the
-    patches (side "addon_per_patch", ``addon_bake(per_patch=True)``).
+    patches (side "addon_per_patch", ``addon_bake(per_patch=True)``); ``overrides``
+    (name: value) apply to every run.
     """
     sides = ("addon", "addon_per_patch") if vertex_light else ("addon",)
     runs, values = {side: [] for side in sides}, {side: [] for side in sides}
     for r in rays:
         for side in sides:
-            v, seconds, report = addon_bake(context, objects, r,
+            v, seconds, report = addon_bake(context, objects, r, overrides=overrides,
                                             per_patch=side == "addon_per_patch")
             values[side].append(v)
             runs[side].append({"rays": r, "seconds": seconds, "patches": report["patches"],
@@ -305,11 +347,11 @@ def addon_side(context, objects, rays, *, vertex_light=False, progress=print):
                                "iterations": report["iterations"],
                                "phases": report["seconds"], "notes": report["notes"]})
             progress(f"{side} {r} rays/patch: {seconds:.2f} s")
-    settings = settings_dict(context.scene.radiosity)
-    settings.update({k: context.scene.radiosity.bl_rna.properties[k].default
-                     for k in VERTEX_SETTINGS if k in settings})  # the "addon" runs'
+    if rays:  # record the "addon" runs' settings (the last one's rays)
+        configure_addon(context.scene.radiosity, rays[-1], overrides=overrides)
     n = len(values["addon"][0]) if rays else 0
-    meta = {**runs, "addon_settings": settings, "code": code_version()}
+    meta = {**runs, "addon_settings": settings_dict(context.scene.radiosity),
+            "code": code_version()}
     return meta, {f"{side}_values": np.array(v).reshape(-1, n, 3)
                   for side, v in values.items()}
 
@@ -381,19 +423,19 @@ def saved_cycles_side(out_dir, label, objects, scene, patch_size):
 
 def compare(context, objects, *, cycles_samples=(), reference_samples=None,
             reference_runs=1, rays=(256,), keep_specular=False, bounces=64,
-            vertex_light=False, saved_cycles=None, progress=print):
+            vertex_light=False, overrides=None, saved_cycles=None, progress=print):
     """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays".
 
     ``saved_cycles`` is a (meta, arrays) pair from ``saved_cycles_side``: the Cycles side
     is taken from it instead of baked (the Cycles options are then unused).
-    ``vertex_light``: see ``addon_side``.
+    ``vertex_light``, ``overrides``: see ``addon_side``.
     """
     materials = {s.material for ob in objects for s in ob.material_slots if s.material}
     if not keep_specular:
         lambertian_principled(materials)
     weight, emits, boundary, owner = vertex_weights(objects)
     addon_meta, addon_arrays = addon_side(context, objects, rays, vertex_light=vertex_light,
-                                          progress=progress)
+                                          overrides=overrides, progress=progress)
     if saved_cycles is None:
         cycles_meta, cycles_arrays = cycles_side(
             context, objects, materials, cycles_samples=cycles_samples,
@@ -570,6 +612,8 @@ def command_line(args, label):
         parts += ["--keep-specular"] if args.keep_specular else []
     parts += ["--rays", ",".join(map(str, args.rays))]
     parts += ["--vertex-light"] if args.vertex_light else []
+    for text in args.setting:
+        parts += ["--setting", text]
     parts += ["--out", args.out, "--label", label]
     return " ".join([".venv/bin/python blender_scripts/compare_cycles.py", *parts])
 
@@ -608,6 +652,9 @@ def parse_args(argv):
     parser.add_argument("--vertex-light", action="store_true",
                         help="also bake with the light averaged over the patches "
                              f"({', '.join(VERTEX_SETTINGS)} off): side 'add-on, per patch'")
+    parser.add_argument("--setting", action="append", default=[], metavar="NAME=VALUE",
+                        help="an add-on setting for its runs, e.g. "
+                             "indirect_at_vertices=false (repeatable)")
     parser.add_argument("--cycles-from", metavar="LABEL", default=None,
                         help="take the Cycles runs and the reference from DIR/LABEL.json + "
                              ".npz (an earlier run of the same scene) and bake only the "
@@ -643,6 +690,12 @@ def main(argv=None):
     if args.rescore:
         print(markdown(rescore(objects, args.out, label)))
         return 0
+    overrides = {}
+    try:
+        overrides.update(parse_setting(bpy.context.scene.radiosity, text)
+                         for text in args.setting)
+    except ValueError as exc:
+        parser.error(str(exc))
     saved = None
     if args.cycles_from:
         try:
@@ -655,7 +708,8 @@ def main(argv=None):
                      reference_samples=args.reference_samples,
                      reference_runs=args.reference_runs, rays=args.rays,
                      keep_specular=args.keep_specular, bounces=args.bounces,
-                     vertex_light=args.vertex_light, saved_cycles=saved)
+                     vertex_light=args.vertex_light, overrides=overrides,
+                     saved_cycles=saved)
     result.update(scene=args.scene, patch_size=args.patch_size,
                   command=command_line(args, label))
     save(result, args.out, label)

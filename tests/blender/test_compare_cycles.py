@@ -84,3 +84,19 @@ def test_cycles_from_a_missing_run(saved, capsys):
     with pytest.raises(SystemExit):
         run(saved[0], *SCENE, "--cycles-from", "nothing", "--label", "other")
     assert "--cycles-from nothing: no saved comparison" in capsys.readouterr().err
+
+
+def test_settings_and_the_per_patch_side(saved, capsys):
+    out = saved[0]
+    run(out, *SCENE, "--cycles-from", "first", "--rays", "16", "--vertex-light",
+        "--setting", "tolerance=1e-3", "--label", "third")
+    third, arrays = load(out, "third")
+    assert third["addon_settings"]["tolerance"] == pytest.approx(1e-3)
+    assert third["addon_settings"]["direct_at_vertices"] is True  # the "addon" runs' own
+    assert "--vertex-light --setting tolerance=1e-3" in third["command"]
+    assert [r["rays"] for r in third["addon_per_patch"]] == [16]
+    assert arrays["addon_per_patch_values"].shape == arrays["addon_values"].shape
+    with pytest.raises(SystemExit):
+        run(out, *SCENE, "--cycles-from", "first", "--setting", "rays_per_patch=8",
+            "--label", "other")
+    assert "the script sets rays_per_patch itself" in capsys.readouterr().err
