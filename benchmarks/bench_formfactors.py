@@ -115,8 +115,8 @@ def throughput(patches, rays_per_patch, repeats=5, threads=None):
     caster.commit()
     shooter = formfactors._Shooter(patches, rays_per_patch, 0, caster, "dense")
     step = max(1, formfactors._BATCH_RAYS // rays_per_patch)
-    rays = [shooter.sampler.rays(p0, min(patches.n, p0 + step), shooter.shifts[p0:p0 + step])
-            for p0 in range(0, patches.n, step)]
+    rays = [shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1])
+            for p0, p1 in shooter.sampler.runs(step)]
 
     def timed(run):
         """Wall and process CPU seconds of ``run()``."""

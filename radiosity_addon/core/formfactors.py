@@ -45,8 +45,6 @@ _RECIPROCITY_BLOCK = 1024
 # and while reciprocity transposes and adds (COO keys, sort order, two copies: the
 # peak measured with tracemalloc on 18 432 patches x 256 rays was 154 bytes per entry).
 _CSR_BUILD_BYTES, _CSR_RECIPROCITY_BYTES = 16, 160
-# Elevation of the probe that tells a ray started inside a closed object (radians).
-_PROBE_ELEVATION = np.radians(2.0)
 
 
 class FormFactorMemoryError(MemoryError):
@@ -325,8 +323,7 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     caster = caster or RayCaster(patches.vertices, patches.triangles)
     shooter = _Shooter(patches, int(rays_per_patch), seed, caster, storage)
     n, N = patches.n, shooter.N
-    step = max(1, _BATCH_RAYS // N)
-    batches = [(p0, min(n, p0 + step)) for p0 in range(0, n, step)]
+    batches = shooter.sampler.runs(max(1, _BATCH_RAYS // N))
     parts = []
     # closing(): a cancelling progress callback stops the workers before it propagates.
     with closing(caster.map(shooter.batch, batches)) as results:
@@ -369,6 +366,9 @@ class _Shooter:
         # Dense counting (one bincount over P * width keys) while n is not much more
         # than N; beyond, sorting the keys of the rays costs less than clearing rows.
         self.dense_keys = self.width <= 8 * N
+        # While n is at most about N, a table of which (source, target) pairs can meet
+        # a back side costs less than testing every ray (``_may_be_back``).
+        self.pair_table = self.width <= 2 * N
         step = max(1, _BATCH_RAYS // N)
         # bincount wants intp (other keys are converted first, a pass as long as the
         # count itself); int32 sorts faster.
@@ -381,6 +381,7 @@ class _Shooter:
         self.hit_table[:nt, :3] = self.sampler.tri_normal.T.astype(np.float32).view(np.int32)
         self.hit_table[:nt, 3] = patches.tri_patch
         self.hit_table[nt, 3] = self.MISS
+        self.column = np.ascontiguousarray(self.hit_table[:, 3], dtype=keys)
         # Key offset of every ray of a batch: its patch's row times the row width.
         self.row_key = np.repeat(np.arange(step, dtype=keys) * self.width, N)
         self.F = np.zeros((n, n), np.float32) if storage == "dense" else None
@@ -410,10 +411,11 @@ class _Shooter:
 
         A ray that hits the back of a surface either started in the open below a
         one-sided surface (a plane seen from behind absorbs it) or inside a closed
-        object (part of a floor patch under a box): a probe from the same origin, almost
-        along the surface (2 degrees up, towards the ray's azimuth), tells them apart.
-        Inside a box standing on the floor it meets the box's wall from within (a back
-        again); under a table top it runs out into the room.
+        object (part of a floor patch under a box): a probe from the same origin along
+        the surface (towards the ray's azimuth) tells them apart. Inside a box standing
+        on the floor it meets the box's wall from within (a back again); under a table
+        top, or in the gap between a ceiling and a lamp hanging just below it, it runs
+        out into the room.
         """
         nrm = self.sampler.frames[rows, 2].astype(np.float32)
         t = d - (d * nrm).sum(axis=1, keepdims=True) * nrm
@@ -421,29 +423,57 @@ class _Shooter:
         # A ray along the normal has no azimuth: use the frame's first tangent.
         t = np.where(length > 1e-3, t / np.maximum(length, 1e-30),
                      self.sampler.frames[rows, 0].astype(np.float32))
-        probe = np.float32(np.cos(_PROBE_ELEVATION)) * t + np.float32(
-            np.sin(_PROBE_ELEVATION)) * nrm
-        prim = self.caster.trace_local(np.ascontiguousarray(o), np.ascontiguousarray(probe))
+        prim = self.caster.trace_local(np.ascontiguousarray(o), np.ascontiguousarray(t))
         normal = self.hit_table[prim, :3].view(np.float32)
-        return (prim >= 0) & ((normal * probe).sum(axis=1) > 0)
+        return (prim >= 0) & ((normal * t).sum(axis=1) > 0)
 
-    def _count(self, p0, p1, prim, o, d, ws):
-        """Count the hits ``prim`` of rays ``o``, ``d`` into rows p0..p1-1 (see ``batch``)."""
-        N, P, W = self.N, p1 - p0, self.width
-        M = P * N
+    def _may_be_back(self, p0, p1):
+        """(P * width,) bool: which (row, column) keys of this batch may be back hits.
+
+        A ray from patch i that hits a planar patch j hits its front whenever all of i
+        lies on the front side of j's plane, or in it (the ray travels from that side
+        to the plane): only the other pairs, and patches that are not planar, need a
+        test per ray. Patch i's box bounds it; within the caster's epsilon counts as in
+        the plane (patches meeting at an edge).
+        """
+        corner, edge1, edge2, flat = (b[p0:p1] for b in self.sampler.box)
+        normal = self.sampler.frames[:, 2].T
+        lowest = corner @ normal - self.sampler.plane_offset
+        lowest += np.minimum(edge1 @ normal, 0.0)
+        lowest += np.minimum(edge2 @ normal, 0.0)
+        lowest -= flat[:, None]
+        table = np.zeros((p1 - p0, self.width), bool)
+        np.less(lowest, -self.caster.epsilon, out=table[:, :self.n])
+        table[:, :self.n] |= ~self.sampler.planar
+        return table.reshape(-1)
+
+    def _facing(self, prim, d, ws):
+        """Cosine between each ray and the normal of the triangle it hit (0: a miss)."""
+        M = len(prim)
         hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32))
         normal, dt = hit.view(np.float32), d.T
         facing = np.multiply(normal[:, 0], dt[0], out=ws.get("facing", (M,), np.float32))
         tmp = ws.get("tmp", (M,), np.float32)
         facing += np.multiply(normal[:, 1], dt[1], out=tmp)
         facing += np.multiply(normal[:, 2], dt[2], out=tmp)
-        key = ws.get("key", (M,), self.row_key.dtype)
-        np.copyto(key, hit[:, 3])
-        back = np.flatnonzero(facing > 0.0)
+        return facing
+
+    def _count(self, p0, p1, prim, o, d, ws):
+        """Count the hits ``prim`` of rays ``o``, ``d`` into rows p0..p1-1 (see ``batch``)."""
+        N, P, W = self.N, p1 - p0, self.width
+        M = P * N
+        key = np.take(self.column, prim, out=ws.get("key", (M,), self.row_key.dtype))
+        key += self.row_key[:M]
+        # The rays that may have hit a back side, and of those the ones that did.
+        if self.pair_table:
+            test = np.flatnonzero(np.take(self._may_be_back(p0, p1), key))
+            normal = self.hit_table[prim[test], :3].view(np.float32)
+            back = test[np.einsum("ij,ij->i", normal, d[test]) > 0.0]
+        else:
+            back = np.flatnonzero(self._facing(prim, d, ws) > 0.0)
         if len(back):
             inside = self._inside(p0 + back // N, o[back], d[back])
-            key[back] = np.where(inside, self.DROPPED, self.BACK)
-        key += self.row_key[:M]
+            key[back] = back // N * W + np.where(inside, self.DROPPED, self.BACK)
         if self.dense_keys:
             counts = np.bincount(key, minlength=P * W).reshape(P, W)
             r, c = np.nonzero(counts[:, :self.n]) if self.F is None else (None, None)

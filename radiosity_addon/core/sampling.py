@@ -69,6 +69,47 @@ def triangle_normals(e1, e2):
     return c / np.maximum(np.sqrt((c * c).sum(axis=0)), 1e-300)
 
 
+def patch_boxes(v0, e1, e2, tri_first, normals, area):
+    """Each patch's box in its plane, how flat it is, and whether it is the box.
+
+    ``v0``, ``e1``, ``e2`` (3, nt): first corner and edges of the triangles, sorted by
+    patch with patch p's at ``tri_first[p]:tri_first[p + 1]``; ``normals`` (n, 3) unit
+    patch normals, ``area`` (n,). A patch is a rectangle when its vertices lie in its
+    plane and the box around them, along the shortest edge of its first triangle (a
+    side of a quad, or of a grid of quads), has the patch's area.
+
+    Returns (rect (n,) bool, corner (n, 3), edge1 (n, 3), edge2 (n, 3), flat (n,)): the
+    box is corner + [0, 1] edge1 + [0, 1] edge2, and every vertex of the patch lies
+    within ``flat`` of its plane.
+    """
+    starts = tri_first[:-1]
+    f1, f2 = e1[:, starts].T, e2[:, starts].T
+    edges = np.stack([f1, f2, f2 - f1])  # (3, n, 3) the first triangle's edges
+    shortest = np.argmin((edges * edges).sum(axis=2), axis=0)
+    u = edges[shortest, np.arange(len(starts))]
+    u -= (u * normals).sum(axis=1, keepdims=True) * normals
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
+    v = np.cross(normals, u)
+    origin = v0[:, starts].T
+    # Every triangle corner's coordinates in its patch's (u, v, normal) frame, by
+    # components (reductions over short last axes are slow).
+    counts = np.diff(tri_first)
+    rel = v0 - np.repeat(origin.T, counts, axis=1)
+    lo, hi = [], []
+    for axis in (u, v, normals):
+        a = np.repeat(axis.T, counts, axis=1)
+        c0 = (rel * a).sum(axis=0)
+        c1 = c0 + (e1 * a).sum(axis=0)
+        c2 = c0 + (e2 * a).sum(axis=0)
+        lo.append(np.minimum.reduceat(np.minimum(np.minimum(c0, c1), c2), starts))
+        hi.append(np.maximum.reduceat(np.maximum(np.maximum(c0, c1), c2), starts))
+    box = (hi[0] - lo[0]) * (hi[1] - lo[1])
+    flat = np.maximum(hi[2], -lo[2])
+    rect = (np.abs(box - area) <= 1e-6 * area) & (flat <= 1e-6 * np.sqrt(area))
+    corner = origin + lo[0][:, None] * u + lo[1][:, None] * v
+    return rect, corner, (hi[0] - lo[0])[:, None] * u, (hi[1] - lo[1])[:, None] * v, flat
+
+
 class RaySampler:
     """Rays for a patch set: N per patch, stratified over area and hemisphere.
 
@@ -95,12 +136,6 @@ class RaySampler:
         tp = tp[order]
         self.tri_sorted = order
         self.tri_first = np.searchsorted(tp, np.arange(self.n + 1))
-        # Upper end of each triangle's slice of its patch's area, exactly 1 for the last.
-        frac = patches.tri_area[order] / patches.area[tp]
-        hi = np.cumsum(frac)
-        hi -= np.repeat(np.r_[0.0, hi[self.tri_first[1:-1] - 1]], np.diff(self.tri_first))
-        hi[self.tri_first[1:] - 1] = 1.0
-        self.hi = hi
         vt = (patches.vertices - np.asarray(centre, dtype=np.float64)).T
         v0, v1, v2 = (np.take(vt, tris[:, k], axis=1) for k in range(3))
         e1, e2 = v1 - v0, v2 - v0
@@ -111,14 +146,23 @@ class RaySampler:
         else:
             self.tri_normal = np.empty_like(normal)
             self.tri_normal[:, order] = normal
-        # Per triangle: lifted corner (3), edges (3 + 3), area slice start, 1 / its width.
-        table = np.empty((11, len(tp)), np.float32)
-        np.multiply(normal, epsilon, out=table[0:3], casting="unsafe")
-        table[0:3] += v0
-        table[3:6], table[6:9], table[9] = e1, e2, hi - frac
-        np.divide(1.0, np.maximum(frac, 1e-300), out=table[10], casting="unsafe")
-        self.table = table
         self.frames = tangent_frames(patches.normal)
+        # Rectangles (most patches: quads and grids of quads) are sampled directly,
+        # without picking a triangle: per patch, lifted corner (3) and edges (3 + 3).
+        rect, corner, edge1, edge2, flat = patch_boxes(v0, e1, e2, self.tri_first,
+                                                       self.frames[:, 2], patches.area)
+        self.rect = rect
+        # Each patch's box (recentred coordinates: within ``flat`` of corner + [0, 1]
+        # edge1 + [0, 1] edge2) and plane, for callers that must know which side of a
+        # patch another one is on.
+        self.box = (corner, edge1, edge2, flat)
+        self.planar = flat <= 1e-6 * np.sqrt(patches.area)
+        self.plane_offset = (corner * self.frames[:, 2]).sum(axis=1)
+        # The other patches pick a triangle by area, per ray: only they need the table.
+        self.table = None if rect.all() else self._triangle_table(
+            patches.tri_area[order] / patches.area[tp], v0, e1, e2, normal, epsilon)
+        self.rect_table = np.concatenate([corner + epsilon * self.frames[:, 2], edge1, edge2],
+                                         axis=1).T.astype(np.float32)[:, :, None]  # (9, n, 1)
         base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
         self.u1 = base[:, 0]
@@ -138,6 +182,23 @@ class RaySampler:
         self.local_windows = np.lib.stride_tricks.as_strided(
             local, (N + 1, N, 3), (local.strides[0],) + local.strides, writeable=False)
 
+    def _triangle_table(self, frac, v0, e1, e2, normal, epsilon):
+        """Per triangle: lifted corner (3), edges (3 + 3), area slice start, 1 / its width.
+
+        ``frac`` is each triangle's fraction of its patch's area; ``self.hi`` becomes the
+        upper end of each triangle's slice of [0, 1), exactly 1 for a patch's last.
+        """
+        hi = np.cumsum(frac)
+        hi -= np.repeat(np.r_[0.0, hi[self.tri_first[1:-1] - 1]], np.diff(self.tri_first))
+        hi[self.tri_first[1:] - 1] = 1.0
+        self.hi = hi
+        table = np.empty((11, len(frac)), np.float32)
+        np.multiply(normal, epsilon, out=table[0:3], casting="unsafe")
+        table[0:3] += v0
+        table[3:6], table[6:9], table[9] = e1, e2, hi - frac
+        np.divide(1.0, np.maximum(frac, 1e-300), out=table[10], casting="unsafe")
+        return table
+
     def rays(self, p0, p1, shifts, workspace=None):
         """Origins and directions (M, 3) float32 of patches p0..p1-1, patch-major.
 
@@ -145,24 +206,13 @@ class RaySampler:
         position (columns 0, 1) and azimuth (column 3); column 2 is unused (the
         elevation shift is the sampler's). Origins are a transposed view of a
         C-contiguous (3, M) array, directions are C-contiguous. With a ``Workspace``
-        both live in it until its next use.
+        both live in it until its next use. Spans of rectangles only take the fast path
+        (``runs`` splits patches into such spans).
         """
         ws = workspace or Workspace()
         N, P = self.N, p1 - p0
-        M = P * N
         s = np.asarray(shifts, dtype=np.float64)
-        t0, t1 = self.tri_first[p0], self.tri_first[p1]
-        local = np.repeat(np.arange(P), np.diff(self.tri_first[p0:p1 + 1]))
-        # Rays of each triangle: template points whose shifted u1 falls in its slice.
         c0 = np.searchsorted(self.u1, 1.0 - s[:, 0])
-        y = self.hi[t0:t1] - s[local, 0]
-        cum = np.searchsorted(self.u1, y % 1.0) - c0[local] + N * (y >= 0)
-        cum[self.tri_first[p0 + 1:p1 + 1] - 1 - t0] = N
-        counts = np.diff(cum, prepend=0)
-        counts[self.tri_first[p0:p1] - t0] = cum[self.tri_first[p0:p1] - t0]
-        # np.repeat has no ``out``: this one array is fresh (np.take into the workspace
-        # measured slower, its loops run over 4-byte chunks).
-        cols = np.repeat(self.table[:, t0:t1], counts, axis=1)  # (11, M)
         # Each patch's template points: one contiguous window (fancy indexing of the
         # window view copies whole rows, much faster than a per-ray take).
         start = np.minimum(c0, N)
@@ -171,6 +221,53 @@ class RaySampler:
         u[0] += s32[:, 0, None]
         u[1] += s32[:, 1, None]
         u[1] -= np.greater_equal(u[1], 1.0, out=ws.get("wrap", (P, N), bool))
+        if self.rect[p0:p1].all():
+            origins = self._rectangle_origins(p0, p1, u, ws)
+        else:
+            origins = self._triangle_origins(p0, p1, s, c0, u)
+        # Directions: the shared local set, in each patch's ray order, times its frame
+        # rotated by the azimuth shift (one batched matrix product).
+        ang = 2.0 * np.pi * s[:, 3, None]
+        f = self.frames[p0:p1]
+        frame = np.stack([np.cos(ang) * f[:, 0] + np.sin(ang) * f[:, 1],
+                          np.cos(ang) * f[:, 1] - np.sin(ang) * f[:, 0], f[:, 2]], axis=1)
+        dirs = np.matmul(self.local_windows[start], frame.astype(np.float32),
+                         out=ws.get("dirs", (P, N, 3), np.float32))
+        return origins.T, dirs.reshape(-1, 3)
+
+    def runs(self, step):
+        """(p0, p1) spans of at most ``step`` patches, each all rectangles or none."""
+        cut = np.flatnonzero(self.rect[1:] != self.rect[:-1]) + 1
+        bounds = np.r_[0, cut, self.n]
+        return [(a, min(b, a + step)) for lo, b in zip(bounds[:-1], bounds[1:])
+                for a in range(lo, b, step)]
+
+    def _rectangle_origins(self, p0, p1, u, ws):
+        """(3, M) origins on rectangles: corner + u1 edge1 + u2 edge2."""
+        P, N = p1 - p0, self.N
+        t = self.rect_table[:, p0:p1]  # (9, P, 1)
+        origins = ws.get("origins", (3, P, N), np.float32)
+        tmp = ws.get("tmp_rect", (P, N), np.float32)
+        for k in range(3):
+            np.multiply(u[0], t[3 + k], out=origins[k])
+            origins[k] += np.multiply(u[1], t[6 + k], out=tmp)
+            origins[k] += t[k]
+        return origins.reshape(3, -1)
+
+    def _triangle_origins(self, p0, p1, s, c0, u):
+        """(3, M) origins on any patches: a triangle picked by area, then warped into."""
+        N, P = self.N, p1 - p0
+        t0, t1 = self.tri_first[p0], self.tri_first[p1]
+        local = np.repeat(np.arange(P), np.diff(self.tri_first[p0:p1 + 1]))
+        # Rays of each triangle: template points whose shifted u1 falls in its slice.
+        y = self.hi[t0:t1] - s[local, 0]
+        cum = np.searchsorted(self.u1, y % 1.0) - c0[local] + N * (y >= 0)
+        cum[self.tri_first[p0 + 1:p1 + 1] - 1 - t0] = N
+        counts = np.diff(cum, prepend=0)
+        counts[self.tri_first[p0:p1] - t0] = cum[self.tri_first[p0:p1] - t0]
+        # np.repeat has no ``out``: this one array is fresh (np.take into the workspace
+        # measured slower, its loops run over 4-byte chunks).
+        cols = np.repeat(self.table[:, t0:t1], counts, axis=1)  # (11, M)
         # Square-root warp of the unit square onto the triangle (area-uniform). Every
         # step writes into arrays of this batch that are no longer needed: no temporaries
         # (memory traffic and fresh pages, not arithmetic, are what generation costs).
@@ -188,15 +285,7 @@ class RaySampler:
         edge2 = cols[6:9]
         edge2 *= b
         origins += edge2
-        # Directions: the shared local set, in each patch's ray order, times its frame
-        # rotated by the azimuth shift (one batched matrix product).
-        ang = 2.0 * np.pi * s[:, 3, None]
-        f = self.frames[p0:p1]
-        frame = np.stack([np.cos(ang) * f[:, 0] + np.sin(ang) * f[:, 1],
-                          np.cos(ang) * f[:, 1] - np.sin(ang) * f[:, 0], f[:, 2]], axis=1)
-        dirs = np.matmul(self.local_windows[start], frame.astype(np.float32),
-                         out=ws.get("dirs", (P, N, 3), np.float32))
-        return origins.T, dirs.reshape(-1, 3)
+        return origins
 
 
 class Workspace:

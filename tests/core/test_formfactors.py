@@ -98,7 +98,8 @@ def test_a_blocker_removes_exactly_what_it_hides():
     for estimate in (lambda s: quadrature(s, rule=6), lambda s: shoot(s, 8192, seed=1)):
         before = estimate(open_scene).matrix.row(0)
         after = estimate(blocked_scene).matrix.row(0)
-        assert before[1] == pytest.approx(before[2], rel=0.05)  # symmetric halves
+        # Symmetric halves (shooting estimates each within about 3% at 8192 rays).
+        assert before[1] == pytest.approx(before[2], rel=0.08)
         assert after[1] == 0.0  # the hidden half
         assert after[2] == pytest.approx(before[2], rel=0.01)  # its edge clips a sliver
         assert after[1] + after[2] == pytest.approx(0.5 * CUBE_OPPOSITE, rel=0.05)
