@@ -19,6 +19,7 @@ import numpy as np
 from ..core import formfactors
 from ..core.emitters import emitter_irradiance, emitter_irradiance_at
 from ..core.ffcache import cached_form_factors
+from ..core.gather import gather_irradiance
 from ..core.history import max_unshot_power
 from ..core.lamps import irradiance_at
 from ..core.patches import PatchError
@@ -34,12 +35,12 @@ from .scene_read import SceneReadError, read_scene
 RUNNING, FINISHED = "RUNNING", "FINISHED"
 # Phases of each kind of job; the threaded ones never touch bpy.
 MODES = {
-    "bake": ("read", "form_factors", "lighting", "solve", "write"),
-    "resolve": ("read", "form_factors", "lighting", "solve", "write"),
+    "bake": ("read", "form_factors", "lighting", "solve", "gather", "write"),
+    "resolve": ("read", "form_factors", "lighting", "solve", "gather", "write"),
     "form_factors": ("read", "form_factors"),
     "compare": ("read", "form_factors", "lighting", "compare"),
 }
-THREADED = {"form_factors", "solve", "compare"}
+THREADED = {"form_factors", "solve", "gather", "compare"}
 # Settings that change the form factors (with the geometry, the key of the stores).
 FF_KEYS = ("estimator", "rays_per_patch", "seed", "reciprocity", "storage")
 # Histories longer than this are thinned where they are stored (the plot needs no more).
@@ -49,6 +50,12 @@ _BACK_FRACTION = 0.75
 # Direct light at vertices is evaluated this fraction of the way from each corner's
 # vertex towards its face's centre: inside the face, off the seam with its neighbours.
 _CORNER_PULL = 0.02
+
+# Final-gather rays per corner: as many as a patch's form-factor rays (the 4 corners of
+# a vertex then gather about what its 4 patches shot), within these bounds: against
+# Cycles, 64 rays per corner were noisier in the sun room than the patches' own
+# indirect light, 256 were not, and more changed little in the Cornell box.
+GATHER_RAYS_RANGE = (64, 256)
 
 _STORE = {}  # the last form factors: key, ff, caster, covered
 # Weight, in a corner's mean, of a patch of the other kind (covered or open).
@@ -154,6 +161,13 @@ def facing_notes(patches, prim, back):
                          "its back side; its normals probably point the wrong way (Edit Mode "
                          "> Mesh > Normals > Recalculate Outside)")
     return notes
+
+
+def gather_rays(rays_per_patch):
+    """Final-gather rays per corner: the form factors' rays per patch, within
+    ``GATHER_RAYS_RANGE``."""
+    lo, hi = GATHER_RAYS_RANGE
+    return int(np.clip(rays_per_patch, lo, hi))
 
 
 def lighting_only(system, B, emission):
@@ -335,9 +349,10 @@ class BakeJob:
                                       p.area)
         # Direct irradiance per patch (lamps + emitters; the world stays per patch).
         self.direct = self.lighting.lamp_irradiance + H_e
-        self.corner_direct = None
+        self.corners = self.corner_direct = None
         if (self.mode != "compare" and self.s["domain"] == "POINT"
                 and self.s.get("direct_at_vertices", True)):
+            self.corners = self._corner_points()
             self.corner_direct = self._corner_direct(samples)
 
     def _corner_frames(self, o):
@@ -367,32 +382,47 @@ class BakeJob:
         return loops, patch, weight * np.where(cov[patch] == corner_cov[loops], 1.0,
                                                _COVERED_WEIGHT)
 
+    def _corner_points(self):
+        """Where light at vertices is evaluated: (objects, [(their corners, indices of
+        the corners evaluated)], points, normals) over the writable objects with corners,
+        or None. Points and normals are ``_corner_frames``', objects concatenated."""
+        targets = [o for o in self.scene.objects if o.writable and o.corner_points is not None]
+        if not targets:
+            return None
+        frames = [self._corner_frames(o) for o in targets]
+        where = [(len(o.corner_points), f[0]) for o, f in zip(targets, frames)]
+        return (targets, where, np.concatenate([f[1] for f in frames]),
+                np.concatenate([f[2] for f in frames]))
+
     def _corner_direct(self, samples):
-        """{object name: (corners, 3) direct irradiance at its corners}, for POINT output.
+        """(points, 3) direct irradiance (lamps and emitters) at ``self.corners``' points,
+        or None when nothing but the world lights the scene.
 
         Each corner is evaluated at its vertex pulled slightly towards its face's centre,
         with the face's normal: a vertex shared by faces of different orientation gets
         each face's light, and the seam itself (where rays leak) is avoided.
         """
         p, lamps = self.patches, self.lighting.lamps
+        if self.corners is None or (not lamps and not p.emission.any()):
+            return None
         # An interior vertex has about 4 corners: together they take about ``samples``.
         N = max(8, -(-samples // 4))
-        if not lamps and not p.emission.any():
-            return None
-        targets = [o for o in self.scene.objects if o.writable and o.corner_points is not None]
-        pts, nrms, where = [], [], []
-        for o in targets:
-            idx, x, nrm = self._corner_frames(o)
-            pts.append(x)
-            nrms.append(nrm)
-            where.append((len(o.corner_points), idx))
-        if not targets:
-            return None
-        pts, nrms = np.concatenate(pts), np.concatenate(nrms)
+        pts, nrms = self.corners[2:]
         seed = self.s["seed"]
         H = (irradiance_at(pts, nrms, self.caster, lamps, samples=N, seed=seed)
              + emitter_irradiance_at(pts, nrms, p, self.caster, samples=N, seed=seed))
         self.lighting.sources["vertex_light_samples"] = N
+        return H
+
+    def _corner_light(self):
+        """{object name: (corners, 3) irradiance at its corners} that replaces its
+        patches' (the direct light; with the gather, all light arriving), or None."""
+        parts = [h for h in (getattr(self, "corner_direct", None),
+                             getattr(self, "corner_indirect", None)) if h is not None]
+        if not parts:
+            return None
+        H = sum(parts)
+        targets, where = self.corners[:2]
         out, first = {}, 0
         for o, (nl, idx) in zip(targets, where):
             Hc = np.zeros((nl, 3))
@@ -432,6 +462,26 @@ class BakeJob:
             method, self.reason = choose_method(self.system, self.s["tolerance"])
         self.result = self._solve_with(method, "solve")
 
+    def _gather(self, _):
+        """Final gather at the corners (``indirect_at_vertices``): the light arriving
+        from other surfaces and from a uniform world, from the solved radiosity.
+
+        A ray takes the reflected part B - Le of the patch whose front it hits (the
+        emitters' own light is in the direct term, by shadow rays), nothing from a back
+        side, the world's radiance when it leaves the scene.
+        """
+        self.corner_indirect = None
+        if getattr(self, "corners", None) is None or not self.s.get("indirect_at_vertices",
+                                                                    True):
+            return
+        self.progress("gather at vertices", 0.0)
+        p, K = self.patches, gather_rays(self.s["rays_per_patch"])
+        self.corner_indirect = gather_irradiance(
+            *self.corners[2:], p, self.caster, np.maximum(self.result.B - p.emission, 0.0),
+            self.lighting.sources.get("world_radiance"), rays=K, seed=self.s["seed"],
+            progress=lambda f: self.progress("gather at vertices", f))
+        self.lighting.sources["vertex_gather_rays"] = K
+
     def _compare(self, _):
         self.compared = {}
         for method in self.s["compare_methods"] or ["jacobi"]:
@@ -447,16 +497,21 @@ class BakeJob:
 
     def _write(self, context):
         self.progress("write colours", 0.0)
-        s, B, rho = self.s, self.result.B, self.patches.rho
-        values = B if s["output"] == "RADIOSITY" else lighting_only(
-            self.system, B, self.patches.emission)
-        corner_direct = getattr(self, "corner_direct", None)
-        # With direct light at the vertices, the patches' own direct term comes out of
-        # the per-patch values and the corners' goes in (before the vertex mean). For
-        # lighting only, where rho = 0 no direct term was known per patch: none is added.
-        scale = rho if s["output"] == "RADIOSITY" else (rho > 0).astype(np.float64)
-        if corner_direct is not None:
-            values = values - scale * self.direct / np.pi
+        s, B, patches = self.s, self.result.B, self.patches
+        rho, radiosity = patches.rho, s["output"] == "RADIOSITY"
+        full = B if radiosity else lighting_only(self.system, B, patches.emission)
+        # Light evaluated at the corners replaces the patches' own (before the vertex
+        # mean): their direct term or, with the gather, all light arriving, so that a
+        # patch keeps only its emission. For lighting only, where rho = 0 no term was
+        # known per patch: none is replaced.
+        scale = rho if radiosity else (rho > 0).astype(np.float64)
+        corner_light = self._corner_light()
+        if corner_light is None:
+            values = full
+        elif getattr(self, "corner_indirect", None) is not None:
+            values = patches.emission.copy() if radiosity else np.where(rho > 0, 0.0, full)
+        else:
+            values = full - scale * self.direct / np.pi
         targets = [p for p in self.scene.objects if p.writable]
         obs = []
         for p in targets:
@@ -470,11 +525,11 @@ class BakeJob:
                 sl = slice(p.first_patch, p.first_patch + p.patches)
                 mapping = self._corner_mapping(p)
                 extra = None
-                if corner_direct is not None and p.name in corner_direct:
-                    Hc = corner_direct[p.name]
+                if corner_light is not None and p.name in corner_light:
+                    Hc = corner_light[p.name]
                     extra = attributes.corner_means(scale[sl], mapping, len(Hc)) * Hc / np.pi
-                elif corner_direct is not None:  # no corners: keep the patch values
-                    values[sl] += scale[sl] * self.direct[sl] / np.pi
+                elif corner_light is not None:  # no corners: keep the patch values
+                    values[sl] = full[sl]
                 attributes.write_colors(ob, s["attribute_name"], values[sl], s["domain"],
                                         mapping, extra)
         except Exception as exc:
@@ -489,7 +544,8 @@ class BakeJob:
         seconds = {"read_scene": self.seconds.get("read", 0.0),
                    "form_factors": self.seconds.get("form_factors", 0.0)}
         for phase, key in (("lighting", "lighting"), ("solve", "solve"),
-                           ("compare", "compare"), ("write", "write_colours")):
+                           ("gather", "vertex_gather"), ("compare", "compare"),
+                           ("write", "write_colours")):
             if phase in self.seconds:
                 seconds[key] = self.seconds[phase]
         seconds["total"] = sum(self.seconds.values())

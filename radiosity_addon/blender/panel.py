@@ -126,6 +126,10 @@ class RADIOSITY_PT_output(_Sidebar, bpy.types.Panel):
         row = layout.row()
         row.active = settings.domain == "POINT"
         row.prop(settings, "direct_at_vertices")
+        row = layout.row()
+        row.active = settings.domain == "POINT"
+        row.enabled = settings.direct_at_vertices
+        row.prop(settings, "indirect_at_vertices")
 
 
 class RADIOSITY_PT_results(_Sidebar, bpy.types.Panel):

@@ -94,6 +94,13 @@ class RadiositySettings(bpy.types.PropertyGroup):
         description="Smooth domain: evaluate the direct light of lamps and emitters at each "
                     "vertex instead of averaging it over the patches (sharp sun patches, "
                     "shadows and contact lines at vertex resolution)")
+    indirect_at_vertices: BoolProperty(
+        name="Gather Indirect at Vertices", default=True,
+        description="With Direct Light at Vertices: after the solve, trace rays from each "
+                    "vertex to gather the light of the other surfaces and the sky there too, "
+                    "instead of averaging it over the patches (contact lines, inside corners "
+                    "and lamp rims darken as in Cycles; costs about four times the "
+                    "form-factor rays)")
     output: EnumProperty(name="Write", default="RADIOSITY", items=[
         ("RADIOSITY", "Radiosity", "Light leaving each surface: albedo x lighting + emission"),
         ("LIGHTING", "Lighting", "Light arriving at each surface, without the albedo "
