@@ -116,7 +116,7 @@ def throughput(patches, rays_per_patch, repeats=5, threads=None):
     shooter = formfactors._Shooter(patches, rays_per_patch, 0, caster, "dense")
     step = max(1, formfactors._BATCH_RAYS // rays_per_patch)
     rays = [shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1])
-            for p0, p1 in shooter.sampler.runs(step)]
+            for p0, p1 in formfactors._batches(shooter.sampler, rays_per_patch, caster.threads)]
 
     def timed(run):
         """Wall and process CPU seconds of ``run()``."""

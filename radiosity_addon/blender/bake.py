@@ -342,7 +342,9 @@ class BakeJob:
         # carried by F (core/emitters.py): the system solves B1 = B - Le.
         p = self.patches
         samples = lamp_samples(context, self.ff)
-        H_e = emitter_irradiance(p, self.caster, samples=samples, seed=self.s["seed"])
+        # Averaged over the patches' open parts, like the lamps' (``FormFactors.open``).
+        H_e = self.ff.open_mean(emitter_irradiance(p, self.caster, samples=samples,
+                                                   seed=self.s["seed"]))
         self.lighting.sources["emitter_samples"] = samples if p.emission.any() else 0
         self.system = RadiositySystem(self.ff, p.rho,
                                       self.lighting.emission - p.emission + p.rho * H_e / np.pi,

@@ -323,7 +323,7 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     caster = caster or RayCaster(patches.vertices, patches.triangles)
     shooter = _Shooter(patches, int(rays_per_patch), seed, caster, storage)
     n, N = patches.n, shooter.N
-    batches = shooter.sampler.runs(max(1, _BATCH_RAYS // N))
+    batches = _batches(shooter.sampler, N, caster.threads)
     parts = []
     # closing(): a cancelling progress callback stops the workers before it propagates.
     with closing(caster.map(shooter.batch, batches)) as results:
@@ -342,6 +342,18 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
                                        shooter.stage_seconds.tolist())),
              "bytes": M.nbytes, "density": shooter.nnz / max(1, n * n)}
     return FormFactors(M, sky, N, "shooting", stats, sky_bins, shooter.kept / N)
+
+
+def _batches(sampler, N, threads):
+    """Spans of patches for the workers: about ``_BATCH_RAYS`` rays each, all rectangles
+    or none (``RaySampler.runs``), the last ones a quarter of that, so that at the end no
+    thread waits long for another's last batch."""
+    spans = sampler.runs(max(1, _BATCH_RAYS // N))
+    head, tail = spans[:-2 * threads], []
+    for p0, p1 in spans[len(head):]:
+        cuts = np.linspace(p0, p1, min(4, p1 - p0) + 1).astype(int)
+        tail += list(zip(cuts[:-1].tolist(), cuts[1:].tolist()))
+    return head + tail
 
 
 class _Shooter:
@@ -369,6 +381,12 @@ class _Shooter:
         # While n is at most about N, a table of which (source, target) pairs can meet
         # a back side costs less than testing every ray (``_may_be_back``).
         self.pair_table = self.width <= 2 * N
+        if self.pair_table:  # float32 (halves the table's memory traffic)
+            sm = self.sampler
+            self._box = [np.asarray(b, np.float32) for b in sm.box]
+            self._normal_t = np.ascontiguousarray(sm.frames[:, 2].T, dtype=np.float32)
+            self._offset = sm.plane_offset.astype(np.float32)
+            self._curved = ~sm.planar
         step = max(1, _BATCH_RAYS // N)
         # bincount wants intp (other keys are converted first, a pass as long as the
         # count itself); int32 sorts faster.
@@ -436,15 +454,14 @@ class _Shooter:
         test per ray. Patch i's box bounds it; within the caster's epsilon counts as in
         the plane (patches meeting at an edge).
         """
-        corner, edge1, edge2, flat = (b[p0:p1] for b in self.sampler.box)
-        normal = self.sampler.frames[:, 2].T
-        lowest = corner @ normal - self.sampler.plane_offset
-        lowest += np.minimum(edge1 @ normal, 0.0)
-        lowest += np.minimum(edge2 @ normal, 0.0)
+        corner, edge1, edge2, flat = (b[p0:p1] for b in self._box)
+        lowest = corner @ self._normal_t - self._offset
+        lowest += np.minimum(edge1 @ self._normal_t, 0.0)
+        lowest += np.minimum(edge2 @ self._normal_t, 0.0)
         lowest -= flat[:, None]
         table = np.zeros((p1 - p0, self.width), bool)
         np.less(lowest, -self.caster.epsilon, out=table[:, :self.n])
-        table[:, :self.n] |= ~self.sampler.planar
+        table[:, :self.n] |= self._curved
         return table.reshape(-1)
 
     def _facing(self, prim, d, ws):
@@ -492,8 +509,11 @@ class _Shooter:
         kept = N - rows[:, 2]
         self.kept[p0:p1] = kept
         scale = np.where(kept > 0, 1.0 / np.maximum(kept, 1), 0.0)
-        esc = np.flatnonzero(prim < 0) if rows[:, 0].any() else np.zeros(0, np.intp)
-        sky_key = esc // N * skydirs.NBINS + skydirs.bin_index(d[esc])
+        if rows[:, 0].any():
+            esc = np.flatnonzero(prim < 0)
+            sky_key = esc // N * skydirs.NBINS + skydirs.bin_index(d[esc])
+        else:  # closed around these patches
+            sky_key = np.zeros(0, np.intp)
         back_hits = int(rows[:, 1].sum())
         if self.F is not None:  # dense storage: straight into the batch's rows
             if self.dense_keys:

@@ -11,10 +11,14 @@ Speed (FACTS.md: generating rays must cost less than Embree tracing them): nothi
 done per ray that can be done per patch or per triangle.
 
 - The template is sorted by its first coordinate u1 and stored twice in a row, so the
-  shifted points of a patch, in increasing shifted u1, are one contiguous slice of it.
-- u1 picks the triangle by area (inverse CDF). Because the slice is sorted, the number
-  of rays of each triangle follows from one ``searchsorted`` per *triangle*, and the
-  per-ray triangle rows come from ``np.repeat`` instead of a per-ray search.
+  shifted points of a patch, in increasing shifted u1, are one contiguous slice of it
+  (copied whole by fancy indexing a window view).
+- A patch that is one rectangle (a quad, a grid of quads: ``patch_boxes``) maps its
+  points with one (N x 3) by (3 x 3) matrix product: corner + u1 edge1 + u2 edge2.
+- On other patches u1 picks the triangle by area (inverse CDF). Because the slice is
+  sorted, the number of rays of each triangle follows from one ``searchsorted`` per
+  *triangle*, and the per-ray triangle rows come from ``np.repeat`` instead of a
+  per-ray search.
 - The shift of the azimuth coordinate is a rotation of the patch's tangent frame, and
   the elevation shift is one per sampler (shared by all patches, still random per
   seed): the local directions are computed once, and a patch's directions are one
@@ -161,8 +165,8 @@ class RaySampler:
         # The other patches pick a triangle by area, per ray: only they need the table.
         self.table = None if rect.all() else self._triangle_table(
             patches.tri_area[order] / patches.area[tp], v0, e1, e2, normal, epsilon)
-        self.rect_table = np.concatenate([corner + epsilon * self.frames[:, 2], edge1, edge2],
-                                         axis=1).T.astype(np.float32)[:, :, None]  # (9, n, 1)
+        self.rect_table = np.stack([edge1, edge2, corner + epsilon * self.frames[:, 2]],
+                                   axis=1).astype(np.float32)  # (n, 3, 3)
         base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
         self.u1 = base[:, 0]
@@ -170,6 +174,10 @@ class RaySampler:
         template = np.stack([np.r_[base[:, 0] - 1.0, base[:, 0]],
                              np.tile(base[:, 1], 2)]).astype(np.float32)
         self.windows = np.lib.stride_tricks.sliding_window_view(template, N, axis=1)
+        # The same as rows (u1, u2, 1), for rectangles' one matrix product per patch.
+        rows = np.stack([template[0], template[1], np.ones(2 * N, np.float32)], axis=1)
+        self.rect_windows = np.lib.stride_tricks.as_strided(
+            rows, (N + 1, N, 3), (rows.strides[0],) + rows.strides, writeable=False)
         # Local cosine-distributed directions (Malley), the same for every patch: one
         # elevation shift per sampler, the azimuth shift a per-patch frame rotation.
         u3 = (base[:, 2] + elevation_shift) % 1.0
@@ -204,8 +212,9 @@ class RaySampler:
 
         ``shifts`` (p1 - p0, 4) in [0, 1) are the patches' Cranley-Patterson shifts of
         position (columns 0, 1) and azimuth (column 3); column 2 is unused (the
-        elevation shift is the sampler's). Origins are a transposed view of a
-        C-contiguous (3, M) array, directions are C-contiguous. With a ``Workspace``
+        elevation shift is the sampler's). Origins are C-contiguous on rectangles and
+        else a transposed view of a C-contiguous (3, M) array (Embree reads either),
+        directions are C-contiguous. With a ``Workspace``
         both live in it until its next use. Spans of rectangles only take the fast path
         (``runs`` splits patches into such spans).
         """
@@ -216,15 +225,15 @@ class RaySampler:
         # Each patch's template points: one contiguous window (fancy indexing of the
         # window view copies whole rows, much faster than a per-ray take).
         start = np.minimum(c0, N)
-        u = self.windows[:, start]  # (2, P, N)
         s32 = s.astype(np.float32)
-        u[0] += s32[:, 0, None]
-        u[1] += s32[:, 1, None]
-        u[1] -= np.greater_equal(u[1], 1.0, out=ws.get("wrap", (P, N), bool))
         if self.rect[p0:p1].all():
-            origins = self._rectangle_origins(p0, p1, u, ws)
+            origins = self._rectangle_origins(p0, p1, start, s32, ws)
         else:
-            origins = self._triangle_origins(p0, p1, s, c0, u)
+            u = self.windows[:, start]  # (2, P, N)
+            u[0] += s32[:, 0, None]
+            u[1] += s32[:, 1, None]
+            u[1] -= np.greater_equal(u[1], 1.0, out=ws.get("wrap", (P, N), bool))
+            origins = self._triangle_origins(p0, p1, s, c0, u).T
         # Directions: the shared local set, in each patch's ray order, times its frame
         # rotated by the azimuth shift (one batched matrix product).
         ang = 2.0 * np.pi * s[:, 3, None]
@@ -233,7 +242,7 @@ class RaySampler:
                           np.cos(ang) * f[:, 1] - np.sin(ang) * f[:, 0], f[:, 2]], axis=1)
         dirs = np.matmul(self.local_windows[start], frame.astype(np.float32),
                          out=ws.get("dirs", (P, N, 3), np.float32))
-        return origins.T, dirs.reshape(-1, 3)
+        return origins, dirs.reshape(-1, 3)
 
     def runs(self, step):
         """(p0, p1) spans of at most ``step`` patches, each all rectangles or none."""
@@ -242,17 +251,16 @@ class RaySampler:
         return [(a, min(b, a + step)) for lo, b in zip(bounds[:-1], bounds[1:])
                 for a in range(lo, b, step)]
 
-    def _rectangle_origins(self, p0, p1, u, ws):
-        """(3, M) origins on rectangles: corner + u1 edge1 + u2 edge2."""
+    def _rectangle_origins(self, p0, p1, start, s32, ws):
+        """(M, 3) origins on rectangles: (u1, u2, 1) times (edge1, edge2, lifted corner)."""
         P, N = p1 - p0, self.N
-        t = self.rect_table[:, p0:p1]  # (9, P, 1)
-        origins = ws.get("origins", (3, P, N), np.float32)
-        tmp = ws.get("tmp_rect", (P, N), np.float32)
-        for k in range(3):
-            np.multiply(u[0], t[3 + k], out=origins[k])
-            origins[k] += np.multiply(u[1], t[6 + k], out=tmp)
-            origins[k] += t[k]
-        return origins.reshape(3, -1)
+        u = self.rect_windows[start]  # (P, N, 3)
+        u[..., 0] += s32[:, 0, None]
+        u[..., 1] += s32[:, 1, None]
+        u[..., 1] -= np.greater_equal(u[..., 1], 1.0, out=ws.get("wrap", (P, N), bool))
+        origins = np.matmul(u, self.rect_table[p0:p1], out=ws.get("origins", (P, N, 3),
+                                                                 np.float32))
+        return origins.reshape(-1, 3)
 
     def _triangle_origins(self, p0, p1, s, c0, u):
         """(3, M) origins on any patches: a triangle picked by area, then warped into."""
