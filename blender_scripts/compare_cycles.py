@@ -554,7 +554,7 @@ def save(result, out_dir, label):
     series = [(names[key], [r["seconds"] for r in result[key]],
                [r["rms_interior"] for r in result[key]]) for key in SIDES if key in result]
     save_line_plot(os.path.join(out_dir, f"{label}.png"), series,
-                   title=f"{label}: RMS relative error vs converged Cycles",
+                   title=f"{label} vs converged Cycles",
                    xlabel="seconds", ylabel="RMS relative error (interior vertices)",
                    logy=True, logx=True)
 
