@@ -378,9 +378,10 @@ class _Shooter:
         # Dense counting (one bincount over P * width keys) while n is not much more
         # than N; beyond, sorting the keys of the rays costs less than clearing rows.
         self.dense_keys = self.width <= 8 * N
-        # While n is at most about N, a table of which (source, target) pairs can meet
-        # a back side costs less than testing every ray (``_may_be_back``).
-        self.pair_table = self.width <= 2 * N
+        # While n is at most a few N, a table of which (source, target) pairs can meet a
+        # back side costs less than testing every ray (``_may_be_back``; measured: 25%
+        # less counting at n = 2.3 N, 25% more at n = 4.5 N).
+        self.pair_table = self.width <= 3 * N
         if self.pair_table:  # float32 (halves the table's memory traffic)
             sm = self.sampler
             self._box = [np.asarray(b, np.float32) for b in sm.box]

@@ -6,7 +6,7 @@ import pytest
 from benchmarks.bench_formfactors import (CUBE_ADJACENT, CUBE_OPPOSITE, box_grids,
                                           cube_face_errors, cube_scene, patch_set,
                                           quad_grid)
-from radiosity_addon.core import skydirs
+from radiosity_addon.core import formfactors, skydirs
 from radiosity_addon.core.formfactors import (FormFactorMemoryError, apply_reciprocity,
                                               compute_form_factors, plan_storage, shoot)
 from radiosity_addon.core.quadrature import quadrature
@@ -124,6 +124,31 @@ def test_rays_starting_inside_a_closed_object_are_dropped(storage):
     # Reciprocity weighs the covered patch by its open area.
     rec = apply_reciprocity(ff, scene.area)
     np.testing.assert_allclose(rec.row_sums(), 1.0, atol=1e-5)
+
+
+def test_the_three_counting_routes_agree(monkeypatch):
+    # Pair table, every ray tested, and sorted keys: the same counts, back hits and
+    # dropped rays (a box on the floor, a one-sided plate over it).
+    not_floor = lambda grids: [g for g in grids if not np.allclose(g[0][:, 2], 0)]  # noqa: E731
+    scene = patch_set([quad_grid((0, 0, 0), (2, 0, 0), (0, 1, 0), 4, 2)]
+                      + not_floor(box_grids((0, 0, 0), (2, 1, 1), 1))
+                      + not_floor(box_grids((0.2, 0.25, 0.0), (0.8, 0.75, 0.4), 1, inward=False))
+                      + [quad_grid((1.2, 0.2, 0.5), (0.5, 0, 0), (0, 0.5, 0), 1, 1)])
+    init = formfactors._Shooter.__init__
+    runs = {}
+    for route in ("pair", "every ray", "sorted"):
+        def patched(self, *args, route=route):
+            init(self, *args)
+            self.pair_table = route == "pair"
+            self.dense_keys = route != "sorted"
+        monkeypatch.setattr(formfactors._Shooter, "__init__", patched)
+        runs[route] = shoot(scene, 512, seed=5)
+    for route in ("every ray", "sorted"):
+        np.testing.assert_array_equal(runs[route].matrix.to_dense(),
+                                      runs["pair"].matrix.to_dense())
+        np.testing.assert_array_equal(runs[route].open, runs["pair"].open)
+        assert runs[route].stats["back_hits"] == runs["pair"].stats["back_hits"] > 0
+    assert runs["pair"].stats["dropped"] > 0
 
 
 def test_the_back_of_an_open_plate_still_absorbs():
