@@ -327,20 +327,24 @@ def build_scene(context, which, patch_size=None):
     return example_scenes.build(bpy.context, which, patch_size)
 
 
-def addon_side(context, objects, rays, *, vertex_light=False, overrides=None,
+def addon_side(context, objects, rays, *, vertex_light=False, overrides=None, repeat=1,
                progress=print):
     """The add-on's bakes at each of ``rays``: (meta, arrays) parts of ``compare``'s input.
 
     ``vertex_light`` adds, for each run, the bake with the light averaged over the
     patches (side "addon_per_patch", ``addon_bake(per_patch=True)``); ``overrides``
-    (name: value) apply to every run.
+    (name: value) apply to every run. Each bake runs ``repeat`` times and keeps its
+    fastest time (a shared machine's other work only ever adds time); the values are
+    the same each time (same seed).
     """
     sides = ("addon", "addon_per_patch") if vertex_light else ("addon",)
     runs, values = {side: [] for side in sides}, {side: [] for side in sides}
     for r in rays:
         for side in sides:
-            v, seconds, report = addon_bake(context, objects, r, overrides=overrides,
-                                            per_patch=side == "addon_per_patch")
+            v, seconds, report = min(
+                (addon_bake(context, objects, r, overrides=overrides,
+                            per_patch=side == "addon_per_patch") for _ in range(repeat)),
+                key=lambda bake: bake[1])
             values[side].append(v)
             runs[side].append({"rays": r, "seconds": seconds, "patches": report["patches"],
                                "method": report["method"],
@@ -351,7 +355,7 @@ def addon_side(context, objects, rays, *, vertex_light=False, overrides=None,
         configure_addon(context.scene.radiosity, rays[-1], overrides=overrides)
     n = len(values["addon"][0]) if rays else 0
     meta = {**runs, "addon_settings": settings_dict(context.scene.radiosity),
-            "code": code_version()}
+            "addon_repeat": repeat, "code": code_version()}
     return meta, {f"{side}_values": np.array(v).reshape(-1, n, 3)
                   for side, v in values.items()}
 
@@ -423,19 +427,21 @@ def saved_cycles_side(out_dir, label, objects, scene, patch_size):
 
 def compare(context, objects, *, cycles_samples=(), reference_samples=None,
             reference_runs=1, rays=(256,), keep_specular=False, bounces=64,
-            vertex_light=False, overrides=None, saved_cycles=None, progress=print):
+            vertex_light=False, overrides=None, repeat=1, saved_cycles=None,
+            progress=print):
     """Run every bake; return ``evaluate``'s result dict, with the raw values in "arrays".
 
     ``saved_cycles`` is a (meta, arrays) pair from ``saved_cycles_side``: the Cycles side
     is taken from it instead of baked (the Cycles options are then unused).
-    ``vertex_light``, ``overrides``: see ``addon_side``.
+    ``vertex_light``, ``overrides``, ``repeat``: see ``addon_side``.
     """
     materials = {s.material for ob in objects for s in ob.material_slots if s.material}
     if not keep_specular:
         lambertian_principled(materials)
     weight, emits, boundary, owner = vertex_weights(objects)
     addon_meta, addon_arrays = addon_side(context, objects, rays, vertex_light=vertex_light,
-                                          overrides=overrides, progress=progress)
+                                          overrides=overrides, repeat=repeat,
+                                          progress=progress)
     if saved_cycles is None:
         cycles_meta, cycles_arrays = cycles_side(
             context, objects, materials, cycles_samples=cycles_samples,
@@ -614,6 +620,7 @@ def command_line(args, label):
     parts += ["--vertex-light"] if args.vertex_light else []
     for text in args.setting:
         parts += ["--setting", text]
+    parts += ["--repeat", str(args.repeat)] if args.repeat != 1 else []
     parts += ["--out", args.out, "--label", label]
     return " ".join([".venv/bin/python blender_scripts/compare_cycles.py", *parts])
 
@@ -626,7 +633,7 @@ def rescore(objects, out_dir, label):
     arrays = dict(np.load(os.path.join(out_dir, f"{label}.npz")))
     arrays.setdefault("owner", vertex_weights(objects)[3])
     keep = ("objects", "reference", "settings", "scene", "patch_size", "command",
-            "cycles_from", "addon_settings", "code", *SIDES)
+            "cycles_from", "addon_settings", "addon_repeat", "code", *SIDES)
     result = evaluate({k: meta[k] for k in keep if k in meta}, arrays)
     save(result, out_dir, label)
     return result
@@ -655,6 +662,8 @@ def parse_args(argv):
     parser.add_argument("--setting", action="append", default=[], metavar="NAME=VALUE",
                         help="an add-on setting for its runs, e.g. "
                              "indirect_at_vertices=false (repeatable)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="bake each add-on run this many times, keep the fastest time")
     parser.add_argument("--cycles-from", metavar="LABEL", default=None,
                         help="take the Cycles runs and the reference from DIR/LABEL.json + "
                              ".npz (an earlier run of the same scene) and bake only the "
@@ -664,6 +673,8 @@ def parse_args(argv):
     parser.add_argument("--rescore", action="store_true",
                         help="re-score DIR/<label>.json + .npz instead of baking")
     args = parser.parse_args(script_args(argv))
+    if args.repeat < 1:
+        parser.error(f"--repeat {args.repeat}: at least 1")
     if args.cycles_from:
         given = [f"--{k.replace('_', '-')}" for k in CYCLES_DEFAULTS
                  if getattr(args, k) is not None]
@@ -709,7 +720,7 @@ def main(argv=None):
                      reference_runs=args.reference_runs, rays=args.rays,
                      keep_specular=args.keep_specular, bounces=args.bounces,
                      vertex_light=args.vertex_light, overrides=overrides,
-                     saved_cycles=saved)
+                     repeat=args.repeat, saved_cycles=saved)
     result.update(scene=args.scene, patch_size=args.patch_size,
                   command=command_line(args, label))
     save(result, args.out, label)

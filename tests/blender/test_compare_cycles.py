@@ -89,11 +89,12 @@ def test_cycles_from_a_missing_run(saved, capsys):
 def test_settings_and_the_per_patch_side(saved, capsys):
     out = saved[0]
     run(out, *SCENE, "--cycles-from", "first", "--rays", "16", "--vertex-light",
-        "--setting", "tolerance=1e-3", "--label", "third")
+        "--setting", "tolerance=1e-3", "--repeat", "2", "--label", "third")
     third, arrays = load(out, "third")
     assert third["addon_settings"]["tolerance"] == pytest.approx(1e-3)
     assert third["addon_settings"]["direct_at_vertices"] is True  # the "addon" runs' own
-    assert "--vertex-light --setting tolerance=1e-3" in third["command"]
+    assert "--vertex-light --setting tolerance=1e-3 --repeat 2" in third["command"]
+    assert third["addon_repeat"] == 2
     assert [r["rays"] for r in third["addon_per_patch"]] == [16]
     assert arrays["addon_per_patch_values"].shape == arrays["addon_values"].shape
     with pytest.raises(SystemExit):
