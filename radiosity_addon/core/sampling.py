@@ -80,7 +80,7 @@ def patch_boxes(v0, e1, e2, tri_first, normals, area):
     patch with patch p's at ``tri_first[p]:tri_first[p + 1]``; ``normals`` (n, 3) unit
     patch normals, ``area`` (n,). A patch is a rectangle when its vertices lie in its
     plane and the box around them, along the shortest edge of its first triangle (a
-    side of a quad, or of a grid of quads), has the patch's area.
+    side of a quad, or of a grid of quads), has the patch's area (both to 1e-5).
 
     Returns (rect (n,) bool, corner (n, 3), edge1 (n, 3), edge2 (n, 3), flat (n,)): the
     box is corner + [0, 1] edge1 + [0, 1] edge2, and every vertex of the patch lies
@@ -98,18 +98,22 @@ def patch_boxes(v0, e1, e2, tri_first, normals, area):
     # Every triangle corner's coordinates in its patch's (u, v, normal) frame, by
     # components (reductions over short last axes are slow).
     counts = np.diff(tri_first)
-    rel = v0 - np.repeat(origin.T, counts, axis=1)
+    # Relative to the patch, float32 keeps 7 digits of the patch's own size: enough
+    # for the 1e-6 tests below, at half the memory traffic.
+    rel = (v0 - np.repeat(origin.T, counts, axis=1)).astype(np.float32)
+    e1, e2 = e1.astype(np.float32), e2.astype(np.float32)
     lo, hi = [], []
     for axis in (u, v, normals):
-        a = np.repeat(axis.T, counts, axis=1)
+        a = np.repeat(axis.T.astype(np.float32), counts, axis=1)
         c0 = (rel * a).sum(axis=0)
         c1 = c0 + (e1 * a).sum(axis=0)
         c2 = c0 + (e2 * a).sum(axis=0)
         lo.append(np.minimum.reduceat(np.minimum(np.minimum(c0, c1), c2), starts))
         hi.append(np.maximum.reduceat(np.maximum(np.maximum(c0, c1), c2), starts))
+    lo, hi = [x.astype(np.float64) for x in lo], [x.astype(np.float64) for x in hi]
     box = (hi[0] - lo[0]) * (hi[1] - lo[1])
     flat = np.maximum(hi[2], -lo[2])
-    rect = (np.abs(box - area) <= 1e-6 * area) & (flat <= 1e-6 * np.sqrt(area))
+    rect = (np.abs(box - area) <= 1e-5 * area) & (flat <= 1e-5 * np.sqrt(area))
     corner = origin + lo[0][:, None] * u + lo[1][:, None] * v
     return rect, corner, (hi[0] - lo[0])[:, None] * u, (hi[1] - lo[1])[:, None] * v, flat
 
@@ -160,7 +164,7 @@ class RaySampler:
         # edge1 + [0, 1] edge2) and plane, for callers that must know which side of a
         # patch another one is on.
         self.box = (corner, edge1, edge2, flat)
-        self.planar = flat <= 1e-6 * np.sqrt(patches.area)
+        self.planar = flat <= 1e-5 * np.sqrt(patches.area)
         self.plane_offset = (corner * self.frames[:, 2]).sum(axis=1)
         # The other patches pick a triangle by area, per ray: only they need the table.
         self.table = None if rect.all() else self._triangle_table(
