@@ -58,10 +58,10 @@ def main(argv=None):
     if not args.no_render:
         render_emission_only(scene, os.path.abspath(os.path.join(args.out, "demo.png")),
                              samples=args.samples)
-    s = report["seconds"]
+    phases = ", ".join(f"{name.replace('_', ' ')} {sec:.2f} s"
+                       for name, sec in report["seconds"].items())
     print(f"demo: {report['patches']} patches, {report['rays']} rays, {report['message']}; "
-          f"read {s['read_scene']:.2f} s, form factors {s['form_factors']:.2f} s, "
-          f"solve {s['solve']:.2f} s, write {s['write_colours']:.2f} s; outputs in {args.out}/")
+          f"{phases}; outputs in {args.out}/")
     return 0
 
 
