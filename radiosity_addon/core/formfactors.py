@@ -392,9 +392,10 @@ class _Shooter:
         # bincount wants intp (other keys are converted first, a pass as long as the
         # count itself); int32 sorts faster.
         keys = (np.intp if self.dense_keys or step * self.width >= 2 ** 31 else np.int32)
-        # Per triangle, one row (a single np.take per ray): its unit normal as float32
-        # bits and its patch (the column it counts in). The extra last row, picked by a
-        # miss's index -1, has a zero normal and the miss column.
+        # Per triangle, one row (a single np.take per tested ray): its unit normal as
+        # float32 bits and its patch (the column it counts in, also kept alone in
+        # ``column`` for the key of every ray). The extra last row, picked by a miss's
+        # index -1, has a zero normal and the miss column.
         nt = len(patches.triangles)
         self.hit_table = np.zeros((nt + 1, 4), np.int32)
         self.hit_table[:nt, :3] = self.sampler.tri_normal.T.astype(np.float32).view(np.int32)
