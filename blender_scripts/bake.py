@@ -42,6 +42,12 @@ def _frames(text):
     return first, last
 
 
+def _on_off(text):
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
+    return text == "on"
+
+
 def _date(text):
     try:
         return dt.date.fromisoformat(text)
@@ -71,6 +77,10 @@ def parser():
     pick.add_argument("--collection", help="bake the visible meshes of this collection")
     g.add_argument("--attribute", help="colour attribute name")
     g.add_argument("--domain", choices=("POINT", "CORNER"))
+    g.add_argument("--vertex-direct", type=_on_off, metavar="on|off",
+                   help="POINT: direct light of lamps and emitters at the vertices")
+    g.add_argument("--vertex-gather", type=_on_off, metavar="on|off",
+                   help="POINT: gather the light of the surfaces and the world at the vertices")
     out = g.add_mutually_exclusive_group()
     out.add_argument("--output", metavar="OUT.blend", help="save the result here")
     out.add_argument("--in-place", action="store_true", help="overwrite the input .blend")
@@ -110,7 +120,8 @@ def parser():
 # Command-line option -> scene.radiosity property.
 _SETTINGS = {"method": "method", "tol": "tolerance", "max_iter": "max_iterations",
              "rays": "rays_per_patch", "estimator": "estimator", "seed": "seed",
-             "attribute": "attribute_name", "domain": "domain", "patch_size": "patch_size"}
+             "attribute": "attribute_name", "domain": "domain", "patch_size": "patch_size",
+             "vertex_direct": "direct_at_vertices", "vertex_gather": "indirect_at_vertices"}
 
 
 def _apply_settings(settings, args):

@@ -54,8 +54,11 @@ def test_bake_writes_output_and_report_never_the_input(cornell_blend, tmp_path):
     assert {"read_scene", "form_factors", "solve"} <= set(r["seconds"])
     assert r["history"] and "max_rA" in r["history"][0]
     again = _run(cornell_blend, "--rays", 64, "--no-save", "--report", report,
-                 "--cache", tmp_path / "ff")
-    assert again.returncode == 0 and json.loads(report.read_text())["form_factors"]["cache_hit"]
+                 "--cache", tmp_path / "ff", "--vertex-gather", "off")
+    assert again.returncode == 0
+    r = json.loads(report.read_text())
+    assert r["form_factors"]["cache_hit"] and not r["settings"]["indirect_at_vertices"]
+    assert "vertex_gather_rays" not in r["lighting"]
 
 
 @pytest.mark.parametrize("args, message", [
@@ -69,6 +72,11 @@ def test_failures_exit_nonzero_with_one_line(cornell_blend, args, message):
     lines = out.stderr.strip().splitlines()
     assert lines[-1].startswith("bake.py: error:") and message in lines[-1]
     assert "Traceback" not in out.stderr
+
+
+def test_bad_option_values_exit_2():
+    out = _run("--vertex-gather", "maybe")
+    assert out.returncode == 2 and "expected on or off" in out.stderr
 
 
 def test_missing_file_is_a_clear_error(tmp_path):
