@@ -218,9 +218,9 @@ class RaySampler:
         position (columns 0, 1) and azimuth (column 3); column 2 is unused (the
         elevation shift is the sampler's). Origins are C-contiguous on rectangles and
         else a transposed view of a C-contiguous (3, M) array (Embree reads either),
-        directions are C-contiguous. With a ``Workspace``
-        both live in it until its next use. Spans of rectangles only take the fast path
-        (``runs`` splits patches into such spans).
+        directions are C-contiguous. With a ``Workspace`` both live in it until its
+        next use. Spans of rectangles only take the fast path (``runs`` splits patches
+        into such spans).
         """
         ws = workspace or Workspace()
         N, P = self.N, p1 - p0
@@ -231,12 +231,14 @@ class RaySampler:
         start = np.minimum(c0, N)
         s32 = s.astype(np.float32)
         if self.rect[p0:p1].all():
-            origins = self._rectangle_origins(p0, p1, start, s32, ws)
+            u = self.rect_windows[start]  # (P, N, 3): rows (u1, u2, 1)
+            _shift(u[..., 0], u[..., 1], s32, ws)
+            # corner + u1 edge1 + u2 edge2: one (N x 3) by (3 x 3) product per patch.
+            origins = np.matmul(u, self.rect_table[p0:p1],
+                                out=ws.get("origins", (P, N, 3), np.float32)).reshape(-1, 3)
         else:
             u = self.windows[:, start]  # (2, P, N)
-            u[0] += s32[:, 0, None]
-            u[1] += s32[:, 1, None]
-            u[1] -= np.greater_equal(u[1], 1.0, out=ws.get("wrap", (P, N), bool))
+            _shift(u[0], u[1], s32, ws)
             origins = self._triangle_origins(p0, p1, s, c0, u).T
         # Directions: the shared local set, in each patch's ray order, times its frame
         # rotated by the azimuth shift (one batched matrix product).
@@ -254,17 +256,6 @@ class RaySampler:
         bounds = np.r_[0, cut, self.n]
         return [(a, min(b, a + step)) for lo, b in zip(bounds[:-1], bounds[1:])
                 for a in range(lo, b, step)]
-
-    def _rectangle_origins(self, p0, p1, start, s32, ws):
-        """(M, 3) origins on rectangles: (u1, u2, 1) times (edge1, edge2, lifted corner)."""
-        P, N = p1 - p0, self.N
-        u = self.rect_windows[start]  # (P, N, 3)
-        u[..., 0] += s32[:, 0, None]
-        u[..., 1] += s32[:, 1, None]
-        u[..., 1] -= np.greater_equal(u[..., 1], 1.0, out=ws.get("wrap", (P, N), bool))
-        origins = np.matmul(u, self.rect_table[p0:p1], out=ws.get("origins", (P, N, 3),
-                                                                 np.float32))
-        return origins.reshape(-1, 3)
 
     def _triangle_origins(self, p0, p1, s, c0, u):
         """(3, M) origins on any patches: a triangle picked by area, then warped into."""
@@ -298,6 +289,17 @@ class RaySampler:
         edge2 *= b
         origins += edge2
         return origins
+
+
+def _shift(u1, u2, s32, ws):
+    """Shift template coordinates (P, N) in place by the patches' (P, 4) ``s32``.
+
+    u1 needs no wrap: each patch's window starts where u1 + shift reaches 0 (its first
+    copy holds u1 - 1).
+    """
+    u1 += s32[:, 0, None]
+    u2 += s32[:, 1, None]
+    u2 -= np.greater_equal(u2, 1.0, out=ws.get("wrap", u2.shape, bool))
 
 
 class Workspace:
