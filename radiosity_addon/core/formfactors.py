@@ -443,9 +443,12 @@ class _Shooter:
         # A ray along the normal has no azimuth: use the frame's first tangent.
         t = np.where(length > 1e-3, t / np.maximum(length, 1e-30),
                      self.sampler.frames[rows, 0].astype(np.float32))
-        prim = self.caster.trace_local(np.ascontiguousarray(o), np.ascontiguousarray(t))
-        normal = self.hit_table[prim, :3].view(np.float32)
-        return (prim >= 0) & ((normal * t).sum(axis=1) > 0)
+        return self._hits_back(self.caster.trace_local(np.ascontiguousarray(o),
+                                                       np.ascontiguousarray(t)), t)
+
+    def _hits_back(self, prim, d):
+        """Whether rays ``d`` that hit triangles ``prim`` met their back (a miss: no)."""
+        return np.einsum("ij,ij->i", self.hit_table[prim, :3].view(np.float32), d) > 0.0
 
     def _may_be_back(self, p0, p1):
         """(P * width,) bool: which (row, column) keys of this batch may be back hits.
@@ -486,8 +489,7 @@ class _Shooter:
         # The rays that may have hit a back side, and of those the ones that did.
         if self.pair_table:
             test = np.flatnonzero(np.take(self._may_be_back(p0, p1), key))
-            normal = self.hit_table[prim[test], :3].view(np.float32)
-            back = test[np.einsum("ij,ij->i", normal, d[test]) > 0.0]
+            back = test[self._hits_back(prim[test], d[test])]
         else:
             back = np.flatnonzero(self._facing(prim, d, ws) > 0.0)
         if len(back):
