@@ -10,15 +10,16 @@ point, each taking the outgoing radiance of what it hits,
 with L the radiance of the patch whose front the ray hits, 0 on a back side (the
 add-on's surfaces absorb light reaching their back) and the uniform world radiance for
 rays that leave the scene. The directions of a point are a 2-D Fibonacci lattice
-(``sampling.padded_points``), Malley-mapped and randomly shifted per point, so each
-point's rays are stratified over its hemisphere while points stay independent.
+(``sampling.padded_points``), Malley-mapped and randomly shifted per point (the
+elevation per ray, the azimuth as a turn of the point's frame), so each point's rays
+are stratified over its hemisphere while points stay independent.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .sampling import padded_points, tangent_frames
+from .sampling import padded_points, tangent_frames, turned
 
 # Rays per batch: about 100 bytes of working memory a ray, two batches in flight per
 # thread.
@@ -56,11 +57,24 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     H = np.zeros((m, 3))
     if m == 0:
         return H
-    lattice = padded_points(K)[:, 2:].astype(np.float32)
-    shift = np.random.default_rng(seed).random((m, 2)).astype(np.float32)
-    frames = tangent_frames(normals).astype(np.float32)
+    lattice = padded_points(K)[:, 2:]
+    # Per ray only the shifted elevation varies; the azimuth shift turns each point's
+    # frame, so the lattice's cosines and sines are computed once.
+    elevation = lattice[:, 0].astype(np.float32)
+    phi = 2.0 * np.pi * lattice[:, 1]
+    rng = np.random.default_rng(seed)
+    shift = rng.random(m).astype(np.float32)
+    frames = turned(tangent_frames(normals), 2.0 * np.pi * rng.random(m)).astype(np.float32)
+    cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
+    # Per triangle: its normal as float32 bits and the radiance row it shows from the
+    # front; the last row, taken by a miss (index -1), has no normal and the world row.
     v = patches.vertices[patches.triangles]
-    tri_normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]).astype(np.float32)
+    nt = len(patches.triangles)
+    hit_table = np.zeros((nt + 1, 4), np.int32)
+    hit_table[:nt, :3] = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]).astype(
+        np.float32).view(np.int32)
+    hit_table[:nt, 3] = patches.tri_patch
+    hit_table[nt, 3] = patches.n + 1
     # Radiance by row: the patches', then a back side's (black), then the world's.
     table = np.vstack([radiance, np.zeros(3), world]).astype(np.float32)
     # Origins in the caster's recentred float32 coordinates, as Embree takes them.
@@ -70,36 +84,40 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     def batch(p0):
         # Generation and tracing of one batch, on the caster's threads.
         p1 = min(m, p0 + step)
-        dirs = _directions(lattice, shift[p0:p1], frames[p0:p1])
+        dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
         prim = caster.trace_local(np.repeat(lifted[p0:p1], K, axis=0), dirs)
-        row = _row_seen(prim, dirs, tri_normal, patches.tri_patch, n)
-        return p0, p1, table[row].reshape(-1, K, 3).sum(axis=1, dtype=np.float64)
+        seen = table[_row_seen(prim, dirs, hit_table, n)].reshape(p1 - p0, K, 3)
+        # Summed by a (1 x K) by (K x 3) product per point (a sum over the middle axis
+        # is several times slower).
+        return p0, p1, np.matmul(ones, seen)[:, 0]
 
-    step = max(1, _BATCH_RAYS // K)
+    ones = np.ones((1, K), np.float32)
+    # At least two batches per thread, or a small gather runs on one core.
+    step = max(1, min(_BATCH_RAYS // K, -(-m // (2 * caster.threads))))
     for p0, p1, total in caster.map(batch, range(0, m, step)):
-        H[p0:p1] = total * (np.pi / K)
+        H[p0:p1] = total.astype(np.float64) * (np.pi / K)
         if progress is not None:
             progress(p1 / m)
     return H
 
 
-def _directions(lattice, shift, frames):
-    """(P K, 3) float32 cosine-distributed unit directions: the lattice shifted per
-    point, mapped to each point's hemisphere (Malley: uniform on the disc, lifted)."""
-    u = lattice[None] + shift[:, None]
+def _directions(elevation, cos_sin, shift, frames):
+    """(P K, 3) float32 cosine-distributed unit directions: the lattice's elevation
+    shifted per point, mapped to each point's (turned) frame (Malley: uniform on the
+    disc, lifted)."""
+    u = elevation[None] + shift[:, None]
     u -= u >= 1.0
-    r, phi = np.sqrt(u[..., 0]), np.float32(2.0 * np.pi) * u[..., 1]
-    local = (r * np.cos(phi), r * np.sin(phi), np.sqrt(1.0 - u[..., 0]))
-    # Component by component: a batched (K x 3) @ (3 x 3) product is three times slower.
-    dirs = np.empty((*u.shape[:2], 3), np.float32)
-    for c in range(3):
-        dirs[..., c] = sum(a * frames[:, None, k, c] for k, a in enumerate(local))
-    return dirs.reshape(-1, 3)
+    r = np.sqrt(u)
+    local = np.empty((*u.shape, 3), np.float32)
+    np.multiply(r[..., None], cos_sin.T, out=local[..., :2])
+    np.sqrt(1.0 - u, out=local[..., 2])
+    return np.matmul(local, frames).reshape(-1, 3)
 
 
-def _row_seen(prim, dirs, tri_normal, tri_patch, n):
+def _row_seen(prim, dirs, hit_table, n):
     """Row of the radiance table each ray sees: its patch on a front hit, ``n`` (black)
     on a back hit, ``n + 1`` (the world) on a miss."""
-    q = np.maximum(prim, 0)
-    front = np.einsum("ij,ij->i", tri_normal[q], dirs) < 0
-    return np.where(prim < 0, n + 1, np.where(front, tri_patch[q], n))
+    hit = np.take(hit_table, prim, axis=0)
+    normal = hit[:, :3].view(np.float32)
+    facing = normal[:, 0] * dirs[:, 0] + normal[:, 1] * dirs[:, 1] + normal[:, 2] * dirs[:, 2]
+    return np.where(facing > 0.0, n, hit[:, 3])

@@ -65,6 +65,13 @@ def tangent_frames(normals):
     return np.stack([t, b, n], axis=1)
 
 
+def turned(frames, angles):
+    """``tangent_frames`` turned about their normals by ``angles`` (radians)."""
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    return np.stack([c * frames[:, 0] + s * frames[:, 1], c * frames[:, 1] - s * frames[:, 0],
+                     frames[:, 2]], axis=1)
+
+
 def triangle_normals(e1, e2):
     """Unit normals (3, nt) of triangles with edges ``e1``, ``e2`` given as (3, nt)."""
     # By components: np.cross and norms over length-3 rows are slow.
@@ -242,10 +249,7 @@ class RaySampler:
             origins = self._triangle_origins(p0, p1, s, c0, u).T
         # Directions: the shared local set, in each patch's ray order, times its frame
         # rotated by the azimuth shift (one batched matrix product).
-        ang = 2.0 * np.pi * s[:, 3, None]
-        f = self.frames[p0:p1]
-        frame = np.stack([np.cos(ang) * f[:, 0] + np.sin(ang) * f[:, 1],
-                          np.cos(ang) * f[:, 1] - np.sin(ang) * f[:, 0], f[:, 2]], axis=1)
+        frame = turned(self.frames[p0:p1], 2.0 * np.pi * s[:, 3])
         dirs = np.matmul(self.local_windows[start], frame.astype(np.float32),
                          out=ws.get("dirs", (P, N, 3), np.float32))
         return origins, dirs.reshape(-1, 3)
