@@ -80,12 +80,18 @@ def _distance_to_block(floor):
     return np.max(xy, axis=1) - HALF  # square distance from the block's footprint
 
 
-def test_contact_line_darker_with_gather(block_on_floor):
+def _with_and_without_gather(block_on_floor):
+    """Floor colours baked with the gather and without, and each vertex's distance
+    from the block's footprint."""
     scene, floor, block = block_on_floor
     (on, _), _ = _bake(scene, [floor, block], attribute_name="On")
     (off, _), _ = _bake(scene, [floor, block], attribute_name="Off",
                         indirect_at_vertices=False)
-    d = _distance_to_block(floor)
+    return on, off, _distance_to_block(floor)
+
+
+def test_contact_line_darker_with_gather(block_on_floor):
+    on, off, d = _with_and_without_gather(block_on_floor)
     contact, away = np.isclose(d, 0.0), np.isclose(d, 2 * PATCH)
     # At the contact line half the sky is behind the block: darker than two patches away,
     # and clearly more so than with the light from the sky and the block per patch.
@@ -96,11 +102,7 @@ def test_contact_line_darker_with_gather(block_on_floor):
 
 
 def test_open_floor_agrees_with_patches(block_on_floor):
-    scene, floor, block = block_on_floor
-    (on, _), _ = _bake(scene, [floor, block], attribute_name="On")
-    (off, _), _ = _bake(scene, [floor, block], attribute_name="Off",
-                        indirect_at_vertices=False)
-    d = _distance_to_block(floor)
+    on, off, d = _with_and_without_gather(block_on_floor)
     far = (d > 4 * PATCH) & (d < 1.5 - 1e-6)  # open floor, off the outer boundary
     assert far.sum() > 50
     assert abs(on[far].mean() / off[far].mean() - 1) < 0.02
