@@ -26,7 +26,7 @@ import numpy as np
 from . import skydirs
 from .matrix import DenseMatrix
 from .raycast import RayCaster
-from .sampling import RaySampler, Workspace
+from .sampling import RaySampler, Workspace, hit_table
 from .sparse import CSRMatrix
 
 # Rays per batch: large enough that NumPy's per-call cost vanishes, small enough that
@@ -392,15 +392,9 @@ class _Shooter:
         # bincount wants intp (other keys are converted first, a pass as long as the
         # count itself); int32 sorts faster.
         keys = (np.intp if self.dense_keys or step * self.width >= 2 ** 31 else np.int32)
-        # Per triangle, one row (a single np.take per tested ray): its unit normal as
-        # float32 bits and its patch (the column it counts in, also kept alone in
-        # ``column`` for the key of every ray). The extra last row, picked by a miss's
-        # index -1, has a zero normal and the miss column.
-        nt = len(patches.triangles)
-        self.hit_table = np.zeros((nt + 1, 4), np.int32)
-        self.hit_table[:nt, :3] = self.sampler.tri_normal.T.astype(np.float32).view(np.int32)
-        self.hit_table[:nt, 3] = patches.tri_patch
-        self.hit_table[nt, 3] = self.MISS
+        # Per triangle its normal and the column it counts in (``sampling.hit_table``),
+        # the column also alone in ``column`` for the key of every ray.
+        self.hit_table = hit_table(self.sampler.tri_normal.T, patches.tri_patch, self.MISS)
         self.column = np.ascontiguousarray(self.hit_table[:, 3], dtype=keys)
         # Key offset of every ray of a batch: its patch's row times the row width.
         self.row_key = np.repeat(np.arange(step, dtype=keys) * self.width, N)

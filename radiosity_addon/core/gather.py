@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sampling import padded_points, tangent_frames, turned
+from .sampling import hit_table, padded_points, tangent_frames, turned
 
 # Rays per batch: about 100 bytes of working memory a ray, two batches in flight per
 # thread.
@@ -66,15 +66,11 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     shift = rng.random(m).astype(np.float32)
     frames = turned(tangent_frames(normals), 2.0 * np.pi * rng.random(m)).astype(np.float32)
     cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
-    # Per triangle: its normal as float32 bits and the radiance row it shows from the
-    # front; the last row, taken by a miss (index -1), has no normal and the world row.
+    # Per triangle its normal and the radiance row it shows from the front; a miss
+    # takes the world's row.
     v = patches.vertices[patches.triangles]
-    nt = len(patches.triangles)
-    hit_table = np.zeros((nt + 1, 4), np.int32)
-    hit_table[:nt, :3] = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]).astype(
-        np.float32).view(np.int32)
-    hit_table[:nt, 3] = patches.tri_patch
-    hit_table[nt, 3] = patches.n + 1
+    hits = hit_table(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), patches.tri_patch,
+                     patches.n + 1)
     # Radiance by row: the patches', then a back side's (black), then the world's.
     table = np.vstack([radiance, np.zeros(3), world]).astype(np.float32)
     # Origins in the caster's recentred float32 coordinates, as Embree takes them.
@@ -86,7 +82,7 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         p1 = min(m, p0 + step)
         dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
         prim = caster.trace_local(np.repeat(lifted[p0:p1], K, axis=0), dirs)
-        seen = table[_row_seen(prim, dirs, hit_table, n)].reshape(p1 - p0, K, 3)
+        seen = table[_row_seen(prim, dirs, hits, n)].reshape(p1 - p0, K, 3)
         # Summed by a (1 x K) by (K x 3) product per point (a sum over the middle axis
         # is several times slower).
         return p0, p1, np.matmul(ones, seen)[:, 0]
@@ -114,10 +110,10 @@ def _directions(elevation, cos_sin, shift, frames):
     return np.matmul(local, frames).reshape(-1, 3)
 
 
-def _row_seen(prim, dirs, hit_table, n):
+def _row_seen(prim, dirs, hits, n):
     """Row of the radiance table each ray sees: its patch on a front hit, ``n`` (black)
     on a back hit, ``n + 1`` (the world) on a miss."""
-    hit = np.take(hit_table, prim, axis=0)
+    hit = np.take(hits, prim, axis=0)
     normal = hit[:, :3].view(np.float32)
     facing = normal[:, 0] * dirs[:, 0] + normal[:, 1] * dirs[:, 1] + normal[:, 2] * dirs[:, 2]
     return np.where(facing > 0.0, n, hit[:, 3])

@@ -65,6 +65,18 @@ def tangent_frames(normals):
     return np.stack([t, b, n], axis=1)
 
 
+def hit_table(tri_normal, tri_patch, miss):
+    """(nt + 1, 4) int32, one row per triangle for a single ``np.take`` per hit: its
+    normal (nt, 3) as float32 bits and its patch. The last row, which a miss's index -1
+    picks, has a zero normal (no side) and ``miss``."""
+    nt = len(tri_patch)
+    table = np.zeros((nt + 1, 4), np.int32)
+    table[:nt, :3] = np.asarray(tri_normal, np.float32).view(np.int32)
+    table[:nt, 3] = tri_patch
+    table[nt, 3] = miss
+    return table
+
+
 def turned(frames, angles):
     """``tangent_frames`` turned about their normals by ``angles`` (radians)."""
     c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
