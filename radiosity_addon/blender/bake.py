@@ -82,7 +82,9 @@ class BakeJob:
 
     @property
     def patches(self):
-        return self.scene.patches
+        """The patches solved for: the scene's, with back sides (``core.backsides``) once
+        the form factors are known."""
+        return self.scene.patches if self.geometry is None else self.geometry.patches
 
     @property
     def done(self):
@@ -240,7 +242,7 @@ class BakeJob:
         self.progress("solve", 0.0)
         if self.settings.refines:  # the levels of an adaptive bake, gather included
             r = self.refined = pipeline.adaptive(
-                self.patches, self.scene.objects, self.light, self.settings,
+                self.scene.patches, self.scene.objects, self.light, self.settings,
                 geometry=self.geometry, progress=self.progress, spent=sum(self.seconds.values()))
             self.scene.patches, self.scene.objects = r.patches, r.objects
             for name in ("geometry", "emission", "system", "solution", "vertex_light", "colours"):

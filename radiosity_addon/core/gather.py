@@ -7,9 +7,9 @@ point, each taking the outgoing radiance of what it hits,
 
     H(x) = integral of L(w) cos(theta) dw = pi * mean over the rays of L,
 
-with L the radiance of the patch whose front the ray hits, 0 on a back side (the
-add-on's surfaces absorb light reaching their back) and the uniform world radiance for
-rays that leave the scene. The directions of a point are a 2-D Fibonacci lattice
+with L the radiance of the patch whose front the ray hits, on a back side that of the
+face's back patch (``core.backsides``) or 0 where it has none (absorbed), and the
+uniform world radiance for rays that leave the scene. The directions of a point are a 2-D Fibonacci lattice
 (``sampling.padded_points``), Malley-mapped and randomly shifted per point (the
 elevation per ray, the azimuth as a turn of the point's frame), so each point's rays
 are stratified over its hemisphere while points stay independent.
@@ -29,6 +29,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import backsides
 from .sampling import hit_table, padded_points, tangent_frames, turned
 
 # Rays per batch: about 100 bytes of working memory a ray, two batches in flight per
@@ -67,7 +68,7 @@ def gather_rays(patches, points, normals, caster, rays, seed):
     # Per triangle its normal and the row it shows from the front; a miss takes the last.
     v = patches.vertices[patches.triangles]
     hits = hit_table(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), patches.tri_patch,
-                     patches.n + 1)
+                     patches.n + 1, backsides.back_rows(patches, patches.n))
     lifted = (points + caster.offsets(points)[:, None] * normals
               - caster.shift).astype(np.float32)
     return elevation, cos_sin, shift, frames, hits, lifted
@@ -109,7 +110,7 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     elevation, cos_sin, shift, frames, hits, lifted = gather_rays(patches, points, normals,
                                                                   caster, K, seed)
     v = patches.vertices[patches.triangles]
-    # Radiance by row: the patches', then a back side's (black), then the world's.
+    # Radiance by row: the patches', then an absorbing back side's (black), then the world's.
     table = np.vstack([radiance, np.zeros(3), world]).astype(np.float32)
     n = patches.n
 
@@ -119,7 +120,7 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
         origins = np.repeat(lifted[p0:p1], K, axis=0)
         prim = caster.trace_local(origins, dirs)
-        row = _row_seen(prim, dirs, hits, n)
+        row = _row_seen(prim, dirs, hits)
         close = None
         if near is not None:
             # Short front hits: (ray, hit point in world coordinates, patch). The hit
@@ -172,10 +173,11 @@ def _directions(elevation, cos_sin, shift, frames):
     return np.matmul(local, frames).reshape(-1, 3)
 
 
-def _row_seen(prim, dirs, hits, n):
-    """Row of the radiance table each ray sees: its patch on a front hit, ``n`` (black)
-    on a back hit, ``n + 1`` (the world) on a miss."""
+def _row_seen(prim, dirs, hits):
+    """Row of the radiance table each ray sees, with n patches: its patch on a front hit,
+    on a back hit the face's back patch or n (black: it has none), n + 1 (the world) on
+    a miss (``gather_rays``' ``hits``)."""
     hit = np.take(hits, prim, axis=0)
     normal = hit[:, :3].view(np.float32)
     facing = normal[:, 0] * dirs[:, 0] + normal[:, 1] * dirs[:, 1] + normal[:, 2] * dirs[:, 2]
-    return np.where(facing > 0.0, n, hit[:, 3])
+    return np.where(facing > 0.0, hit[:, 4], hit[:, 3])

@@ -35,6 +35,10 @@ class PatchSet:
         Emitted radiosity (W/m^2, or any consistent unit) per patch and channel.
     names : list of str, optional
         A label per patch's owner (object name), for messages only.
+    back_of : (nt,) int, optional
+        Per triangle, -1 for a traced one, else the traced triangle whose back side it is
+        (reversed; ``core.backsides``). Traced triangles come first and are all the ray
+        caster holds. Default: every triangle is traced.
     """
 
     vertices: np.ndarray
@@ -43,6 +47,7 @@ class PatchSet:
     rho: np.ndarray
     emission: np.ndarray
     names: list = field(default_factory=list)
+    back_of: np.ndarray = None
 
     def __post_init__(self):
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
@@ -66,6 +71,13 @@ class PatchSet:
             raise PatchError("reflectivity must lie in [0, 1]")
         if (self.emission < 0).any():
             raise PatchError("emission must be non-negative")
+        if self.back_of is not None:
+            self.back_of = np.ascontiguousarray(self.back_of, dtype=np.int64).reshape(-1)
+            traced = int((self.back_of < 0).sum())
+            if len(self.back_of) != nt or (self.back_of[:traced] >= 0).any() or \
+                    (self.back_of[traced:] >= traced).any():
+                raise PatchError("back_of must give -1 for the traced triangles, which come "
+                                 "first, and a traced triangle for each back one")
         self._geometry()
 
     @property
@@ -106,7 +118,7 @@ class PatchSet:
         inverse[order] = np.arange(self.n)
         names = [self.names[i] for i in order] if len(self.names) == self.n else self.names
         return PatchSet(self.vertices, self.triangles, inverse[self.tri_patch],
-                        self.rho[order], self.emission[order], names)
+                        self.rho[order], self.emission[order], names, self.back_of)
 
     def emitters(self) -> np.ndarray:
         """Indices of patches that emit in any channel."""

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import formfactors, probes
+from . import backsides, formfactors, probes
 from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
 from .gather import NearContact, gather_irradiance
@@ -53,9 +53,12 @@ class BakeError(RuntimeError):
 # -- form factors ------------------------------------------------------------------
 @dataclass(frozen=True)
 class Geometry:
-    """What the geometry alone decides: form factors, the ray caster of the same
-    triangles, which patches are covered by a nearby back side, and notes."""
+    """What the geometry alone decides: the patches solved for (the given ones, then a
+    back patch for each face whose back rays reach: ``core.backsides``), their form
+    factors, the ray caster of their traced triangles, which patches are covered by a
+    nearby back side, and notes."""
 
+    patches: object  # PatchSet
     form_factors: object  # formfactors.FormFactors
     caster: RayCaster
     covered: np.ndarray  # (n,) bool
@@ -108,24 +111,37 @@ def _memory_refusal():
 
 def form_factors(patches, settings, *, progress=None) -> Geometry:
     """Form factors of ``patches`` per ``settings`` (``BakeSettings``), from the disk
-    cache when it holds them, with the covered patches and the flipped-normal notes."""
+    cache when it holds them, with the covered patches and the flipped-normal notes.
+
+    Faces whose back rays reach from the open get a back patch first (``backsides``):
+    the stages after this one take ``Geometry.patches``, which are then more than
+    ``patches`` (the same object when no back is reached)."""
     kw = dict(estimator=settings.estimator, rays_per_patch=settings.rays_per_patch,
               reciprocity=settings.reciprocity, storage=settings.storage,
               memory_budget=settings.memory_budget_bytes)
     with _memory_refusal():
         formfactors.plan_form_factors(patches, **kw)  # before even the caster is built
-    caster = RayCaster(patches.vertices, patches.triangles)
+    caster = backsides.ray_caster(patches)
+    notes = []  # a damaged cache entry, replaced; the back sides
+    if patches.back_of is None:
+        faces = np.flatnonzero(backsides.reached(patches, caster, seed=settings.seed))
+        if len(faces):
+            patches = backsides.with_back_sides(patches, faces)
+            caster = backsides.ray_caster(patches)
+            notes.append(f"{len(faces)} faces reflect light from their back side too (it is "
+                         "reached from outside: single-plane surfaces)")
+            with _memory_refusal():
+                formfactors.plan_form_factors(patches, **kw)
 
     def compute():
         with _memory_refusal():
             return formfactors.compute_form_factors(patches, seed=settings.seed,
                                                     caster=caster, progress=progress, **kw)
 
-    notes = []  # a damaged cache entry, replaced
     ff, hit = cached_form_factors(patches, compute, cache_dir=settings.cache_dir or None,
                                   settings=settings.form_factor_key(), notes=notes)
     prim, back, dist = probes.back_probes(patches, patches.centroid, patches.normal, caster)
-    return Geometry(ff, caster, probes.covered(patches, back, dist),
+    return Geometry(patches, ff, caster, probes.covered(patches, back, dist),
                     "disk cache" if hit else "computed",
                     tuple(notes + probes.facing_notes(patches, prim, back)))
 
@@ -568,7 +584,7 @@ def _level(patches, objects, light, settings, geometry, boost, progress):
     say = progress or (lambda phase, f: None)
     if geometry is None:
         geometry = form_factors(patches, settings, progress=lambda f: say("form factors", f))
-    ff = geometry.form_factors
+    patches, ff = geometry.patches, geometry.form_factors  # back sides included
     em = emission(patches, ff, geometry.caster, light, samples=settings.lamp_samples(
         ff.rays_per_patch), seed=settings.seed)
     sys_ = system(patches, ff, em)
@@ -645,7 +661,8 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         records.append(level_record(level, time.perf_counter() - start, patches.n, est))
         # What the next level would be.
         parent_B = None if prev is None else prev["reflected"][prev["parent"]]
-        ind, contact = refine.indicators(patches, geometry.caster, light.lamps, sol.reflected,
+        front = sol.reflected[:patches.n]  # the back patches follow the fronts
+        ind, contact = refine.indicators(patches, geometry.caster, light.lamps, front,
                                          parent_reflected=parent_B, seed=settings.seed + level)
         chosen = refine.choose(patches, ind, contact, target, min_size=0.0)
         tris = np.bincount(patches.tri_patch, minlength=patches.n)[chosen]
@@ -671,7 +688,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             break
         if noisy and boost < _MAX_BOOST:
             boost *= 2
-        prev = {"corners": C, "noise": noise, "reflected": sol.reflected, "change": change}
+        prev = {"corners": C, "noise": noise, "reflected": front, "change": change}
         if len(chosen):
             patches, objects, prev["parent"] = refine.split(patches, objects, chosen)
             geometry = None
@@ -794,7 +811,7 @@ def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=No
         p1 = min(m, p0 + step)
         dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
         prim = caster.trace_local(np.repeat(lifted[p0:p1], K, axis=0), dirs)
-        col = _row_seen(prim, dirs, hits, n).astype(np.int64)
+        col = _row_seen(prim, dirs, hits).astype(np.int64)
         escaped = col == n + 1
         col[escaped] = n + bin_index(dirs[escaped])
         keep = col != n  # a back side: black

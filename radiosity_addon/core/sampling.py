@@ -57,15 +57,19 @@ def tangent_frames(normals):
     return np.stack([t, b, n], axis=1)
 
 
-def hit_table(tri_normal, tri_patch, miss):
+def hit_table(tri_normal, tri_patch, miss, back=None):
     """(nt + 1, 4) int32, one row per triangle for a single ``np.take`` per hit: its
     normal (nt, 3) as float32 bits and its patch. The last row, which a miss's index -1
-    picks, has a zero normal (no side) and ``miss``."""
+    picks, has a zero normal (no side) and ``miss``. With ``back`` (nt,), the row a hit
+    on each triangle's back takes (``backsides.back_rows``), a fifth column."""
     nt = len(tri_patch)
-    table = np.zeros((nt + 1, 4), np.int32)
+    table = np.zeros((nt + 1, 4 if back is None else 5), np.int32)
     table[:nt, :3] = np.asarray(tri_normal, np.float32).view(np.int32)
     table[:nt, 3] = tri_patch
     table[nt, 3] = miss
+    if back is not None:
+        table[:nt, 4] = back
+        table[nt, 4] = miss
     return table
 
 

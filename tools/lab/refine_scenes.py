@@ -71,6 +71,7 @@ def floor_and_box(face=0.5, gap=0.01):
 def bake(patches, meshes, light, settings):
     """Written corner values and weights of one bake on ``patches`` (no refinement)."""
     g = pipeline.form_factors(patches, settings)
+    patches = g.patches  # back sides included
     em = pipeline.emission(patches, g.form_factors, g.caster, light,
                            samples=settings.lamp_samples(), seed=settings.seed)
     sys_ = pipeline.system(patches, g.form_factors, em)

@@ -2,9 +2,9 @@
 
 F_ij = (rays from i whose first hit is the front of j) / (rays shot from i). Rays that
 hit nothing left the scene: their fraction is the patch's view of the sky, also kept per
-direction bin (``skydirs``). Rays that hit the back of a surface are absorbed there
-(one-sided surfaces) and counted in ``stats["back_hits"]``, unless they started inside a
-closed object (the part of a floor patch under a box): those are dropped and the row is
+direction bin (``skydirs``). Rays that hit the back of a surface count for its back
+patch where it has one (``backsides``), else are absorbed there (one-sided surfaces),
+counted in ``stats["back_hits"]``, unless they started inside a closed object (the part of a floor patch under a box): those are dropped and the row is
 the fraction of the rest (``FormFactors.open``, ``stats["dropped"]``).
 """
 
@@ -16,9 +16,8 @@ from contextlib import closing
 
 import numpy as np
 
-from .. import probes, skydirs
+from .. import backsides, probes, skydirs
 from ..matrix import DenseMatrix
-from ..raycast import RayCaster
 from ..sampling import RaySampler, Workspace, hit_table
 from ..sparse import CSRMatrix
 from .result import FormFactors
@@ -60,7 +59,7 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     if storage not in ("dense", "csr"):
         raise ValueError(f"storage must be 'dense' or 'csr', not {storage!r}")
     t0 = time.perf_counter()
-    caster = caster or RayCaster(patches.vertices, patches.triangles)
+    caster = caster or backsides.ray_caster(patches)
     shooter = _Shooter(patches, int(rays_per_patch), seed, caster, storage)
     n, N = patches.n, shooter.N
     batches = _batches(shooter.sampler, N, caster.threads)
@@ -149,6 +148,8 @@ class _Shooter:
         # normal for most rays.
         self.hit_table = hit_table(self.sampler.tri_normal.T, patches.tri_patch, self.MISS)
         self.column = np.ascontiguousarray(self.hit_table[:, 3], dtype=keys)
+        # Per triangle the column a hit on its back counts in: its back patch, or BACK.
+        self.back_column = backsides.back_rows(patches, self.BACK)
         # Key offset of every ray of a batch: its patch's row times the row width.
         self.row_key = np.repeat(np.arange(step, dtype=keys) * self.width, per_patch)
         self.F = np.zeros((n, n), np.float32) if storage == "dense" else None
@@ -185,7 +186,8 @@ class _Shooter:
         the surface (towards the ray's azimuth) tells them apart. Inside a box standing
         on the floor it meets the box's wall from within (a back again); under a table
         top, or in the gap between a ceiling and a lamp hanging just below it, it runs
-        out into the room.
+        out into the room. A probe meeting the back of a face with a back patch
+        (``backsides``: reached from the open) ran into no object either.
         """
         nrm = self.sampler.frames[rows, 2].astype(np.float32)
         t = d - (d * nrm).sum(axis=1, keepdims=True) * nrm
@@ -193,8 +195,9 @@ class _Shooter:
         # A ray along the normal has no azimuth: use the frame's first tangent.
         t = np.where(length > 1e-3, t / np.maximum(length, 1e-30),
                      self.sampler.frames[rows, 0].astype(np.float32))
-        return probes.first_hits(self.caster, np.ascontiguousarray(o),
-                                 np.ascontiguousarray(t), local=True)[1]
+        prim, back, _ = probes.first_hits(self.caster, np.ascontiguousarray(o),
+                                          np.ascontiguousarray(t), local=True)
+        return back & (self.back_column[prim] == self.BACK)
 
     def _hits_back(self, prim, d):
         """Whether rays ``d`` that hit triangles ``prim`` met their back (a miss: no)."""
@@ -248,7 +251,8 @@ class _Shooter:
             back = np.flatnonzero(self._facing(hit, d, ws) > 0.0)
         if len(back):
             inside = self._inside(p0 + back // N, o[back], d[back])
-            key[back] = back // N * W + np.where(inside, self.DROPPED, self.BACK)
+            key[back] = back // N * W + np.where(inside, self.DROPPED,
+                                                 self.back_column[prim[back]])
         if N < self.N:  # a part of one patch's rays: ``merge`` makes its row
             esc = np.flatnonzero(prim < 0)
             return (np.bincount(key, minlength=W),
