@@ -131,3 +131,29 @@ def build(context, patch_size=None, thick=False):
     bg.inputs["Color"].default_value = (*SKY, 1.0)
     bg.inputs["Strength"].default_value = 1.0
     return meshes
+
+
+def save_blend(path, thick=False, patch_size=0.25):
+    """Write the scene to a new .blend at ``path`` (for ``compare_cycles.py --scene``)."""
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    build(bpy.context, patch_size, thick)
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+
+def table(settings, patch_size=0.25):
+    """Markdown rows: the shading device's written light (mean of its corners' RGB) under
+    the single-plane wall without and with back patches and under the thick wall."""
+    runs = {"single-plane, backs absorb (as before)": (False, False),
+            "single-plane, back patches": (False, True), "thick wall": (True, True)}
+    light_of = {k: device_light(thick, settings, patch_size=patch_size, both_sides=both)
+                for k, (thick, both) in runs.items()}
+    ref = light_of["thick wall"][0]
+    rows = ["| wall | patches | device top | vs thick | device's other faces | vs thick |",
+            "|---|---|---|---|---|---|"]
+    for k, (out, n) in light_of.items():
+        top, rest = out["DeviceTop"].mean(), out["Device"].mean()
+        rows.append(f"| {k} | {n} | {top:.4f} | {100 * (top / ref['DeviceTop'].mean() - 1):+.1f}% "
+                    f"| {rest:.4f} | {100 * (rest / ref['Device'].mean() - 1):+.1f}% |")
+    return "\n".join(rows)
