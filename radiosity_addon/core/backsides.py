@@ -24,8 +24,11 @@ from .raycast import RayCaster
 from .sampling import RaySampler
 
 # Probe rays per patch, cosine-distributed like the form factors' own: a back side that
-# fewer than ``MIN_HITS`` of them reach matters too little to be solved for.
+# fewer than ``MIN_HITS`` of them reach matters too little to be solved for. A first
+# pass of ``SCOUT_RAYS`` finds whether any back is reached at all: a closed scene (no
+# back patch) pays only that.
 PROBE_RAYS = 64
+SCOUT_RAYS = 8
 MIN_HITS = 2
 # Probe rays per batch (as the shooter's).
 _BATCH_RAYS = 1 << 16
@@ -78,6 +81,14 @@ def reached(patches, caster, *, rays=PROBE_RAYS, seed=0) -> np.ndarray:
     """
     if patches.back_of is not None:
         raise ValueError("these patches have back sides already")
+    one_sided = (patches.emission > 0).any(axis=1)
+    if not _open_back_hits(patches, caster, min(rays, SCOUT_RAYS), seed + 1)[~one_sided].any():
+        return np.zeros(patches.n, dtype=bool)
+    return (_open_back_hits(patches, caster, rays, seed) >= MIN_HITS) & ~one_sided
+
+
+def _open_back_hits(patches, caster, rays, seed):
+    """(n,) how many of ``rays`` rays from every patch hit each face's back from the open."""
     n = patches.n
     rng = np.random.default_rng(seed)
     sampler = RaySampler(patches, rays, caster.shift, caster.tri_offset, rng.random())
@@ -93,16 +104,14 @@ def reached(patches, caster, *, rays=PROBE_RAYS, seed=0) -> np.ndarray:
 
     found = list(caster.map(batch, sampler.runs(max(1, _BATCH_RAYS // rays))))
     source, prim, origin, x = (np.concatenate(a) for a in zip(*found))
-    out = np.zeros(n, dtype=bool)
     if not len(prim):
-        return out
+        return np.zeros(n, np.int64)
     # Both ends of the ray in the open: behind the face hit, and before the one shot from.
     behind = -caster.tri_normal[prim].astype(np.float64)
     ends = [(x, behind), (origin, patches.normal[source])]
     open_ = np.logical_and.reduce([probes.back_probes(patches, p, nrm, caster)[1]
                                    .reshape(5, -1).sum(axis=0) < 3 for p, nrm in ends])
-    count = np.bincount(patches.tri_patch[prim[open_]], minlength=n)
-    return (count >= MIN_HITS) & ~(patches.emission > 0).any(axis=1)
+    return np.bincount(patches.tri_patch[prim[open_]], minlength=n)
 
 
 def with_back_sides(patches, faces) -> PatchSet:

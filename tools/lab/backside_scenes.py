@@ -15,7 +15,6 @@ from __future__ import annotations
 import numpy as np
 
 from radiosity_addon.core import pipeline
-from radiosity_addon.core.backsides import with_back_sides
 from radiosity_addon.core.lamps import Lamp
 from tools.lab import refine_scenes
 from tools.lab.cornell import SceneObject, grid, merge
@@ -88,6 +87,8 @@ def device_light(thick, settings, *, patch_size=0.25, both_sides=True):
     """One bake: ({object name: area-weighted mean of its written corner values (3,)},
     the number of patches solved for). ``both_sides=False`` bakes as before back sides
     existed (every back absorbs)."""
+    from radiosity_addon.core.backsides import with_back_sides
+
     objects = building_objects(patch_size, thick)
     patches, meshes = refine_scenes.scene(objects)
     if not both_sides:  # back sides decided: none
@@ -131,6 +132,24 @@ def build(context, patch_size=None, thick=False):
     bg.inputs["Color"].default_value = (*SKY, 1.0)
     bg.inputs["Strength"].default_value = 1.0
     return meshes
+
+
+def closed_scenes_corners(path):
+    """Write to ``path`` (.npz) the corner values the core bake writes on closed scenes
+    (the Cornell box, the window room, the floor and box, the window-table room) with a
+    point lamp and a world, 128 rays, shooting: run at two commits, they must be equal.
+    Uses only what commit da41743 has, so it runs in a checkout of it too."""
+    from radiosity_addon.core.settings import BakeSettings
+    from tools.lab import accuracy_scenes, cornell, window_room
+
+    settings = BakeSettings(rays_per_patch=128, estimator="shooting")
+    lamp = Lamp("POINT", (1.0, 1.0, 1.0), 400.0, position=(0.28, -0.28, 0.4), radius=0.05)
+    lt = pipeline.Light([lamp], np.array([0.1, 0.1, 0.1]))
+    cases = {"cornell": cornell.cornell_box(0.1), "window_room": window_room.window_room(0.5),
+             "floor_and_box": refine_scenes.floor_and_box(),
+             "window_table": accuracy_scenes.window_table_objects(0.5)}
+    np.savez(path, **{name: refine_scenes.bake(*refine_scenes.scene(objects), lt, settings)[0]
+                      for name, objects in cases.items()})
 
 
 def save_blend(path, thick=False, patch_size=0.25):
