@@ -127,7 +127,8 @@ def build(context, patch_size=None, thick=False):
     collection.objects.link(ob)
     world = context.scene.world or bpy.data.worlds.new("World")
     context.scene.world = world
-    world.use_nodes = True
+    if world.node_tree is None:
+        world.use_nodes = True
     bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
     bg.inputs["Color"].default_value = (*SKY, 1.0)
     bg.inputs["Strength"].default_value = 1.0
