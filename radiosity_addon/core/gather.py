@@ -9,10 +9,10 @@ point, each taking the outgoing radiance of what it hits,
 
 with L the radiance of the patch whose front the ray hits, on a back side that of the
 face's back patch (``core.backsides``) or 0 where it has none (absorbed), and the
-uniform world radiance for rays that leave the scene. The directions of a point are a 2-D Fibonacci lattice
-(``sampling.padded_points``), Malley-mapped and randomly shifted per point (the
-elevation per ray, the azimuth as a turn of the point's frame), so each point's rays
-are stratified over its hemisphere while points stay independent.
+uniform world radiance for rays that leave the scene. The directions of a point are a
+2-D Fibonacci lattice (``sampling.padded_points``), Malley-mapped and randomly shifted
+per point (the elevation per ray, the azimuth as a turn of the point's frame), so each
+point's rays are stratified over its hemisphere while points stay independent.
 
 Near contact a patch's mean is wrong for the point a ray hits: under a box standing
 1 cm above a sunlit floor, the floor patch seen is half in the sun, and its mean leaks
@@ -65,7 +65,8 @@ def gather_rays(patches, points, normals, caster, rays, seed):
     shift = rng.random(m).astype(np.float32)
     frames = turned(tangent_frames(normals), 2.0 * np.pi * rng.random(m)).astype(np.float32)
     cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
-    # Per triangle its normal and the row it shows from the front; a miss takes the last.
+    # Per triangle its normal and the rows it shows from the front and from the back; a
+    # miss takes the last.
     v = patches.vertices[patches.triangles]
     hits = hit_table(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), patches.tri_patch,
                      patches.n + 1, backsides.back_rows(patches, patches.n))

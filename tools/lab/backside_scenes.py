@@ -6,8 +6,8 @@ modelled for its interior is, and its south wall (y = 0) has a window (x in [1, 
 [1.2, 2.4]). Under the window, outside, a shading device (a slab 3 m wide, 1 m deep and
 0.1 m thick, its top 1.1 m above the ground) stands against the wall. ``thick=True``
 makes the south wall a 0.2 m slab with its outer face still at y = 0, closed but for its
-bottom on the ground: two-sided by construction. A sun from the south-south-east, 35 degrees high, and a uniform sky light
-it. Nothing is coplanar with anything else.
+bottom on the ground: two-sided by construction. A sun from the south-south-east, 35
+degrees high, and a uniform sky light it. Nothing is coplanar with anything else.
 """
 
 from __future__ import annotations

@@ -3,9 +3,10 @@
 F_ij = (rays from i whose first hit is the front of j) / (rays shot from i). Rays that
 hit nothing left the scene: their fraction is the patch's view of the sky, also kept per
 direction bin (``skydirs``). Rays that hit the back of a surface count for its back
-patch where it has one (``backsides``), else are absorbed there (one-sided surfaces),
-counted in ``stats["back_hits"]``, unless they started inside a closed object (the part of a floor patch under a box): those are dropped and the row is
-the fraction of the rest (``FormFactors.open``, ``stats["dropped"]``).
+patch where it has one (``backsides``), else are absorbed there (one-sided surfaces)
+and counted in ``stats["back_hits"]``, unless they started inside a closed object (the
+part of a floor patch under a box): those are dropped and the row is the fraction of
+the rest (``FormFactors.open``, ``stats["dropped"]``).
 """
 
 from __future__ import annotations
