@@ -8,6 +8,7 @@ import pytest
 
 from radiosity_addon.core import backsides, pipeline
 from radiosity_addon.core.formfactors import shoot
+from radiosity_addon.core.gather import gather_irradiance
 from radiosity_addon.core.polygon_ff import patch_pair_form_factors
 from radiosity_addon.core.settings import BakeSettings
 from tools.lab import accuracy_scenes, backside_scenes, cornell, refine_scenes, window_room
@@ -75,3 +76,21 @@ def test_single_plane_wall_lights_the_shading_device_as_a_thick_one():
     for name in ("DeviceTop", "Device"):
         assert abs(single[name].mean() / thick[name].mean() - 1) < 0.02
         assert before[name].mean() < 0.9 * thick[name].mean()
+
+
+def test_the_gather_sees_back_patches_as_its_matrix_does():
+    """Under a plate, the floor's gathered light comes from the plate's back patch; the
+    daylight frames' gather matrix takes the same rays to the same columns."""
+    patches = cornell.to_patches([_plate("Floor", 0.0, 4.0, 4), _plate("Plate", 0.5, 1.0, 1)])
+    g = pipeline.form_factors(patches, SETTINGS)
+    P = g.patches
+    B = np.zeros((P.n, 3))
+    B[-1] = 1.0  # only the underside shines
+    points = np.array([[0.0, 0.0, 0.0], [1.5, 1.5, 0.0]])
+    normals = np.tile([0.0, 0.0, 1.0], (2, 1))
+    H = gather_irradiance(points, normals, P, g.caster, B, rays=1024)
+    M = pipeline.gather_matrix(P, points, normals, g.caster, rays=1024)
+    np.testing.assert_allclose(M.irradiance(B), H, rtol=1e-5)
+    # 0.5 m under the centre of a 1 m square of unit radiance: pi F = 1.741 (exact);
+    # far from it, much less.
+    assert abs(H[0, 0] - 1.741) < 0.05 and H[1, 0] < 0.5
