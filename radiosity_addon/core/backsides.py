@@ -6,8 +6,8 @@ top of one plane, seen from below) gets a second patch: its triangles reversed, 
 reflectivity, no emission (mesh emitters stay one-sided, as in Cycles' comparison bake).
 It shoots, receives lamps, emitters, the sun and the sky, and is seen by the gather like
 any patch; it is never written (a corner has one colour: its front's). A face whose back
-only the inside of a closed object sees (a box's walls, a closed room's) gets none, so a
-closed scene is solved exactly as before.
+no ray from the open reaches (a closed room's walls, a box's) gets none, so a closed
+scene is solved exactly as before.
 
 The ray caster keeps one triangle per face, the front (traced) ones: a hit on a traced
 triangle's back counts for its back patch where it has one (``back_rows``), else it is
@@ -38,11 +38,6 @@ def traced(patches) -> int:
     """How many of ``patches``' triangles the ray caster holds (the first ones)."""
     return len(patches.triangles) if patches.back_of is None else int(
         (patches.back_of < 0).sum())
-
-
-def front_count(patches) -> int:
-    """How many patches are front sides (the first ones; back patches follow)."""
-    return int(patches.tri_patch[:traced(patches)].max()) + 1
 
 
 def ray_caster(patches) -> RayCaster:

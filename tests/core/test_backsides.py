@@ -38,7 +38,7 @@ def test_closed_scenes_get_no_back_patches(objects):
 def test_back_patches_reverse_their_faces():
     patches = cornell.to_patches([_plate("Floor", 0.0, 2.0, 2), _plate("Plate", 0.5, 1.0, 1)])
     both = backsides.with_back_sides(patches, [4])
-    assert both.n == 6 and backsides.front_count(both) == 5
+    assert both.n == 6 and (both.tri_patch[:len(patches.triangles)] < 5).all()
     assert backsides.traced(both) == len(patches.triangles)
     np.testing.assert_allclose(both.normal[5], -patches.normal[4])
     np.testing.assert_allclose(both.area[5], patches.area[4])
