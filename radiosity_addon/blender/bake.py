@@ -210,7 +210,7 @@ class BakeJob:
     def _form_factors(self, _):
         self.progress("form factors", 0.0)
         key = pipeline.geometry_key(self.patches, self.settings)
-        self.geometry = _STORE.get(key)
+        self.geometry = _STORE.get(key, self.scene.patches)
         if self.geometry is None:
             if self.mode == "resolve":
                 raise BakeError("no stored form factors match this scene: its geometry or "

@@ -128,3 +128,13 @@ def with_back_sides(patches, faces) -> PatchSet:
                     np.concatenate([patches.rho, patches.rho[faces]]),
                     np.concatenate([patches.emission, np.zeros((len(faces), 3))]),
                     names, np.concatenate([np.full(nt, -1, np.int64), tris]))
+
+
+def like(patches, solved) -> PatchSet:
+    """``patches`` (no back sides) with the back patches of ``solved``, which are patches
+    of the same geometry with back sides found before: the materials are ``patches``'
+    (a re-solve after a material change keeps the form factors)."""
+    if solved.back_of is None:
+        return patches
+    back = solved.back_of >= 0
+    return with_back_sides(patches, solved.tri_patch[solved.back_of[back]])

@@ -80,11 +80,14 @@ class FormFactorStore:
     def __init__(self):
         self._key, self._geometry = None, None
 
-    def get(self, key):
-        """The stored ``Geometry`` (source "memory", no notes) if ``key`` matches, else None."""
+    def get(self, key, patches):
+        """The stored ``Geometry`` (source "memory", no notes) if ``key`` matches, else
+        None; its patches are ``patches`` (as read: their materials may have changed) with
+        the stored back sides."""
         if self._geometry is None or key != self._key:
             return None
-        return replace(self._geometry, source="memory", notes=())
+        return replace(self._geometry, source="memory", notes=(),
+                       patches=backsides.like(patches, self._geometry.patches))
 
     def put(self, key, geometry):
         self._key, self._geometry = key, geometry

@@ -94,3 +94,18 @@ def test_the_gather_sees_back_patches_as_its_matrix_does():
     # 0.5 m under the centre of a 1 m square of unit radiance: pi F = 1.741 (exact);
     # far from it, much less.
     assert abs(H[0, 0] - 1.741) < 0.05 and H[1, 0] < 0.5
+
+
+def test_the_memory_store_keeps_the_back_sides_with_new_materials():
+    objects = [_plate("Floor", 0.0, 4.0, 4), _plate("Plate", 0.5, 1.0, 1)]
+    patches = cornell.to_patches(objects)
+    g = pipeline.form_factors(patches, SETTINGS)
+    store = pipeline.FormFactorStore()
+    key = pipeline.geometry_key(patches, SETTINGS)
+    store.put(key, g)
+    objects[1].base_color = (0.9, 0.1, 0.1)
+    repainted = cornell.to_patches(objects)
+    got = store.get(key, repainted)
+    assert got.form_factors is g.form_factors and got.patches.n == g.patches.n
+    np.testing.assert_array_equal(got.patches.back_of, g.patches.back_of)
+    np.testing.assert_array_equal(got.patches.rho[-1], [0.9, 0.1, 0.1])

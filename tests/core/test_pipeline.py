@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from radiosity_addon.core import daylight, pipeline
+from radiosity_addon.core import backsides, daylight, pipeline
 from radiosity_addon.core.settings import BakeSettings
 from radiosity_addon.core.system import RadiositySystem
 from tools.lab import cornell
@@ -55,13 +55,13 @@ def test_store_gives_back_memory_geometry_without_notes(box):
     patches, settings, g = box
     store = pipeline.FormFactorStore()
     key = pipeline.geometry_key(patches, settings)
-    assert store.get(key) is None
+    assert store.get(key, patches) is None
     store.put(key, g)
-    got = store.get(key)
+    got = store.get(key, patches)
     assert got.source == "memory" and got.notes == () and got.form_factors is g.form_factors
     assert store.describe()["settings"]["rays_per_patch"] == 128
     other = pipeline.geometry_key(patches, BakeSettings(rays_per_patch=64))
-    assert store.get(other) is None
+    assert store.get(other, patches) is None
 
 
 def test_a_memory_refusal_comes_before_the_ray_caster_is_built(box, monkeypatch):
@@ -70,7 +70,7 @@ def test_a_memory_refusal_comes_before_the_ray_caster_is_built(box, monkeypatch)
     def no_caster(*args, **kw):
         raise AssertionError("the ray caster was built before the memory plan refused")
 
-    monkeypatch.setattr(pipeline, "RayCaster", no_caster)
+    monkeypatch.setattr(backsides, "RayCaster", no_caster)
     tight = BakeSettings(rays_per_patch=128, estimator="shooting", storage="dense",
                          memory_budget=0.001)
     with pytest.raises(pipeline.BakeError, match="Memory Budget|memory"):
