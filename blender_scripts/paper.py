@@ -42,7 +42,7 @@ from radiosity_addon.core.plot import save_line_plot  # noqa: E402
 from radiosity_addon.core.raycast import RayCaster  # noqa: E402
 from radiosity_addon.core.system import RadiositySystem  # noqa: E402
 from tools.lab import spectrum  # noqa: E402
-from tools.lab.sphere_room import CASES, sphere_in_room, surface_groups  # noqa: E402
+from tools.lab.sphere_room import CASES, RHO_BOUNDS, SURFACES, sphere_in_room  # noqa: E402
 
 #: The report's stopping test, and the other tolerances the tables read off histories.
 REPORT_TOL = 1e-3
@@ -175,14 +175,22 @@ def prepare_case(case, args):
 
 
 def fit_case(case, args):
-    """Fit one rho per surface of ``case`` to the report's extremes (see ``CASES``)."""
+    """Fit one rho per surface of ``case`` to the report's extremes (see ``CASES``).
+
+    ``args.mean`` is ``area`` (the report's rho_avg) or ``patches`` (a plain mean over
+    patches, to test that reading of it).
+    """
     patches, meta = sphere_in_room(case, args.grid, args.sphere_patches, uniform=True)
     F, _ = form_factors(patches, args.rays, args.seed, args.cache)
+    weight = None if args.mean == "area" else np.ones(patches.n)
     t0 = time.perf_counter()
-    fit = spectrum.fit_reflectances(F, patches.area, surface_groups(meta["surface"]),
-                                    meta["rho_avg"], CASES[case]["report"], seed=args.seed)
+    fit = spectrum.fit_reflectances(F, patches.area, meta["surface"], meta["rho_avg"],
+                                    CASES[case]["report"], mean_weight=weight,
+                                    lo=RHO_BOUNDS[0], top=RHO_BOUNDS[1], seed=args.seed)
+    rho = np.array([fit["rho"][s] for s in meta["surface"]])
     return dict(fit, case=case, report=CASES[case]["report"], rho_avg=meta["rho_avg"],
-                seconds=time.perf_counter() - t0)
+                mean=args.mean, area_mean=float(patches.area @ rho / patches.area.sum()),
+                patch_mean=float(rho.mean()), seconds=time.perf_counter() - t0)
 
 
 def solve_once(system, reference, name, tol):
@@ -419,7 +427,7 @@ def tables_markdown(results, tables, command):
             f" | {s['skew']:.2g} | {r['reciprocity']['max_rA']:.2g} "
             f"| {f['rays_per_patch']} rays/patch, {f['seconds']:.2f} s |")
     lines += ["", "### Extreme eigenvalues: the report's and ours", "",
-              "Ours with the case's rho per surface (walls / floor / ceiling / light / sphere), "
+              "Ours with the case's rho per surface (" + " / ".join(SURFACES) + "), "
               "and with rho_avg on every patch. Difference: ours over the report's, minus 1.",
               "", "| case | rho per surface | lambda_min (report) | lambda_min | difference "
               "| lambda_max (report) | lambda_max | difference | uniform lambda_min "
@@ -431,8 +439,7 @@ def tables_markdown(results, tables, command):
         for ref, ours in zip(rep, (s["lambda_min"], s["lambda_max"])):
             cells += ([f"{ref:.4g}", f"{ours:.4f}", f"{ours / ref - 1:+.1%}"] if ref else
                       ["-", f"{ours:.4f}", "-"])
-        rho = " / ".join(f"{s['rho'][k]:.3f}" for k in ("walls", "floor", "ceiling", "light",
-                                                       "sphere"))
+        rho = " / ".join(f"{s['rho'][k]:.3f}" for k in SURFACES)
         lines.append(f"| {r['case']} | {rho} | " + " | ".join(cells) + f" | "
                      f"{s['uniform']['lambda_min']:.4f} | {s['uniform']['lambda_max']:.4f} |")
     lines += ["", "### Bounds when rho varies: sphere at rho_avg / 2, room solved for rho_avg",
@@ -461,7 +468,8 @@ def tables_markdown(results, tables, command):
 def build_blender_scene(case, grid=12, sphere_patches=128):
     """Add the case's scene to the current bpy scene: one object per surface.
 
-    Objects Walls, Floor, Ceiling, Light and Sphere, one polygon per patch, so the add-on
+    Objects Floor, Ceiling, Wall_x-, Wall_x+, Wall_y-, Wall_y+, Light and Sphere (the
+    ``SURFACES``), one polygon per patch, so the add-on
     reads back the same patches; materials are Principled BSDFs with the surface's grey
     rho as base colour and E as emission strength.
     """
@@ -469,7 +477,7 @@ def build_blender_scene(case, grid=12, sphere_patches=128):
 
     patches, meta = sphere_in_room(case, grid, sphere_patches)
     objects = []
-    group = surface_groups(meta["surface"])
+    group = np.array(meta["surface"])
     for surface in dict.fromkeys(group):
         mask = group == surface
         name = surface.capitalize()
@@ -515,7 +523,10 @@ def main(argv=None):
     parser.add_argument("--blend", type=Path, help="only write the first case as this .blend")
     parser.add_argument("--fit", action="store_true",
                         help="only fit each case's rho per surface to the report's extremes "
-                             "and write OUT/fit.json")
+                             "and write OUT/fit.json (OUT/fit_patches.json for --mean patches)")
+    parser.add_argument("--mean", choices=("area", "patches"), default="area",
+                        help="with --fit: the mean kept at rho_avg, area-weighted (the "
+                             "report's) or plain over patches")
     args = parser.parse_args(argv)
     unknown = set(args.cases) - set(CASES)
     if unknown:
@@ -528,11 +539,13 @@ def main(argv=None):
     if args.fit:
         fits = [fit_case(c, args) for c in args.cases if CASES[c]["report"]]
         for f in fits:
-            print(f"case {f['case']}: lambda {f['lambda_min']:.4f} {f['lambda_max']:.4f} "
-                  f"(report {f['report'][0]} {f['report'][1]}, error {f['error']:.1%}), rho "
-                  + ", ".join(f"{k} {v:.3f}" for k, v in f["rho"].items()), flush=True)
+            print(f"case {f['case']}: lambda_min {f['lambda_min']:.4f} ({f['errors'][0]:+.1%}"
+                  f" of {f['report'][0]}), lambda_max {f['lambda_max']:.4f} "
+                  f"({f['errors'][1]:+.1%} of {f['report'][1]}), {f['seconds']:.1f} s; rho "
+                  + ", ".join(f"{k} {f['rho'][k]:.4f}" for k in SURFACES), flush=True)
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "fit.json").write_text(json.dumps(fits, indent=1) + "\n")
+        name = "fit.json" if args.mean == "area" else "fit_patches.json"
+        (args.out / name).write_text(json.dumps(fits, indent=1) + "\n")
         return fits
 
     command = "python blender_scripts/paper.py" + "".join(f" {a}" for a in (argv or sys.argv[1:]))

@@ -12,7 +12,7 @@ import pytest
 
 from radiosity_addon.core import solvers
 from tools.lab import spectrum
-from tools.lab.sphere_room import CASES, SURFACES, sphere_in_room, surface_groups
+from tools.lab.sphere_room import CASES, RHO_BOUNDS, SURFACES, sphere_in_room
 
 SCRIPT = Path(__file__).resolve().parents[2] / "blender_scripts" / "paper.py"
 
@@ -47,19 +47,18 @@ def test_scene_matches_the_report(case):
 @pytest.mark.parametrize("case", list(CASES))
 @pytest.mark.parametrize("grid, sphere", [(12, 128), (4, 32)])
 def test_rho_per_surface_keeps_rho_avg(case, grid, sphere):
-    """The fitted rho hold at any resolution: the walls absorb the change in areas."""
+    """The fitted rho hold at any resolution: one common shift absorbs the change in areas."""
     p, meta = sphere_in_room(case, grid, sphere)
     assert _rho_avg(p) == pytest.approx(CASES[case]["rho_avg"], abs=1e-12)
-    group = surface_groups(meta["surface"])
+    group = np.array(meta["surface"])
     assert set(group) == set(SURFACES)
     fitted = CASES[case]["rho"] or dict.fromkeys(SURFACES, CASES[case]["rho_avg"])
     for s in SURFACES:
         assert np.all(p.rho[group == s, 0] == meta["rho"][s])
-        if s != "walls":
-            assert meta["rho"][s] == fitted[s]
-    if grid == 12:
-        assert meta["rho"]["walls"] == pytest.approx(fitted["walls"], abs=5e-4)
-    assert 0 <= p.rho.min() and p.rho.max() < 1
+        # The recorded values are rounded to 4 decimals; the shift puts them back.
+        if grid == 12:
+            assert meta["rho"][s] == pytest.approx(fitted[s], abs=1e-4)
+    assert RHO_BOUNDS[0] <= p.rho.min() and p.rho.max() <= RHO_BOUNDS[1]
     flat = sphere_in_room(case, grid, sphere, uniform=True)[0]
     assert np.all(flat.rho == CASES[case]["rho_avg"])
 
@@ -77,8 +76,8 @@ def test_cases_record_the_report():
 def test_sphere_rho_solves_the_room_for_rho_avg():
     p, meta = sphere_in_room("C", sphere_rho=0.3)
     assert _rho_avg(p) == pytest.approx(0.77)
-    assert np.all(p.rho[864:] == 0.3) and meta["rho"]["walls"] > 0.77
-    assert p.rho[meta["light"][0], 0] == meta["rho"]["walls"] == meta["rho"]["floor"]
+    assert np.all(p.rho[864:] == 0.3) and meta["rho"]["wall_x-"] > 0.77
+    assert p.rho[meta["light"][0], 0] == meta["rho"]["wall_y+"] == meta["rho"]["floor"]
     with pytest.raises(ValueError):
         sphere_in_room("D", sphere_rho=0.0)   # the room would need rho > 1
     with pytest.raises(ValueError):
@@ -157,6 +156,40 @@ def test_reduced_pipeline(tmp_path):
     assert again["form_factors"]["cached"] is True
 
 
+#: Cases whose recorded rho reach both of the report's extremes within 5%. In D and E no
+#: rho per surface does (docs/paper.md): lambda_min stays above the report's.
+REACHED = "ABC"
+
+
+@pytest.fixture(scope="module")
+def shot_factors(tmp_path_factory):
+    """The report's scene's form factors as ``paper.py`` shoots them: radius -> F."""
+    paper = _paper()
+    cache = tmp_path_factory.mktemp("ff")
+    return {CASES[case]["radius"]:
+            paper.form_factors(sphere_in_room(case, uniform=True)[0], 8000, 0, cache)[0]
+            for case in "AE"}
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if CASES[c]["report"]])
+def test_recorded_rho_reproduce_the_report(case, shot_factors):
+    """Part 4 of the validation: the recorded rho per surface, rho_avg kept, give the
+    report's extreme eigenvalues within 5% (lambda_max in every case, lambda_min in A-C)."""
+    p, meta = sphere_in_room(case)
+    assert _rho_avg(p) == pytest.approx(CASES[case]["rho_avg"], abs=1e-12)
+    F = shot_factors[CASES[case]["radius"]]
+    eigs = spectrum.eigenvalues(F, p.rho[:, 0], p.area)
+    lo, hi = CASES[case]["report"]
+    assert eigs[-1] == pytest.approx(hi, rel=0.05)
+    if case in REACHED:
+        assert eigs[0] == pytest.approx(lo, rel=0.05)
+    else:
+        # As close as the search got (docs/paper.md: +33% in D, +17% in E).
+        assert lo < eigs[0] < 1.35 * lo
+    # Every row of G is kept, so its density is that of F (the report's is the same in A-D).
+    assert spectrum.density(F, p.rho[:, 0]) == spectrum.density(F, np.full(p.n, 0.5))
+
+
 def test_fit_reflectances_recovers_reachable_extremes():
     """Extremes made by known rho per group are met again, with rho_avg kept."""
     F, area = _reciprocal(60, seed=4)
@@ -166,15 +199,46 @@ def test_fit_reflectances_recovers_reachable_extremes():
     a = spectrum.analyse(F, rho, area)
     rho_avg = a["rho_avg"]
     fit = spectrum.fit_reflectances(F, area, surface, rho_avg,
-                                    (a["lambda_min"], a["lambda_max"]), samples=100)
-    assert fit["error"] < 0.01
-    assert fit["lambda_min"] == pytest.approx(a["lambda_min"], rel=0.01)
-    assert fit["lambda_max"] == pytest.approx(a["lambda_max"], rel=0.01)
+                                    (a["lambda_min"], a["lambda_max"]), starts=4)
+    assert abs(fit["error"]) < 0.005
+    assert fit["lambda_min"] == pytest.approx(a["lambda_min"], rel=0.005)
+    assert fit["lambda_max"] == pytest.approx(a["lambda_max"], rel=0.005)
     got = np.array([fit["rho"][s] for s in surface])
     assert area @ got / area.sum() == pytest.approx(rho_avg, abs=1e-12)
-    assert 0 <= got.min() and got.max() <= 0.99
-    with pytest.raises(ValueError):
+    assert 0.01 <= got.min() and got.max() <= 0.99
+    # A plain mean over patches instead of the area-weighted one.
+    plain = spectrum.fit_reflectances(F, area, surface, 0.5, (a["lambda_min"], a["lambda_max"]),
+                                      mean_weight=np.ones(60), starts=2)
+    assert np.mean([plain["rho"][s] for s in surface]) == pytest.approx(0.5, abs=1e-12)
+    with pytest.raises(ValueError, match="rho_avg"):
         spectrum.fit_reflectances(F, area, surface, 1.2, (0.1, 1.5))
+    with pytest.raises(ValueError, match="target"):
+        spectrum.fit_reflectances(F, area, surface, 0.5, (1.5, 0.1))
+
+
+def test_onto_mean_is_the_nearest_point_with_that_mean():
+    w = np.array([1.0, 2.0, 3.0, 4.0])
+    r = np.array([0.0, 0.5, 0.95, 0.2])
+    out = spectrum.onto_mean(r, w, 0.6, 0.01, 0.99)
+    assert out @ w / w.sum() == pytest.approx(0.6, abs=1e-14)
+    assert 0.01 <= out.min() and out.max() <= 0.99
+    free = (out > 0.01) & (out < 0.99)
+    assert np.ptp((out - r)[free]) < 1e-14            # one common shift of the free values
+    assert np.array_equal(spectrum.onto_mean(out, w, 0.6, 0.01, 0.99), out)
+    with pytest.raises(ValueError, match="mean"):
+        spectrum.onto_mean(r, w, 0.995, 0.01, 0.99)
+
+
+def test_fit_command(tmp_path):
+    """``paper.py --fit`` on a coarse scene writes each case's fit."""
+    paper = _paper()
+    fits = paper.main(["--fit", "--out", str(tmp_path), "--cache", str(tmp_path / "cache"),
+                       "--cases", "CF", "--grid", "4", "--sphere-patches", "32",
+                       "--rays", "300"])
+    assert [f["case"] for f in fits] == ["C"]                  # F has no target
+    saved = json.loads((tmp_path / "fit.json").read_text())
+    assert saved[0]["rho"] == fits[0]["rho"] and set(saved[0]["rho"]) == set(SURFACES)
+    assert saved[0]["area_mean"] == pytest.approx(0.77, abs=1e-12)
 
 
 def test_time_to_and_thin():

@@ -139,12 +139,18 @@ def _reciprocal_part(F, area):
     return 0.5 * (W + W.T)
 
 
-def _extremes(W, rho, steps=80):
-    """lambda_min and lambda_max of S: the extreme Ritz values of ``steps`` Lanczos steps.
+def _extreme_pairs(W, rho, steps=80):
+    """The extreme eigenpairs of M = diag(sqrt rho) W diag(sqrt rho) by Lanczos.
 
     Lanczos finds the ends of a spectrum first; with full reorthogonalisation (twice)
-    80 steps give them to about 1e-9 at n ~ 1000, some 50 times faster than all n
-    eigenvalues. The start is fixed, so the fit is deterministic.
+    80 steps give them to about 1e-9 at n ~ 1000, some 10 times faster than
+    ``numpy.linalg.eigh``. The start is fixed, so the fit is deterministic.
+
+    Returns
+    -------
+    (sigma_max, v_max), (sigma_min, v_min)
+        Ritz values and unit Ritz vectors; lambda_min(G) = 1 - sigma_max and
+        lambda_max(G) = 1 - sigma_min.
     """
     d = np.sqrt(rho)
     M = d[:, None] * W * d[None, :]
@@ -166,25 +172,48 @@ def _extremes(W, rho, steps=80):
                 break
             T[j, j + 1] = T[j + 1, j] = beta
             Q[:, j + 1] = v / beta
-    w = np.linalg.eigvalsh(T[:k, :k])
-    return 1.0 - w[-1], 1.0 - w[0]
+    w, Y = np.linalg.eigh(T[:k, :k])
+    return (w[-1], Q[:, :k] @ Y[:, -1]), (w[0], Q[:, :k] @ Y[:, 0])
 
 
-def _onto_mean(r, weight, mean, top):
-    """Scale r towards 0 or towards ``top`` until its weighted mean is ``mean``."""
-    have, total = r @ weight, mean * weight.sum()
-    if have > total:
-        return r * total / have
-    return top - (top - r) * (top * weight.sum() - total) / (top * weight.sum() - have)
+def onto_mean(r, weight, mean, lo=0.0, top=0.99):
+    """The nearest r' to r (in the ``weight`` norm) with lo <= r' <= top and
+    weight . r' / sum(weight) = mean: r' = clip(r - tau, lo, top) for one shift tau.
+
+    Raises ValueError if no values in [lo, top] have that mean.
+    """
+    r, weight = np.asarray(r, dtype=np.float64), np.asarray(weight, dtype=np.float64)
+    total = mean * weight.sum()
+    if not lo * weight.sum() <= total <= top * weight.sum():
+        raise ValueError(f"no values in [{lo}, {top}] have the mean {mean}")
+    a, b = float(np.min(r - top)), float(np.max(r - lo))       # mean(a) >= total >= mean(b)
+    for _ in range(60):
+        tau = 0.5 * (a + b)
+        if np.clip(r - tau, lo, top) @ weight > total:
+            a = tau
+        else:
+            b = tau
+    # Bisection finds which values are clipped; the shift of the others is then exact.
+    out = np.clip(r - 0.5 * (a + b), lo, top)
+    free = (out > lo) & (out < top)
+    if free.any():
+        fixed = out[~free] @ weight[~free]
+        out[free] = r[free] - (r[free] @ weight[free] + fixed - total) / weight[free].sum()
+    return np.clip(out, lo, top)
 
 
-def fit_reflectances(F, area, surface, rho_avg, target, *, top=0.99, samples=300, seed=0):
+def fit_reflectances(F, area, surface, rho_avg, target, *, mean_weight=None, lo=0.01,
+                     top=0.99, starts=8, iterations=150, seed=0):
     """One grey rho per surface that keeps rho_avg and comes closest to given extremes.
 
-    Minimises max(|lambda_min / t_min - 1|, |lambda_max / t_max - 1|) over one rho per
-    surface name, subject to the area-weighted mean being ``rho_avg`` and every rho in
-    [0, top]: ``samples`` random assignments (seeded), then a compass search from the
-    best, each trial put back on the mean by ``_onto_mean``.
+    Minimises (lambda_min / t_min - 1)^2 + (lambda_max / t_max - 1)^2 over one rho per
+    surface name, with the area-weighted mean held at ``rho_avg`` and every rho in
+    [lo, top] (lo > 0 keeps every row of G, so the density of G is that of F). Projected
+    gradient descent with backtracking, from each "one dark surface" start (every other
+    surface at ``top``, that one solved for rho_avg; where the lowest lambda_min lies)
+    and from ``starts`` seeded random ones. The gradient is exact: for an eigenpair
+    (sigma, v) of M = diag(sqrt rho) W diag(sqrt rho), d sigma / d rho_i = (W u)_i^2 / sigma
+    with u = sqrt(rho) v.
 
     Parameters
     ----------
@@ -193,52 +222,77 @@ def fit_reflectances(F, area, surface, rho_avg, target, *, top=0.99, samples=300
     surface : (n,) str
         The surface each patch belongs to; one rho is fitted per distinct name.
     rho_avg : float
-        Area-weighted mean reflectance to keep.
+        Mean reflectance to keep.
     target : (float, float)
         The lambda_min and lambda_max to reach.
+    mean_weight : (n,) float, optional
+        The weights of that mean: ``area`` (the default) or, e.g., ones for a plain mean
+        over patches.
 
     Returns
     -------
     dict
-        ``rho`` (surface -> value), ``lambda_min``, ``lambda_max``, ``error`` (the
-        minimised relative error) and ``evaluations``.
+        ``rho`` (surface -> value), ``lambda_min``, ``lambda_max`` (of the fitted rho, by
+        ``numpy.linalg.eigvalsh``), ``errors`` (relative, of each), ``error`` (the larger
+        in magnitude), ``evaluations`` and ``starts`` (how many descents ran).
     """
     surface = np.asarray(surface)
     names = sorted(set(surface.tolist()))
     member = np.array([surface == s for s in names], dtype=np.float64)     # (k, n)
-    weight = member @ np.asarray(area, dtype=np.float64)
-    if not 0 < rho_avg < top:
-        raise ValueError(f"rho_avg must lie in (0, {top}), not {rho_avg}")
+    area = np.asarray(area, dtype=np.float64)
+    weight = member @ (area if mean_weight is None else np.asarray(mean_weight, np.float64))
+    if not lo < rho_avg < top:
+        raise ValueError(f"rho_avg must lie in ({lo}, {top}), not {rho_avg}")
+    t = np.asarray(target, dtype=np.float64)
+    if not (t[0] > 0 and t[1] > t[0]):
+        raise ValueError(f"target must be (lambda_min, lambda_max) with 0 < min < max, "
+                         f"not {tuple(target)}")
     W = _reciprocal_part(F, area)
-    t_min, t_max = target
     count = [0]
 
-    def error(r):
+    def evaluate(r):
         count[0] += 1
-        lo, hi = _extremes(W, r @ member)
-        return max(abs(lo / t_min - 1), abs(hi / t_max - 1))
+        (s_hi, v_hi), (s_lo, v_lo) = _extreme_pairs(W, r @ member)
+        lam = np.array([1.0 - s_hi, 1.0 - s_lo])
+        res = lam / t - 1.0
+        d = np.sqrt(r @ member)
+        # d lambda / d rho_i = -(W u)_i^2 / sigma for each end of the spectrum.
+        dlam = [-(W @ (d * v)) ** 2 / s for s, v in ((s_hi, v_hi), (s_lo, v_lo))]
+        grad = member @ (2 * res[0] / t[0] * dlam[0] + 2 * res[1] / t[1] * dlam[1])
+        return float(res @ res), grad
+
+    def descend(r):
+        f, g = evaluate(r)
+        step = float(weight.sum())
+        for _ in range(iterations):
+            while True:
+                trial = onto_mean(r - step * g / weight, weight, rho_avg, lo, top)
+                if np.max(np.abs(trial - r)) < 1e-7:
+                    return f, r
+                ft, gt = evaluate(trial)
+                if ft < f - 1e-4 * (g @ (r - trial)):
+                    break
+                step /= 4
+            r, f, g = trial, ft, gt
+            step *= 2
+            if f < 1e-10:
+                break
+        return f, r
 
     rng = np.random.default_rng(seed)
-    trials = [np.full(len(names), float(rho_avg))]
-    trials += [_onto_mean(rng.uniform(0, top, len(names)), weight, rho_avg, top)
-               for _ in range(samples)]
-    best_err, best = min(((error(r), r) for r in trials), key=lambda t: t[0])
-    step = 0.05
-    while step > 1e-3:
-        for k in range(len(names)):
-            for sign in (1.0, -1.0):
-                r = best.copy()
-                r[k] = np.clip(r[k] + sign * step, 0.0, top)
-                r = _onto_mean(r, weight, rho_avg, top)
-                e = error(r)
-                if e < best_err:
-                    best_err, best = e, r
-                    break
-            else:
-                continue
-            break
-        else:
-            step /= 2
-    lo, hi = _extremes(W, best @ member)
-    return {"rho": {s: float(v) for s, v in zip(names, best)}, "lambda_min": float(lo),
-            "lambda_max": float(hi), "error": float(best_err), "evaluations": count[0]}
+    first = []
+    for k in range(len(names)):
+        dark = np.full(len(names), top)
+        dark[k] = (rho_avg * weight.sum() - top * (weight.sum() - weight[k])) / weight[k]
+        if lo <= dark[k] <= top:
+            first.append(dark)
+    first += [onto_mean(rng.uniform(lo, top, len(names)), weight, rho_avg, lo, top)
+              for _ in range(starts)]
+    best_f, best = min((descend(r) for r in first), key=lambda fr: fr[0])
+    eigs = eigenvalues(F, best @ member, area)
+    lam = np.array([eigs[0], eigs[-1]])
+    errors = lam / t - 1.0
+    return {"rho": {s: float(v) for s, v in zip(names, best)},
+            "lambda_min": float(lam[0]), "lambda_max": float(lam[1]),
+            "errors": errors.tolist(), "error": float(errors[np.argmax(np.abs(errors))]),
+            "evaluations": count[0], "starts": len(first)}

@@ -18,12 +18,13 @@ E      1       0.78     70%
 F      1       0.89     70%
 =====  ======  =======  =================
 
-Reflectivity: one grey rho per surface, ``SURFACES`` (the four walls, floor, ceiling,
-light, sphere), from ``CASES``. rho_avg is the area-weighted mean, sum rho_i A_i / sum A_i,
-as in the report; the walls' rho is solved from the others so that it is met exactly at
-any ``grid`` and ``sphere_patches``. ``uniform=True`` gives every patch rho_avg instead,
-and ``sphere_rho`` gives the sphere its own rho with one rho for the whole room solved
-for rho_avg.
+Reflectivity: one grey rho per surface, ``SURFACES`` (the floor, the ceiling, each of
+the four walls, the light and the sphere), from ``CASES``. rho_avg is the area-weighted
+mean, sum rho_i A_i / sum A_i, as in the report; at build time the recorded values are
+shifted together (``tools.lab.spectrum.onto_mean``) so that it is met exactly at any
+``grid`` and ``sphere_patches``. ``uniform=True`` gives every patch rho_avg instead, and
+``sphere_rho`` gives the sphere its own rho with one rho for the whole room solved for
+rho_avg.
 """
 
 from __future__ import annotations
@@ -31,37 +32,36 @@ from __future__ import annotations
 import numpy as np
 
 from radiosity_addon.core.patches import PatchSet
+from tools.lab.spectrum import onto_mean
 
-#: The surfaces that get their own rho; the four walls share one.
-SURFACES = ("walls", "floor", "ceiling", "light", "sphere")
+#: The surfaces that get their own rho: a real room's six faces, its light and the sphere.
+SURFACES = ("floor", "ceiling", "wall_x-", "wall_x+", "wall_y-", "wall_y+", "light", "sphere")
+
+#: The bounds of every fitted rho: above 0, so no row of G is emptied and the density
+#: of G is that of F in every case, as the report's (53% in A-D alike).
+RHO_BOUNDS = (0.01, 0.99)
 
 #: case -> sphere radius, rho_avg, the report's matrix density, the report's extreme
 #: eigenvalues of the symmetrized system (Figures 2 and 3; none for F) and one rho per
-#: surface, chosen at grid 12, 128 sphere facets and 8000 rays per patch to come as
-#: close to those extremes as one grey rho per surface can, every rho in [0, 0.99]
-#: and rho_avg kept: A is the best of 300 seeded random assignments that keep rho_avg
-#: (minimising the larger relative error of the two extremes); B-E are where gradient
-#: ascent of the Perron root of diag(rho) F at fixed rho_avg ends, i.e. the lowest
-#: lambda_min per-surface rho reach. ``python blender_scripts/paper.py --fit`` runs
-#: ``tools.lab.spectrum.fit_reflectances`` (random assignments, then a compass search)
-#: for the same objective. The walls' value is re-solved at build time. F has no
-#: target and keeps rho_avg everywhere.
+#: surface, the output of ``python blender_scripts/paper.py --fit`` (grid 12, 128
+#: sphere facets, 8000 rays per patch; ``tools.lab.spectrum.fit_reflectances``) rounded
+#: to 4 decimals. F has no target and keeps rho_avg everywhere.
 CASES = {
     "A": {"radius": 2.0, "rho_avg": 0.24, "density": 0.53, "report": (0.7049, 1.156),
-          "rho": {"walls": 0.201, "floor": 0.03,
-                  "ceiling": 0.654, "light": 0.807, "sphere": 0.192}},
+          "rho": {"floor": 0.0100, "ceiling": 0.5187, "wall_x-": 0.4158, "wall_x+": 0.1207,
+                  "wall_y-": 0.0100, "wall_y+": 0.4162, "light": 0.0102, "sphere": 0.2437}},
     "B": {"radius": 2.0, "rho_avg": 0.46, "density": 0.53, "report": (0.4403, 1.312),
-          "rho": {"walls": 0.3658, "floor": 0.0,
-                  "ceiling": 0.99, "light": 0.99, "sphere": 0.687}},
+          "rho": {"floor": 0.0408, "ceiling": 0.9521, "wall_x-": 0.8255, "wall_x+": 0.0405,
+                  "wall_y-": 0.1533, "wall_y+": 0.8241, "light": 0.3537, "sphere": 0.4527}},
     "C": {"radius": 2.0, "rho_avg": 0.77, "density": 0.53, "report": (0.1692, 1.451),
-          "rho": {"walls": 0.8331, "floor": 0.0,
-                  "ceiling": 0.99, "light": 0.99, "sphere": 0.99}},
+          "rho": {"floor": 0.9900, "ceiling": 0.3954, "wall_x-": 0.0100, "wall_x+": 0.9900,
+                  "wall_y-": 0.9900, "wall_y+": 0.9900, "light": 0.0100, "sphere": 0.9900}},
     "D": {"radius": 2.0, "rho_avg": 0.88, "density": 0.53, "report": (0.07221, 1.492),
-          "rho": {"walls": 0.9901, "floor": 0.181,
-                  "ceiling": 0.99, "light": 0.99, "sphere": 0.99}},
+          "rho": {"floor": 0.9900, "ceiling": 0.2027, "wall_x-": 0.9900, "wall_x+": 0.9900,
+                  "wall_y-": 0.9900, "wall_y+": 0.9900, "light": 0.0100, "sphere": 0.9900}},
     "E": {"radius": 1.0, "rho_avg": 0.78, "density": 0.70, "report": (0.1846, 1.352),
-          "rho": {"walls": 0.8773, "floor": 0.99,
-                  "ceiling": 0.0, "light": 0.99, "sphere": 0.99}},
+          "rho": {"floor": 0.9900, "ceiling": 0.0100, "wall_x-": 0.9900, "wall_x+": 0.7557,
+                  "wall_y-": 0.7645, "wall_y+": 0.9900, "light": 0.9900, "sphere": 0.9900}},
     "F": {"radius": 1.0, "rho_avg": 0.89, "density": 0.70, "report": None, "rho": None},
 }
 
@@ -105,8 +105,9 @@ def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=No
         Room patches first (face by face, row-major), then the sphere's.
     meta : dict
         ``case``, ``rho_avg``, ``rho`` (surface -> rho), ``radius``, ``side``,
-        ``grid``, ``light`` (patch indices), ``surface`` (a name per patch: a face of
-        the room, ``light`` or ``sphere``), ``faces`` (vertex indices of each patch's
+        ``grid``, ``light`` (patch indices), ``surface`` (the ``SURFACES`` name of
+        each patch: a face of the room, ``light`` or ``sphere``), ``faces`` (vertex
+        indices of each patch's
         polygon, for building a mesh) and ``report_density``.
     """
     if case not in CASES:
@@ -141,7 +142,7 @@ def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=No
                            & (np.abs(c[:, 0]) < half) & (np.abs(c[:, 1]) < half))
     for i in light:
         surface[i] = "light"
-    group = surface_groups(surface)
+    group = np.array(surface)
     area = {s: float(probe.area[group == s].sum()) for s in SURFACES}
 
     if sphere_rho is not None:
@@ -151,10 +152,11 @@ def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=No
     elif uniform or spec["rho"] is None:
         chosen = dict.fromkeys(SURFACES, rho_avg)
     else:
-        # The walls take up what the others' areas leave, so rho_avg holds exactly.
-        chosen = dict(spec["rho"])
-        rest = sum(chosen[s] * area[s] for s in SURFACES if s != "walls")
-        chosen["walls"] = (rho_avg * sum(area.values()) - rest) / area["walls"]
+        # The light's and the sphere's areas depend on the resolution: one common shift
+        # puts the recorded values back on rho_avg exactly.
+        values = onto_mean([spec["rho"][s] for s in SURFACES], [area[s] for s in SURFACES],
+                           rho_avg, *RHO_BOUNDS)
+        chosen = dict(zip(SURFACES, values.tolist()))
     if not all(0 <= v < 1 for v in chosen.values()):
         raise ValueError(f"no reflectivities in [0, 1) reach rho_avg = {rho_avg} with "
                          + ", ".join(f"{k} {v:.3f}" for k, v in chosen.items()))
@@ -168,11 +170,6 @@ def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=No
             "sphere_patches": sphere_patches, "light": light.tolist(),
             "surface": surface, "faces": faces, "report_density": spec["density"]}
     return patches, meta
-
-
-def surface_groups(surface):
-    """The ``SURFACES`` name of each patch: the four walls' names become ``walls``."""
-    return np.array(["walls" if s.startswith("wall_") else s for s in surface])
 
 
 def _room(side, grid):
