@@ -15,6 +15,10 @@ the direct solve as reference, and write to DIR (default docs/results/paper/):
 - ``table.md`` and ``table.json``: time to tolerance, fastest first (the report's Table 2
   at 1e-3, and the same at other tolerances).
 
+``--fit`` only fits each case's rho per surface to the report's extreme eigenvalues
+(``tools.lab.spectrum.fit_reflectances``, rho_avg kept) and writes ``OUT/fit.json``;
+``CASES`` in ``tools.lab.sphere_room`` records its output.
+
 No bpy is needed, except for ``--blend FILE``, which writes one case's scene as a
 .blend file (materials the add-on reads: Principled base colour and emission).
 """

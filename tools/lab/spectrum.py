@@ -143,7 +143,7 @@ def _extreme_pairs(W, rho, steps=80):
     """The extreme eigenpairs of M = diag(sqrt rho) W diag(sqrt rho) by Lanczos.
 
     Lanczos finds the ends of a spectrum first; with full reorthogonalisation (twice)
-    80 steps give them to about 1e-9 at n ~ 1000, some 10 times faster than
+    80 steps give them to about 1e-9 at n ~ 1000, for 80 mat-vecs instead of a full
     ``numpy.linalg.eigh``. The start is fixed, so the fit is deterministic.
 
     Returns
