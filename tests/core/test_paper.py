@@ -214,6 +214,8 @@ def test_fit_reflectances_recovers_reachable_extremes():
         spectrum.fit_reflectances(F, area, surface, 1.2, (0.1, 1.5))
     with pytest.raises(ValueError, match="target"):
         spectrum.fit_reflectances(F, area, surface, 0.5, (1.5, 0.1))
+    with pytest.raises(ValueError, match="mean_weight"):
+        spectrum.fit_reflectances(F, area, surface, 0.5, (0.5, 1.5), mean_weight=np.ones(3))
 
 
 def test_onto_mean_is_the_nearest_point_with_that_mean():

@@ -207,13 +207,13 @@ def fit_reflectances(F, area, surface, rho_avg, target, *, mean_weight=None, lo=
     """One grey rho per surface that keeps rho_avg and comes closest to given extremes.
 
     Minimises (lambda_min / t_min - 1)^2 + (lambda_max / t_max - 1)^2 over one rho per
-    surface name, with the area-weighted mean held at ``rho_avg`` and every rho in
-    [lo, top] (lo > 0 keeps every row of G, so the density of G is that of F). Projected
-    gradient descent with backtracking, from each "one dark surface" start (every other
-    surface at ``top``, that one solved for rho_avg; where the lowest lambda_min lies)
-    and from ``starts`` seeded random ones. The gradient is exact: for an eigenpair
-    (sigma, v) of M = diag(sqrt rho) W diag(sqrt rho), d sigma / d rho_i = (W u)_i^2 / sigma
-    with u = sqrt(rho) v.
+    surface name, with the mean (area-weighted unless ``mean_weight``) held at ``rho_avg``
+    and every rho in [lo, top] (lo > 0 keeps every row of G, so the density of G is that
+    of F). Projected gradient descent with backtracking, from each "one dark surface"
+    start (every other surface at ``top``, that one solved for rho_avg: absorption in one
+    place, which lowers lambda_min most) and from ``starts`` seeded random ones. The
+    gradient is exact: for an eigenpair (sigma, v) of M = diag(sqrt rho) W diag(sqrt rho),
+    d sigma / d rho_i = (W u)_i^2 / sigma with u = sqrt(rho) v.
 
     Parameters
     ----------
@@ -240,7 +240,10 @@ def fit_reflectances(F, area, surface, rho_avg, target, *, mean_weight=None, lo=
     names = sorted(set(surface.tolist()))
     member = np.array([surface == s for s in names], dtype=np.float64)     # (k, n)
     area = np.asarray(area, dtype=np.float64)
-    weight = member @ (area if mean_weight is None else np.asarray(mean_weight, np.float64))
+    mean_weight = area if mean_weight is None else np.asarray(mean_weight, np.float64)
+    if mean_weight.shape != area.shape or np.any(mean_weight <= 0):
+        raise ValueError(f"mean_weight must be {len(area)} weights > 0, one per patch")
+    weight = member @ mean_weight
     if not lo < rho_avg < top:
         raise ValueError(f"rho_avg must lie in ({lo}, {top}), not {rho_avg}")
     t = np.asarray(target, dtype=np.float64)
@@ -288,7 +291,7 @@ def fit_reflectances(F, area, surface, rho_avg, target, *, mean_weight=None, lo=
             first.append(dark)
     first += [onto_mean(rng.uniform(lo, top, len(names)), weight, rho_avg, lo, top)
               for _ in range(starts)]
-    best_f, best = min((descend(r) for r in first), key=lambda fr: fr[0])
+    _, best = min((descend(r) for r in first), key=lambda fr: fr[0])
     eigs = eigenvalues(F, best @ member, area)
     lam = np.array([eigs[0], eigs[-1]])
     errors = lam / t - 1.0
