@@ -182,19 +182,30 @@ def fit_case(case, args):
     """Fit one rho per surface of ``case`` to the report's extremes (see ``CASES``).
 
     ``args.mean`` is ``area`` (the report's rho_avg) or ``patches`` (a plain mean over
-    patches, to test that reading of it).
+    patches, to test that reading of it). With ``args.per_patch`` every patch is a
+    surface of its own, starting from the case's recorded rho per surface; the result
+    then gives ``rho_per_patch`` (in patch order) and each surface's spread of it.
     """
-    patches, meta = sphere_in_room(case, args.grid, args.sphere_patches, uniform=True)
+    patches, meta = sphere_in_room(case, args.grid, args.sphere_patches)
     F, _ = form_factors(patches, args.rays, args.seed, args.cache)
     weight = None if args.mean == "area" else np.ones(patches.n)
+    groups = np.arange(patches.n).astype(str) if args.per_patch else meta["surface"]
     t0 = time.perf_counter()
-    fit = spectrum.fit_reflectances(F, patches.area, meta["surface"], meta["rho_avg"],
+    fit = spectrum.fit_reflectances(F, patches.area, groups, meta["rho_avg"],
                                     CASES[case]["report"], mean_weight=weight,
-                                    lo=RHO_BOUNDS[0], top=RHO_BOUNDS[1], seed=args.seed)
-    rho = np.array([fit["rho"][s] for s in meta["surface"]])
+                                    lo=RHO_BOUNDS[0], top=RHO_BOUNDS[1], seed=args.seed,
+                                    start=patches.rho[:, 0] if args.per_patch else None)
+    seconds = time.perf_counter() - t0
+    rho = np.array([fit["rho"][g] for g in groups])
+    if args.per_patch:
+        surface = np.array(meta["surface"])
+        fit["rho"] = {s: {"min": float(rho[surface == s].min()),
+                          "median": float(np.median(rho[surface == s])),
+                          "max": float(rho[surface == s].max())} for s in SURFACES}
+        fit["rho_per_patch"] = np.round(rho, 4).tolist()
     return dict(fit, case=case, report=CASES[case]["report"], rho_avg=meta["rho_avg"],
                 mean=args.mean, area_mean=float(patches.area @ rho / patches.area.sum()),
-                patch_mean=float(rho.mean()), seconds=time.perf_counter() - t0)
+                patch_mean=float(rho.mean()), seconds=seconds)
 
 
 def solve_once(system, reference, name, tol):
@@ -531,6 +542,9 @@ def main(argv=None):
     parser.add_argument("--mean", choices=("area", "patches"), default="area",
                         help="with --fit: the mean kept at rho_avg, area-weighted (the "
                              "report's) or plain over patches")
+    parser.add_argument("--per-patch", action="store_true",
+                        help="with --fit: one rho per patch, from the recorded rho per "
+                             "surface (writes OUT/fit_per_patch.json)")
     args = parser.parse_args(argv)
     unknown = set(args.cases) - set(CASES)
     if unknown:
@@ -543,12 +557,15 @@ def main(argv=None):
     if args.fit:
         fits = [fit_case(c, args) for c in args.cases if CASES[c]["report"]]
         for f in fits:
+            rho = (f"{f['rho'][k]['min']:.2f}-{f['rho'][k]['max']:.2f}" if args.per_patch
+                   else f"{f['rho'][k]:.4f}" for k in SURFACES)
             print(f"case {f['case']}: lambda_min {f['lambda_min']:.4f} ({f['errors'][0]:+.1%}"
                   f" of {f['report'][0]}), lambda_max {f['lambda_max']:.4f} "
                   f"({f['errors'][1]:+.1%} of {f['report'][1]}), {f['seconds']:.1f} s; rho "
-                  + ", ".join(f"{k} {f['rho'][k]:.4f}" for k in SURFACES), flush=True)
+                  + ", ".join(f"{k} {v}" for k, v in zip(SURFACES, rho)), flush=True)
         args.out.mkdir(parents=True, exist_ok=True)
-        name = "fit.json" if args.mean == "area" else "fit_patches.json"
+        name = ("fit" + ("_per_patch" if args.per_patch else "")
+                + ("_patches" if args.mean == "patches" else "") + ".json")
         (args.out / name).write_text(json.dumps(fits, indent=1) + "\n")
         return fits
 

@@ -190,6 +190,24 @@ def test_recorded_rho_reproduce_the_report(case, shot_factors):
     assert spectrum.density(F, p.rho[:, 0]) == spectrum.density(F, np.full(p.n, 0.5))
 
 
+@pytest.mark.parametrize("case", [c for c in CASES if CASES[c]["report"]])
+def test_stored_rho_per_patch_reproduce_the_report(case, shot_factors):
+    """``paper.py --fit --per-patch`` (docs/results/paper/fit_per_patch.json): with rho
+    varying within surfaces, every case's extremes are met within 5%, D and E too."""
+    stored = json.loads((SCRIPT.parents[1] / "docs" / "results" / "paper"
+                         / "fit_per_patch.json").read_text())
+    fit = next(f for f in stored if f["case"] == case)
+    p = sphere_in_room(case)[0]
+    rho = np.array(fit["rho_per_patch"])
+    assert len(rho) == p.n
+    assert RHO_BOUNDS[0] <= rho.min() and rho.max() <= RHO_BOUNDS[1]
+    # Stored to 4 decimals: the mean holds to their rounding.
+    assert p.area @ rho / p.area.sum() == pytest.approx(CASES[case]["rho_avg"], abs=1e-4)
+    eigs = spectrum.eigenvalues(shot_factors[CASES[case]["radius"]], rho, p.area)
+    lo, hi = CASES[case]["report"]
+    assert eigs[0] == pytest.approx(lo, rel=0.05) and eigs[-1] == pytest.approx(hi, rel=0.05)
+
+
 def test_fit_reflectances_recovers_reachable_extremes():
     """Extremes made by known rho per group are met again, with rho_avg kept."""
     F, area = _reciprocal(60, seed=4)
@@ -214,6 +232,14 @@ def test_fit_reflectances_recovers_reachable_extremes():
         spectrum.fit_reflectances(F, area, surface, 1.2, (0.1, 1.5))
     with pytest.raises(ValueError, match="target"):
         spectrum.fit_reflectances(F, area, surface, 0.5, (1.5, 0.1))
+    # One rho per patch, from the group fit: closer still, the mean kept.
+    each = spectrum.fit_reflectances(F, area, np.arange(60).astype(str), rho_avg,
+                                     (a["lambda_min"], a["lambda_max"]), start=got)
+    assert each["starts"] == 1 and abs(each["error"]) <= abs(fit["error"]) + 1e-9
+    per = np.array([each["rho"][str(i)] for i in range(60)])
+    assert area @ per / area.sum() == pytest.approx(rho_avg, abs=1e-12)
+    with pytest.raises(ValueError, match="start"):
+        spectrum.fit_reflectances(F, area, surface, 0.5, (0.5, 1.5), start=np.ones(3))
     with pytest.raises(ValueError, match="mean_weight"):
         spectrum.fit_reflectances(F, area, surface, 0.5, (0.5, 1.5), mean_weight=np.ones(3))
 
@@ -241,6 +267,11 @@ def test_fit_command(tmp_path):
     saved = json.loads((tmp_path / "fit.json").read_text())
     assert saved[0]["rho"] == fits[0]["rho"] and set(saved[0]["rho"]) == set(SURFACES)
     assert saved[0]["area_mean"] == pytest.approx(0.77, abs=1e-12)
+    each = paper.main(["--fit", "--per-patch", "--out", str(tmp_path), "--cache",
+                       str(tmp_path / "cache"), "--cases", "C", "--grid", "4",
+                       "--sphere-patches", "32", "--rays", "300"])
+    assert len(each[0]["rho_per_patch"]) == 6 * 16 + 32
+    assert set(each[0]["rho"]) == set(SURFACES) and (tmp_path / "fit_per_patch.json").exists()
 
 
 def test_time_to_and_thin():

@@ -203,7 +203,7 @@ def onto_mean(r, weight, mean, lo=0.0, top=0.99):
 
 
 def fit_reflectances(F, area, surface, rho_avg, target, *, mean_weight=None, lo=0.01,
-                     top=0.99, starts=8, iterations=150, seed=0):
+                     top=0.99, starts=8, iterations=150, seed=0, start=None):
     """One grey rho per surface that keeps rho_avg and comes closest to given extremes.
 
     Minimises (lambda_min / t_min - 1)^2 + (lambda_max / t_max - 1)^2 over one rho per
@@ -228,6 +228,9 @@ def fit_reflectances(F, area, surface, rho_avg, target, *, mean_weight=None, lo=
     mean_weight : (n,) float, optional
         The weights of that mean: ``area`` (the default) or, e.g., ones for a plain mean
         over patches.
+    start : (n,) float, optional
+        One rho per patch to descend from (put on the mean first) instead of the
+        default starts, e.g. a fit over coarser surfaces when each patch is a surface.
 
     Returns
     -------
@@ -282,15 +285,22 @@ def fit_reflectances(F, area, surface, rho_avg, target, *, mean_weight=None, lo=
                 break
         return f, r
 
-    rng = np.random.default_rng(seed)
-    first = []
-    for k in range(len(names)):
-        dark = np.full(len(names), top)
-        dark[k] = (rho_avg * weight.sum() - top * (weight.sum() - weight[k])) / weight[k]
-        if lo <= dark[k] <= top:
-            first.append(dark)
-    first += [onto_mean(rng.uniform(lo, top, len(names)), weight, rho_avg, lo, top)
-              for _ in range(starts)]
+    if start is not None:
+        start = np.asarray(start, dtype=np.float64)
+        if start.shape != area.shape:
+            raise ValueError(f"start must hold one rho per patch ({len(area)})")
+        # Each surface starts at the (weighted) mean of its patches' values.
+        first = [onto_mean(member @ (start * mean_weight) / weight, weight, rho_avg, lo, top)]
+    else:
+        first = []
+        for k in range(len(names)):
+            dark = np.full(len(names), top)
+            dark[k] = (rho_avg * weight.sum() - top * (weight.sum() - weight[k])) / weight[k]
+            if lo <= dark[k] <= top:
+                first.append(dark)
+        rng = np.random.default_rng(seed)
+        first += [onto_mean(rng.uniform(lo, top, len(names)), weight, rho_avg, lo, top)
+                  for _ in range(starts)]
     _, best = min((descend(r) for r in first), key=lambda fr: fr[0])
     eigs = eigenvalues(F, best @ member, area)
     lam = np.array([eigs[0], eigs[-1]])
