@@ -147,9 +147,19 @@ def reciprocity_floor(F, rho, E, area, reference):
             "gortler": float(np.linalg.norm(B - reference) / np.linalg.norm(reference - E))}
 
 
+def per_patch_rho(path, case):
+    """The case's ``rho_per_patch`` in a ``--fit --per-patch`` output, or None."""
+    if path is None:
+        return None
+    fits = {f["case"]: f for f in json.loads(Path(path).read_text())}
+    return fits[case]["rho_per_patch"] if case in fits else None
+
+
 def prepare_case(case, args):
     """The case's scene, form factors, spectrum, system and reference solution."""
-    patches, meta = sphere_in_room(case, args.grid, args.sphere_patches)
+    patches, meta = sphere_in_room(
+        case, args.grid, args.sphere_patches,
+        rho_per_patch=per_patch_rho(getattr(args, "rho_per_patch", None), case))
     F, ff_stats = form_factors(patches, args.rays, args.seed, args.cache)
     rho, E, area = patches.rho[:, :1], patches.emission[:, :1], patches.area
     t0 = time.perf_counter()
@@ -545,10 +555,15 @@ def main(argv=None):
     parser.add_argument("--per-patch", action="store_true",
                         help="with --fit: one rho per patch, from the recorded rho per "
                              "surface (writes OUT/fit_per_patch.json)")
+    parser.add_argument("--rho-per-patch", type=Path,
+                        help="run the experiment with the rho per patch of this "
+                             "fit_per_patch.json (cases it lacks keep rho per surface)")
     args = parser.parse_args(argv)
     unknown = set(args.cases) - set(CASES)
     if unknown:
         parser.error(f"unknown case(s) {''.join(sorted(unknown))}")
+    if args.rho_per_patch is not None and not args.rho_per_patch.is_file():
+        parser.error(f"--rho-per-patch: no file {args.rho_per_patch}")
     if args.blend:
         write_blend(args.cases[0], args.blend, args.grid, args.sphere_patches)
         print(f"wrote {args.blend}")

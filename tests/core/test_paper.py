@@ -82,6 +82,12 @@ def test_sphere_rho_solves_the_room_for_rho_avg():
         sphere_in_room("D", sphere_rho=0.0)   # the room would need rho > 1
     with pytest.raises(ValueError):
         sphere_in_room("A", uniform=True, sphere_rho=0.2)
+    with pytest.raises(ValueError, match="at most one"):
+        sphere_in_room("A", sphere_rho=0.2, rho_per_patch=np.full(992, 0.3))
+    with pytest.raises(ValueError, match="rho_per_patch"):
+        sphere_in_room("A", rho_per_patch=np.full(991, 0.3))
+    with pytest.raises(ValueError, match="rho_per_patch"):
+        sphere_in_room("A", rho_per_patch=np.full(992, 1.0))
     with pytest.raises(ValueError):
         sphere_in_room("A", sphere_patches=100)
     with pytest.raises(ValueError):
@@ -272,6 +278,18 @@ def test_fit_command(tmp_path):
                        "--sphere-patches", "32", "--rays", "300"])
     assert len(each[0]["rho_per_patch"]) == 6 * 16 + 32
     assert set(each[0]["rho"]) == set(SURFACES) and (tmp_path / "fit_per_patch.json").exists()
+    # The experiment with those values: the scene takes them, rho_avg kept.
+    p, meta = sphere_in_room("C", 4, 32, rho_per_patch=each[0]["rho_per_patch"])
+    assert _rho_avg(p) == pytest.approx(0.77, abs=1e-12)
+    assert np.allclose(p.rho[:, 0], each[0]["rho_per_patch"], atol=1e-4)
+    assert meta["rho"]["floor"] == pytest.approx(p.rho[:16, 0].mean())
+    runs = paper.main(["--out", str(tmp_path / "run"), "--cache", str(tmp_path / "cache"),
+                       "--cases", "C", "--grid", "4", "--sphere-patches", "32", "--rays",
+                       "300", "--repeats", "1", "--methods", "cg",
+                       "--rho-per-patch", str(tmp_path / "fit_per_patch.json")])
+    assert runs[0]["spectrum"]["lambda_min"] == pytest.approx(each[0]["lambda_min"], rel=1e-3)
+    with pytest.raises(SystemExit):
+        paper.main(["--rho-per-patch", str(tmp_path / "missing.json")])
 
 
 def test_time_to_and_thin():

@@ -77,7 +77,7 @@ _FACES = (
 
 
 def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=None,
-                   uniform=False, sphere_rho=None, emission=1.0):
+                   uniform=False, sphere_rho=None, rho_per_patch=None, emission=1.0):
     """Build the sphere-in-room scene of one of the report's cases.
 
     Parameters
@@ -96,6 +96,10 @@ def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=No
         Every patch at rho_avg instead of the case's rho per surface.
     sphere_rho : float, optional
         Reflectivity of the sphere, with one rho for the whole room solved for rho_avg.
+    rho_per_patch : (n,) float, optional
+        One rho per patch (in patch order) instead of one per surface, put back on
+        rho_avg exactly (``tools.lab.spectrum.onto_mean``), e.g. the values of
+        ``paper.py --fit --per-patch``.
     emission : float
         Emitted radiosity of the light patches.
 
@@ -114,8 +118,8 @@ def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=No
         raise ValueError(f"unknown case {case!r}; choose one of {', '.join(CASES)}")
     if grid < 1:
         raise ValueError("grid must be at least 1")
-    if uniform and sphere_rho is not None:
-        raise ValueError("give uniform or sphere_rho, not both")
+    if sum((bool(uniform), sphere_rho is not None, rho_per_patch is not None)) > 1:
+        raise ValueError("give at most one of uniform, sphere_rho and rho_per_patch")
     rings = int(round(np.sqrt(sphere_patches / 2)))
     if rings < 2 or 2 * rings * rings != sphere_patches:
         raise ValueError(f"sphere_patches must be 2 k^2 with k >= 2 (8, 18, 32, ..., 128), "
@@ -161,6 +165,16 @@ def sphere_in_room(case="A", grid=12, sphere_patches=128, *, side=6.0, radius=No
         raise ValueError(f"no reflectivities in [0, 1) reach rho_avg = {rho_avg} with "
                          + ", ".join(f"{k} {v:.3f}" for k, v in chosen.items()))
     rho = np.array([chosen[g] for g in group])
+    if rho_per_patch is not None:
+        given = np.asarray(rho_per_patch, dtype=np.float64)
+        lo, top = RHO_BOUNDS
+        if given.shape != rho.shape or not np.all((given >= lo) & (given <= top)):
+            raise ValueError(f"rho_per_patch must hold {len(rho)} values in [{lo}, {top}], "
+                             f"one per patch of this grid and sphere")
+        rho = onto_mean(given, probe.area, rho_avg, *RHO_BOUNDS)
+        # Each surface's area-weighted mean stands for it in ``meta``.
+        chosen = {s: float(probe.area[group == s] @ rho[group == s] / area[s])
+                  for s in SURFACES}
     E = np.zeros(len(faces))
     E[light] = emission
 
