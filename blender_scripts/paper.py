@@ -17,7 +17,9 @@ the direct solve as reference, and write to DIR (default docs/results/paper/):
 
 ``--fit`` only fits each case's rho per surface to the report's extreme eigenvalues
 (``tools.lab.spectrum.fit_reflectances``, rho_avg kept) and writes ``OUT/fit.json``;
-``CASES`` in ``tools.lab.sphere_room`` records its output.
+``CASES`` in ``tools.lab.sphere_room`` records its output. ``--fit --per-patch`` fits
+one rho per patch from there (``OUT/fit_per_patch.json``), and ``--rho-per-patch FILE``
+runs the experiment with those values.
 
 No bpy is needed, except for ``--blend FILE``, which writes one case's scene as a
 .blend file (materials the add-on reads: Principled base colour and emission).
@@ -562,6 +564,8 @@ def main(argv=None):
     unknown = set(args.cases) - set(CASES)
     if unknown:
         parser.error(f"unknown case(s) {''.join(sorted(unknown))}")
+    if (args.per_patch or args.mean != "area") and not args.fit:
+        parser.error("--per-patch and --mean go with --fit")
     if args.rho_per_patch is not None and not args.rho_per_patch.is_file():
         parser.error(f"--rho-per-patch: no file {args.rho_per_patch}")
     if args.blend:

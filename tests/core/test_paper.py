@@ -290,6 +290,8 @@ def test_fit_command(tmp_path):
     assert runs[0]["spectrum"]["lambda_min"] == pytest.approx(each[0]["lambda_min"], rel=1e-3)
     with pytest.raises(SystemExit):
         paper.main(["--rho-per-patch", str(tmp_path / "missing.json")])
+    with pytest.raises(SystemExit):
+        paper.main(["--per-patch"])
 
 
 def test_time_to_and_thin():
