@@ -15,6 +15,12 @@ the direct solve as reference, and write to DIR (default docs/results/paper/):
 - ``table.md`` and ``table.json``: time to tolerance, fastest first (the report's Table 2
   at 1e-3, and the same at other tolerances).
 
+``--fit`` only fits each case's rho per surface to the report's extreme eigenvalues
+(``tools.lab.spectrum.fit_reflectances``, rho_avg kept) and writes ``OUT/fit.json``;
+``CASES`` in ``tools.lab.sphere_room`` records its output. ``--fit --per-patch`` fits
+one rho per patch from there (``OUT/fit_per_patch.json``), and ``--rho-per-patch FILE``
+runs the experiment with those values.
+
 No bpy is needed, except for ``--blend FILE``, which writes one case's scene as a
 .blend file (materials the add-on reads: Principled base colour and emission).
 """
@@ -42,7 +48,7 @@ from radiosity_addon.core.plot import save_line_plot  # noqa: E402
 from radiosity_addon.core.raycast import RayCaster  # noqa: E402
 from radiosity_addon.core.system import RadiositySystem  # noqa: E402
 from tools.lab import spectrum  # noqa: E402
-from tools.lab.sphere_room import CASES, sphere_in_room, surface_groups  # noqa: E402
+from tools.lab.sphere_room import CASES, RHO_BOUNDS, SURFACES, sphere_in_room  # noqa: E402
 
 #: The report's stopping test, and the other tolerances the tables read off histories.
 REPORT_TOL = 1e-3
@@ -143,9 +149,19 @@ def reciprocity_floor(F, rho, E, area, reference):
             "gortler": float(np.linalg.norm(B - reference) / np.linalg.norm(reference - E))}
 
 
+def per_patch_rho(path, case):
+    """The case's ``rho_per_patch`` in a ``--fit --per-patch`` output, or None."""
+    if path is None:
+        return None
+    fits = {f["case"]: f for f in json.loads(Path(path).read_text())}
+    return fits[case]["rho_per_patch"] if case in fits else None
+
+
 def prepare_case(case, args):
     """The case's scene, form factors, spectrum, system and reference solution."""
-    patches, meta = sphere_in_room(case, args.grid, args.sphere_patches)
+    patches, meta = sphere_in_room(
+        case, args.grid, args.sphere_patches,
+        rho_per_patch=per_patch_rho(getattr(args, "rho_per_patch", None), case))
     F, ff_stats = form_factors(patches, args.rays, args.seed, args.cache)
     rho, E, area = patches.rho[:, :1], patches.emission[:, :1], patches.area
     t0 = time.perf_counter()
@@ -175,14 +191,33 @@ def prepare_case(case, args):
 
 
 def fit_case(case, args):
-    """Fit one rho per surface of ``case`` to the report's extremes (see ``CASES``)."""
-    patches, meta = sphere_in_room(case, args.grid, args.sphere_patches, uniform=True)
+    """Fit one rho per surface of ``case`` to the report's extremes (see ``CASES``).
+
+    ``args.mean`` is ``area`` (the report's rho_avg) or ``patches`` (a plain mean over
+    patches, to test that reading of it). With ``args.per_patch`` every patch is a
+    surface of its own, starting from the case's recorded rho per surface; the result
+    then gives ``rho_per_patch`` (in patch order) and each surface's spread of it.
+    """
+    patches, meta = sphere_in_room(case, args.grid, args.sphere_patches)
     F, _ = form_factors(patches, args.rays, args.seed, args.cache)
+    weight = None if args.mean == "area" else np.ones(patches.n)
+    groups = np.arange(patches.n).astype(str) if args.per_patch else meta["surface"]
     t0 = time.perf_counter()
-    fit = spectrum.fit_reflectances(F, patches.area, surface_groups(meta["surface"]),
-                                    meta["rho_avg"], CASES[case]["report"], seed=args.seed)
+    fit = spectrum.fit_reflectances(F, patches.area, groups, meta["rho_avg"],
+                                    CASES[case]["report"], mean_weight=weight,
+                                    lo=RHO_BOUNDS[0], top=RHO_BOUNDS[1], seed=args.seed,
+                                    start=patches.rho[:, 0] if args.per_patch else None)
+    seconds = time.perf_counter() - t0
+    rho = np.array([fit["rho"][g] for g in groups])
+    if args.per_patch:
+        surface = np.array(meta["surface"])
+        fit["rho"] = {s: {"min": float(rho[surface == s].min()),
+                          "median": float(np.median(rho[surface == s])),
+                          "max": float(rho[surface == s].max())} for s in SURFACES}
+        fit["rho_per_patch"] = np.round(rho, 4).tolist()
     return dict(fit, case=case, report=CASES[case]["report"], rho_avg=meta["rho_avg"],
-                seconds=time.perf_counter() - t0)
+                mean=args.mean, area_mean=float(patches.area @ rho / patches.area.sum()),
+                patch_mean=float(rho.mean()), seconds=seconds)
 
 
 def solve_once(system, reference, name, tol):
@@ -419,7 +454,7 @@ def tables_markdown(results, tables, command):
             f" | {s['skew']:.2g} | {r['reciprocity']['max_rA']:.2g} "
             f"| {f['rays_per_patch']} rays/patch, {f['seconds']:.2f} s |")
     lines += ["", "### Extreme eigenvalues: the report's and ours", "",
-              "Ours with the case's rho per surface (walls / floor / ceiling / light / sphere), "
+              "Ours with the case's rho per surface (" + " / ".join(SURFACES) + "), "
               "and with rho_avg on every patch. Difference: ours over the report's, minus 1.",
               "", "| case | rho per surface | lambda_min (report) | lambda_min | difference "
               "| lambda_max (report) | lambda_max | difference | uniform lambda_min "
@@ -431,8 +466,7 @@ def tables_markdown(results, tables, command):
         for ref, ours in zip(rep, (s["lambda_min"], s["lambda_max"])):
             cells += ([f"{ref:.4g}", f"{ours:.4f}", f"{ours / ref - 1:+.1%}"] if ref else
                       ["-", f"{ours:.4f}", "-"])
-        rho = " / ".join(f"{s['rho'][k]:.3f}" for k in ("walls", "floor", "ceiling", "light",
-                                                       "sphere"))
+        rho = " / ".join(f"{s['rho'][k]:.3f}" for k in SURFACES)
         lines.append(f"| {r['case']} | {rho} | " + " | ".join(cells) + f" | "
                      f"{s['uniform']['lambda_min']:.4f} | {s['uniform']['lambda_max']:.4f} |")
     lines += ["", "### Bounds when rho varies: sphere at rho_avg / 2, room solved for rho_avg",
@@ -461,7 +495,8 @@ def tables_markdown(results, tables, command):
 def build_blender_scene(case, grid=12, sphere_patches=128):
     """Add the case's scene to the current bpy scene: one object per surface.
 
-    Objects Walls, Floor, Ceiling, Light and Sphere, one polygon per patch, so the add-on
+    Objects Floor, Ceiling, Wall_x-, Wall_x+, Wall_y-, Wall_y+, Light and Sphere (the
+    ``SURFACES``), one polygon per patch, so the add-on
     reads back the same patches; materials are Principled BSDFs with the surface's grey
     rho as base colour and E as emission strength.
     """
@@ -469,7 +504,7 @@ def build_blender_scene(case, grid=12, sphere_patches=128):
 
     patches, meta = sphere_in_room(case, grid, sphere_patches)
     objects = []
-    group = surface_groups(meta["surface"])
+    group = np.array(meta["surface"])
     for surface in dict.fromkeys(group):
         mask = group == surface
         name = surface.capitalize()
@@ -515,11 +550,24 @@ def main(argv=None):
     parser.add_argument("--blend", type=Path, help="only write the first case as this .blend")
     parser.add_argument("--fit", action="store_true",
                         help="only fit each case's rho per surface to the report's extremes "
-                             "and write OUT/fit.json")
+                             "and write OUT/fit.json (OUT/fit_patches.json for --mean patches)")
+    parser.add_argument("--mean", choices=("area", "patches"), default="area",
+                        help="with --fit: the mean kept at rho_avg, area-weighted (the "
+                             "report's) or plain over patches")
+    parser.add_argument("--per-patch", action="store_true",
+                        help="with --fit: one rho per patch, from the recorded rho per "
+                             "surface (writes OUT/fit_per_patch.json)")
+    parser.add_argument("--rho-per-patch", type=Path,
+                        help="run the experiment with the rho per patch of this "
+                             "fit_per_patch.json (cases it lacks keep rho per surface)")
     args = parser.parse_args(argv)
     unknown = set(args.cases) - set(CASES)
     if unknown:
         parser.error(f"unknown case(s) {''.join(sorted(unknown))}")
+    if (args.per_patch or args.mean != "area") and not args.fit:
+        parser.error("--per-patch and --mean go with --fit")
+    if args.rho_per_patch is not None and not args.rho_per_patch.is_file():
+        parser.error(f"--rho-per-patch: no file {args.rho_per_patch}")
     if args.blend:
         write_blend(args.cases[0], args.blend, args.grid, args.sphere_patches)
         print(f"wrote {args.blend}")
@@ -528,11 +576,16 @@ def main(argv=None):
     if args.fit:
         fits = [fit_case(c, args) for c in args.cases if CASES[c]["report"]]
         for f in fits:
-            print(f"case {f['case']}: lambda {f['lambda_min']:.4f} {f['lambda_max']:.4f} "
-                  f"(report {f['report'][0]} {f['report'][1]}, error {f['error']:.1%}), rho "
-                  + ", ".join(f"{k} {v:.3f}" for k, v in f["rho"].items()), flush=True)
+            rho = (f"{f['rho'][k]['min']:.2f}-{f['rho'][k]['max']:.2f}" if args.per_patch
+                   else f"{f['rho'][k]:.4f}" for k in SURFACES)
+            print(f"case {f['case']}: lambda_min {f['lambda_min']:.4f} ({f['errors'][0]:+.1%}"
+                  f" of {f['report'][0]}), lambda_max {f['lambda_max']:.4f} "
+                  f"({f['errors'][1]:+.1%} of {f['report'][1]}), {f['seconds']:.1f} s; rho "
+                  + ", ".join(f"{k} {v}" for k, v in zip(SURFACES, rho)), flush=True)
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "fit.json").write_text(json.dumps(fits, indent=1) + "\n")
+        name = ("fit" + ("_per_patch" if args.per_patch else "")
+                + ("_patches" if args.mean == "patches" else "") + ".json")
+        (args.out / name).write_text(json.dumps(fits, indent=1) + "\n")
         return fits
 
     command = "python blender_scripts/paper.py" + "".join(f" {a}" for a in (argv or sys.argv[1:]))
