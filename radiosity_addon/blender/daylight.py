@@ -416,7 +416,7 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     for k, light in enumerate(lights):
         t = time.perf_counter()
         reflected = res.radiance[k] - Le
-        vl = corners.light(light, reflected, corner_samples)
+        vl = corners.light(light, reflected, 1 if delta_lamps(light) else corner_samples)
         emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le), np.zeros_like(Le))
         for j, (name, mapping, values, extra, H, Hc) in enumerate(
                 corners.colours(emission, reflected, res.irradiance[k], vl)):
@@ -429,6 +429,14 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     fc = falsecolour.colours(lux[..., 0], *lux_range, log=True).astype(np.float32)
     objects = [[o.name, int(first[j]), int(sizes[j])] for j, o in enumerate(corners.objects)]
     return {"objects": objects, "": radiance, "_lux": lux, "_lux_fc": fc}, seconds
+
+
+def delta_lamps(light):
+    """Whether every lamp of ``light`` lights a point from one direction (a sun of
+    angular size zero, a point or spot of radius zero): then one shadow ray per corner
+    gives what any number of them gives."""
+    return all((lp.kind == "SUN" and lp.angle <= 0)
+               or (lp.kind in ("POINT", "SPOT") and lp.radius <= 0) for lp in light.lamps)
 
 
 def attach(scene, path, blend_path=None):

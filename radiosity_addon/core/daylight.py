@@ -7,6 +7,11 @@ H_sky,i = pi * sum_k L_k sky_bins[i, k]. The emission side is the still bake's
 (``pipeline.emission``): emissive patches light the others by shadow rays, the solve
 carries the reflected light B1 and the outgoing radiance is B = Le + B1.
 
+The sun's shadow rays leave every frame from the same points: for a sun of angular
+size zero (a direction, as the panel's sun and the clear-day frames are) the points on the patches are kept once (``SunRays``), and a frame only
+traces, from the patches facing the sun, one ray per point along its direction; the
+irradiance is the one ``lamps.direct_irradiance`` estimates from the same points.
+
 Frames are solved either as one block (all frames' columns in one system: one
 factorisation or one sweep serves them all) or one after the other, each warm-started
 from the previous frame's radiance. Each column is scaled to unit max |E A| before the
@@ -22,7 +27,7 @@ in percent; the exterior reference counts the sky only (no ground, no sun).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,6 +39,9 @@ from .solvers.base import BREAKDOWN, DIVERGED
 from .system import RadiositySystem
 
 LUMINOUS_EFFICACY = 683.0
+# Most shadow-ray points kept for the suns (12 bytes each); above, they are drawn again
+# every frame.
+_SUN_POINTS_MAX = 1 << 24
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
@@ -137,6 +145,7 @@ class FrameSolver:
         self.samples, self.seed = samples, seed
         self.emitter_samples = samples if emitter_samples is None else emitter_samples
         self._emitters = None
+        self._sun_rays = None
 
     def emission(self, light) -> pipeline.Emission:
         """The direct light of ``light`` (a ``pipeline.Light``), as the still bake's."""
@@ -144,9 +153,22 @@ class FrameSolver:
             self._emitters = pipeline.emitter_light(self.patches, self.ff, self.caster,
                                                     samples=self.emitter_samples,
                                                     seed=self.seed)
-        return pipeline.emission(self.patches, self.ff, self.caster, light,
-                                 samples=self.samples, seed=self.seed,
-                                 emitters=self._emitters)
+        keep = self.patches.n * self.samples <= _SUN_POINTS_MAX
+        suns = [lp for lp in light.lamps if keep and SunRays.serves(lp)]
+        rest = [lp for lp in light.lamps if not (keep and SunRays.serves(lp))]
+        em = pipeline.emission(self.patches, self.ff, self.caster,
+                               pipeline.Light(rest, light.sky), samples=self.samples,
+                               seed=self.seed, emitters=self._emitters)
+        if not suns:
+            return em
+        if self._sun_rays is None:
+            self._sun_rays = SunRays(self.patches, self.caster, self.samples, self.seed)
+        H = self.ff.open_mean(sum(self._sun_rays.irradiance(lp) for lp in suns))
+        sources = {**em.sources, "lamps": len(light.lamps), "lamp_samples": self.samples,
+                   "lamp_kinds": sorted({lp.kind for lp in light.lamps})}
+        lamps = em.lamps + H
+        sources["lamp_irradiance_max"] = float(lamps.max())
+        return replace(em, lamps=lamps, sources=sources)
 
     def solve(self, lights, mode="block", *, skip_failed=False, x0=None) -> SolvedFrames:
         """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential" (warm-started).
@@ -227,6 +249,58 @@ class FrameSolver:
         flat = radiance.transpose(1, 0, 2).reshape(n, F * 3)
         out = np.asarray(self.ff.matmul(flat), dtype=np.float64)
         return np.pi * out.reshape(n, F, 3).transpose(1, 0, 2)
+
+
+class SunRays:
+    """The shadow-ray points of ``lamps.direct_irradiance`` on every patch (``samples``
+    per patch, ``seed``), kept for any number of suns of angular size zero.
+
+    The points depend on the geometry only; a sun's irradiance on patch i is
+    cos(theta_i) S times the fraction of its points that see the sun (the patch is
+    flat: one cosine), traced only from the patches facing the sun.
+    """
+
+    def __init__(self, patches, caster, samples, seed=0):
+        from .sampling import RaySampler
+
+        n, N = patches.n, max(1, int(samples))
+        self.patches, self.caster, self.N = patches, caster, N
+        pos_shift = np.random.default_rng(seed).random((n, 4))  # direct_irradiance's
+        sampler = RaySampler(patches, N, caster.shift, caster.tri_offset)
+        self.origins = np.empty((n, N, 3), np.float32)  # in the caster's coordinates
+        step = max(1, (1 << 18) // N)
+        for p0 in range(0, n, step):
+            p1 = min(n, p0 + step)
+            o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
+            self.origins[p0:p1] = o.reshape(p1 - p0, N, 3)
+
+    @staticmethod
+    def serves(lamp):
+        """Whether ``lamp`` is a sun of angular size zero that casts shadows."""
+        return lamp.kind == "SUN" and lamp.angle <= 0 and lamp.cast_shadow
+
+    def irradiance(self, sun) -> np.ndarray:
+        """(n, 3) irradiance of ``sun`` (``serves``) on every patch, shadows included."""
+        towards = -np.asarray(sun.direction, dtype=np.float64)
+        cos = self.patches.normal @ towards
+        facing = np.flatnonzero(cos > 0)
+        seen = np.zeros(self.patches.n)
+        if len(facing) and sun.power != 0 and np.any(sun.color != 0):
+            seen[facing] = self._seen(facing, towards.astype(np.float32)[None])
+        return np.outer(seen * np.maximum(cos, 0.0), sun.radiance())
+
+    def _seen(self, facing, towards):
+        """Fraction of the points of each of the ``facing`` patches that see ``towards``."""
+        N, caster = self.N, self.caster
+        step = max(1, (1 << 17) // N)
+
+        def batch(k0):
+            idx = facing[k0:k0 + step]
+            o = self.origins[idx].reshape(-1, 3)
+            hit = caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
+            return (hit == -1).reshape(len(idx), N).mean(axis=1)
+
+        return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
 
 
 def _summary(res):

@@ -44,6 +44,8 @@ _HISTORY_POINTS = 400
 _CORNER_PULL = 0.02
 # Weight, in a corner's mean, of a patch of the other kind (covered or open).
 _COVERED_WEIGHT = 1e-3
+# Entries of the gather matrix per block of its product.
+_GATHER_BLOCK = 1 << 18
 
 
 class BakeError(RuntimeError):
@@ -767,14 +769,22 @@ class GatherMatrix:
         H = np.zeros((self.m, 3))
         if not len(self.column):
             return H
-        # Sums over each row's entries by reduceat (a weighted bincount is several
-        # times slower); an empty row would take its neighbour's first entry, so it is
-        # zeroed.
-        start = np.minimum(self.indptr[:-1], len(self.column) - 1)
-        full = self.indptr[1:] > self.indptr[:-1]
-        for c in range(3):
-            H[:, c] = np.add.reduceat(np.take(table[c], self.column) * self.weight, start)
-        return H * full[:, None]
+        # Sums over each non-empty row's entries by reduceat (a weighted bincount is
+        # several times slower), in blocks of rows of about _GATHER_BLOCK entries,
+        # whose products stay in the cache (twice as fast as one pass over all).
+        full = np.flatnonzero(self.indptr[1:] > self.indptr[:-1])
+        edges = np.searchsorted(self.indptr[full], np.arange(0, self.indptr[-1],
+                                                             _GATHER_BLOCK))
+        for k0, k1 in zip(edges, np.r_[edges[1:], len(full)]):
+            if k1 <= k0:
+                continue
+            rows = full[k0:k1]
+            a, b = self.indptr[rows[0]], self.indptr[rows[-1] + 1]
+            column, weight = self.column[a:b], self.weight[a:b]
+            start = self.indptr[rows] - a
+            for c in range(3):
+                H[rows, c] = np.add.reduceat(np.take(table[c], column) * weight, start)
+        return H
 
 
 def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=None):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from radiosity_addon.core import daylight, formfactors, pipeline, sky
+from radiosity_addon.core.skydirs import NBINS
 from radiosity_addon.core.lamps import Lamp
 from radiosity_addon.core.raycast import RayCaster
 from tools.lab import cornell, window_room
@@ -203,3 +204,42 @@ def test_viewport_legend_layout_spans_the_scale_with_labelled_ticks():
     assert texts[-1] == "lx" and "10" in texts and "100000" in texts
     ys = [y for _, y, t in labels if t == "10"] + [y for _, y, t in labels if t == "100000"]
     assert ys == [30, 230]
+
+
+def test_kept_sun_rays_give_the_still_bakes_sun(room):
+    """The frames' sun (points kept, only the facing patches traced) is
+    ``lamps.direct_irradiance`` of the same points, for any sun direction."""
+    from radiosity_addon.core.lamps import direct_irradiance
+
+    patches, caster, ff = room
+    rays = daylight.SunRays(patches, caster, 32, seed=3)
+    for elevation, azimuth in ((35.0, 180.0), (10.0, 250.0), (60.0, 120.0)):
+        sun = _sun(elevation, azimuth)
+        np.testing.assert_allclose(rays.irradiance(sun),
+                                   direct_irradiance(patches, caster, [sun], samples=32, seed=3),
+                                   rtol=0, atol=1e-9)
+    solver = daylight.FrameSolver(patches, ff, caster, method="direct", samples=32, seed=3)
+    light = pipeline.Light([_sun(35.0)], sky.cie_overcast(10.0))
+    em = solver.emission(light)
+    still = pipeline.emission(patches, ff, caster, light, samples=32, seed=3)
+    np.testing.assert_allclose(em.direct, still.direct, rtol=0, atol=1e-9)
+
+
+def test_blocked_gather_product_equals_one_pass():
+    """``GatherMatrix.irradiance`` by blocks of rows: empty rows, rows across blocks."""
+    rng = np.random.default_rng(0)
+    m, n = 3000, 200
+    lengths = rng.integers(0, 300, m)
+    lengths[[0, 5, m - 1]] = 0
+    indptr = np.r_[0, np.cumsum(lengths)]
+    column = rng.integers(0, n + 16, indptr[-1]).astype(np.int32)
+    weight = rng.random(indptr[-1]).astype(np.float32)
+    g = pipeline.GatherMatrix(m, n, indptr, column, weight, 64)
+    B, L = rng.random((n, 3)), rng.random(3)
+    H = g.irradiance(B, L)
+    table = np.zeros((3, n + NBINS))
+    table[:, :n], table[:, n:] = B.T, L[:, None]
+    rows = np.repeat(np.arange(m), lengths)
+    expect = np.stack([np.bincount(rows, weight * table[c, column], minlength=m)
+                       for c in range(3)], axis=1)
+    np.testing.assert_allclose(H, expect, rtol=1e-5, atol=1e-6)
