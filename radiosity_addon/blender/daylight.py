@@ -20,6 +20,7 @@ import datetime as dt
 import hashlib
 import math
 import os
+import threading
 import time
 from dataclasses import asdict, dataclass
 
@@ -30,8 +31,9 @@ from ..core import daylight as core_daylight
 from ..core import falsecolour, frame_cache, pipeline, sun_position
 from ..core import sky as skymodels
 from ..core.ffcache import cache_key
+from ..core.solvers.base import Cancelled
 from . import attributes, handlers, lighting
-from .bake import BakeError, BakeJob
+from .bake import FINISHED, RUNNING, BakeError, BakeJob
 
 SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE")
 # Horizontal illuminance of the overcast sky when none is given: the 10 klx design sky.
@@ -237,112 +239,235 @@ def bake_daylight(context, objects, settings, ds, progress=None, instancers=(),
     ``blend_path`` is the .blend the scene will be saved as (default: the open one):
     the results file is found relative to it, and placed next to it by default.
     """
-    say = progress or (lambda phase, fraction: None)
-    scene = context.scene
-    t0 = time.perf_counter()
-    blend_path = bpy.data.filepath if blend_path is None else blend_path
-    if job is None:
-        job = BakeJob(objects, settings, "form_factors", progress, instancers)
-        job.run(context)
-    s, patches, data, geometry = job.settings, job.patches, job.scene, job.geometry
-    names = [s.attribute_name + x for x in ("", "_lux", "_lux_fc", "_df", "_df_fc")]
-    targets = [p for p in data.objects if p.writable]
-    for p in targets:
-        for name in names:
-            try:
-                attributes.check_writable(scene.objects[p.name], name, s.domain)
-            except attributes.ColourAttributeError as exc:
-                raise BakeError(str(exc)) from exc
-    seconds = {"read_scene": job.seconds.get("read", 0.0),
-               "form_factors": job.seconds.get("form_factors", 0.0)}
+    return DaylightBake(context, objects, settings, ds, progress, instancers, blend_path,
+                        job).run(context)
 
-    t = time.perf_counter()
-    first = scene.frame_start if ds.frame_start is None else ds.frame_start
-    last = scene.frame_end if ds.frame_end is None else ds.frame_end
-    frames = list(range(first, last + 1))
-    if not frames:
-        raise BakeError(f"no frames to bake: frame range {first}-{last} is empty")
-    current, notes, lights, failed = scene.frame_current, [], [], {}
-    with handlers.suspended():  # the old results must not be written while stepping
+
+class DaylightBake:
+    """``bake_daylight`` in steps, for a modal operator: ``step`` runs the next one
+    (the solves and the gather rays on a worker thread when ``threaded``) and returns
+    ``bake.RUNNING`` or ``bake.FINISHED`` (then ``report`` is set).
+
+    ``cancel`` stops it at the next progress report, and raises ``Cancelled`` from
+    ``step``: until the last step (``store``) nothing is written (the colour
+    attributes, the results file, the scene's link to it and the relighter are as
+    they were), and the scene is back at its frame.
+    """
+
+    STEPS = ("form_factors", "read_frames", "solve_frames", "daylight_factor", "corners",
+             "corner_frames", "store")
+    THREADED = ("solve_frames", "daylight_factor", "corners")
+
+    def __init__(self, context, objects, settings, ds, progress=None, instancers=(),
+                 blend_path=None, job=None):
+        self.objects, self.settings, self.ds, self.instancers = objects, settings, ds, instancers
+        self.blend_path = bpy.data.filepath if blend_path is None else blend_path
+        self.job, self._progress = job, progress
+        self._say = progress or (lambda phase, fraction: None)
+        self.phase, self.fraction, self.report = "form factors", 0.0, None
+        self.seconds, self._next, self._cancel = {}, 0, False
+        self._thread = self._error = None
+        self._t0 = time.perf_counter()
+
+    @property
+    def done(self):
+        """Fraction of the steps done, 0..1."""
+        return (self._next - 1 + self.fraction) / len(self.STEPS) if self._next else 0.0
+
+    def cancel(self):
+        self._cancel = True
+        if self.job is not None:
+            self.job.cancel()
+
+    def progress(self, phase, fraction):
+        """Record progress (any thread); raise ``Cancelled`` once ``cancel`` was called."""
+        self.phase, self.fraction = phase, float(fraction)
+        self._say(phase, fraction)
+        if self._cancel:
+            raise Cancelled("daylight bake cancelled")
+
+    def step(self, context, threaded=True):
+        if self._thread is not None:
+            if self._thread.is_alive():
+                return RUNNING
+            self._thread = None
+            if self._error is not None:
+                raise self._error
+        if self._next == len(self.STEPS):
+            return FINISHED
+        if self._cancel:
+            raise Cancelled("daylight bake cancelled")
+        name = self.STEPS[self._next]
+        if name == "corner_frames" and self._frame < len(self._lights_solved):
+            self._corner_frame(context)  # one frame a step: bpy meshes, main thread
+            return RUNNING
+        self._next += 1
+        if threaded and name in self.THREADED:
+            self._thread = threading.Thread(target=self._worker, args=(name,), daemon=True,
+                                            name=f"radiosity daylight {name}")
+            self._thread.start()
+        else:
+            getattr(self, "_" + name)(context)
+        return FINISHED if self._next == len(self.STEPS) else RUNNING
+
+    def run(self, context):
+        while self.step(context, threaded=False) != FINISHED:
+            pass
+        return self.report
+
+    def _worker(self, name):
         try:
-            for k, f in enumerate(frames):
-                say("read frames", k / len(frames))
-                scene.frame_set(f)
+            getattr(self, "_" + name)(None)  # no context: a worker must not touch bpy
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            self._error = exc
+
+    # -- steps -----------------------------------------------------------------------
+    def _form_factors(self, context):
+        if self.job is None:
+            self.job = BakeJob(self.objects, self.settings, "form_factors", self._progress,
+                               self.instancers)
+            self.job.run(context)
+        job, scene = self.job, context.scene
+        self.s, self.patches, self.data, self.geometry = (job.settings, job.patches,
+                                                          job.scene, job.geometry)
+        names = [self.s.attribute_name + x for x in ("", "_lux", "_lux_fc", "_df", "_df_fc")]
+        self.targets = [p for p in self.data.objects if p.writable]
+        for p in self.targets:
+            for name in names:
                 try:
-                    lights.append(frame_light(context, ds, notes))
-                except Exception as exc:  # noqa: BLE001 - one frame fails, the others go on
-                    failed[f] = f"{type(exc).__name__}: {exc}"
-                    lights.append(None)
-        finally:
-            scene.frame_set(current)
-    seconds["read_frames"] = time.perf_counter() - t
+                    attributes.check_writable(scene.objects[p.name], name, self.s.domain)
+                except attributes.ColourAttributeError as exc:
+                    raise BakeError(str(exc)) from exc
+        self.seconds = {"read_scene": job.seconds.get("read", 0.0),
+                        "form_factors": job.seconds.get("form_factors", 0.0)}
 
-    t = time.perf_counter()
-    say("solve frames", 0.0)
-    still_samples = s.lamp_samples(geometry.form_factors.rays_per_patch)
-    solver = core_daylight.FrameSolver(patches, geometry.form_factors, geometry.caster,
-                                       method=s.method, tol=s.tolerance,
-                                       maxiter=s.max_iterations or None,  # 0: the method's
-                                       samples=ds.shadow_samples or still_samples,
-                                       emitter_samples=still_samples,
-                                       seed=s.seed)
-    readable = [i for i, lt in enumerate(lights) if lt is not None]
-    res = solver.solve([lights[i] for i in readable], ds.solve_mode, skip_failed=True)
-    for i, msg in res.failed.items():
-        failed[frames[readable[i]]] = msg
-    done = [frames[readable[i]] for i in res.solved]
-    seconds["frames"] = time.perf_counter() - t
-    df = solver.daylight_factor() if ds.daylight_factor else None
-    seconds["daylight_factor"] = time.perf_counter() - t - seconds["frames"]
+    def _read_frames(self, context):
+        t, ds, scene = time.perf_counter(), self.ds, context.scene
+        first = scene.frame_start if ds.frame_start is None else ds.frame_start
+        last = scene.frame_end if ds.frame_end is None else ds.frame_end
+        self.frames = list(range(first, last + 1))
+        if not self.frames:
+            raise BakeError(f"no frames to bake: frame range {first}-{last} is empty")
+        current, self.notes, self.lights, self.failed = scene.frame_current, [], [], {}
+        with handlers.suspended():  # the old results must not be written while stepping
+            try:
+                for k, f in enumerate(self.frames):
+                    self.progress("read frames", k / len(self.frames))
+                    scene.frame_set(f)
+                    try:
+                        self.lights.append(frame_light(context, ds, self.notes))
+                    except Exception as exc:  # noqa: BLE001 - one frame fails, the others go on
+                        self.failed[f] = f"{type(exc).__name__}: {exc}"
+                        self.lights.append(None)
+            finally:
+                scene.frame_set(current)
+        self.seconds["read_frames"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    say("light at vertices", 0.0)
-    corners = pipeline.FrameCorners(patches, data.objects, geometry, s,
-                                    progress=lambda f: say("light at vertices", f))
-    seconds["corners"] = time.perf_counter() - t
-    elements, seconds["corner_frames"] = frame_elements(
-        scene, corners, res, [lights[readable[i]] for i in res.solved], ds.lux_range)
+    def _solve_frames(self, _):
+        t, s, g, ds = time.perf_counter(), self.s, self.geometry, self.ds
+        self.progress("solve frames", 0.0)
+        still_samples = s.lamp_samples(g.form_factors.rays_per_patch)
+        self.solver = core_daylight.FrameSolver(
+            self.patches, g.form_factors, g.caster, method=s.method, tol=s.tolerance,
+            maxiter=s.max_iterations or None,  # 0: the method's
+            samples=ds.shadow_samples or still_samples, emitter_samples=still_samples,
+            seed=s.seed)
+        readable = [i for i, lt in enumerate(self.lights) if lt is not None]
+        self.res = res = self.solver.solve(
+            [self.lights[i] for i in readable], ds.solve_mode, skip_failed=True,
+            progress=lambda f: self.progress("solve frames", f))
+        for i, msg in res.failed.items():
+            self.failed[self.frames[readable[i]]] = msg
+        self.done_frames = [self.frames[readable[i]] for i in res.solved]
+        self._lights_solved = [self.lights[readable[i]] for i in res.solved]
+        self._frame, self._elements = 0, []
+        self.seconds["frames"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    say("store", 0.0)
-    path = (bpy.path.abspath(ds.results_path) if ds.results_path
-            else default_results_path(blend_path))
-    lo, hi = ds.lux_range
-    meta = {"key": _results_key(patches, s, ds), "attribute": s.attribute_name,
-            "domain": s.domain, "units": {"radiance": "W m^-2 sr^-1", "lux": "lx"},
-            "lux_range": [lo, hi], "df_range": list(ds.df_range),
-            "objects": [[p.name, p.first_patch, p.patches] for p in targets]}
-    static = {}
-    for k, p in enumerate(targets):
-        for part, a in zip(("loops", "patch", "weight"), p.mapping):
-            static[f"map{k}.{part}"] = a
-    if df is not None:
-        static["df"] = df.astype(np.float32)
-    meta["elements"] = elements["objects"]
-    if done:
-        fc = falsecolour.colours(res.lux, lo, hi, log=True)
-        frame_cache.store(path, meta, done, {
-            "radiance": res.radiance.astype(np.float32), "lux": res.lux.astype(np.float32),
-            "lux_fc": fc.astype(np.float32),
-            **{"element" + suffix: elements[suffix] for _, suffix in handlers.PER_FRAME}},
-            static)
-    stem = os.path.splitext(path)[0]
-    falsecolour.save_legend(stem + "_lux_legend.png", lo, hi, title="lux", log=True)
-    if df is not None:
-        falsecolour.save_legend(stem + "_df_legend.png", *ds.df_range, title="DF %")
-    attach(scene, path, blend_path)
-    stored = handlers.results(path)
-    if stored is not None:
+    def _daylight_factor(self, _):
+        t = time.perf_counter()
+        self.df = None
+        if self.ds.daylight_factor:
+            self.progress("daylight factor", 0.0)
+            self.df = self.solver.daylight_factor(
+                progress=lambda f: self.progress("daylight factor", f))
+        self.seconds["daylight_factor"] = time.perf_counter() - t
+
+    def _corners(self, _):
+        t = time.perf_counter()
+        self.progress("light at vertices", 0.0)
+        self.corners = pipeline.FrameCorners(
+            self.patches, self.data.objects, self.geometry, self.s,
+            progress=lambda f: self.progress("light at vertices", f))
+        self.seconds["corners"] = time.perf_counter() - t
+
+    def _corner_frame(self, context):
+        k, res = self._frame, self.res
+        self.progress("colours of the frames", k / len(self._lights_solved))
+        one = core_daylight.SolvedFrames(res.radiance[k:k + 1], res.irradiance[k:k + 1],
+                                         res.lux[k:k + 1], shadow_rayed=res.shadow_rayed[k:k + 1])
+        self._elements.append(frame_elements(context.scene, self.corners, one,
+                                             [self._lights_solved[k]], self.ds.lux_range))
+        self._frame += 1
+
+    def _corner_frames(self, context):
+        while self._frame < len(self._lights_solved):  # the steps left (a synchronous run)
+            self._corner_frame(context)
+        parts = self._elements
+        if parts:
+            self.elements = {key: (parts[0][0][key] if key == "objects"
+                                   else np.concatenate([e[key] for e, _ in parts]))
+                             for key in parts[0][0]}
+        else:
+            self.elements = frame_elements(context.scene, self.corners, self.res, [],
+                                           self.ds.lux_range)[0]
+        self.seconds["corner_frames"] = [sec for _, secs in parts for sec in secs]
+
+    def _store(self, context):
+        # Nothing before this step changed the scene or the files: cancelling stops here.
+        self.progress("store", 0.0)
+        scene, ds, s, res, df = context.scene, self.ds, self.s, self.res, self.df
+        t, done, patches = time.perf_counter(), self.done_frames, self.patches
+        path = (bpy.path.abspath(ds.results_path) if ds.results_path
+                else default_results_path(self.blend_path))
+        lo, hi = ds.lux_range
+        meta = {"key": _results_key(patches, s, ds), "attribute": s.attribute_name,
+                "domain": s.domain, "units": {"radiance": "W m^-2 sr^-1", "lux": "lx"},
+                "lux_range": [lo, hi], "df_range": list(ds.df_range),
+                "objects": [[p.name, p.first_patch, p.patches] for p in self.targets]}
+        static = {}
+        for k, p in enumerate(self.targets):
+            for part, a in zip(("loops", "patch", "weight"), p.mapping):
+                static[f"map{k}.{part}"] = a
         if df is not None:
-            handlers.write_values(scene, stored, {
-                "_df": df, "_df_fc": falsecolour.colours(df, *ds.df_range)})
-        handlers.show_frame(scene, stored, scene.frame_current)
-    seconds["store"] = time.perf_counter() - t
-    seconds["total"] = time.perf_counter() - t0
-    if done:
-        _relighters[scene.session_uid] = Relighter(solver, corners, ds, meta,
-                                            res.radiance[-1] - patches.emission)
-    return _report(job, ds, frames, done, failed, res, df, seconds, path, notes)
+            static["df"] = df.astype(np.float32)
+        elements = self.elements
+        meta["elements"] = elements["objects"]
+        if done:
+            fc = falsecolour.colours(res.lux, lo, hi, log=True)
+            frame_cache.store(path, meta, done, {
+                "radiance": res.radiance.astype(np.float32), "lux": res.lux.astype(np.float32),
+                "lux_fc": fc.astype(np.float32),
+                **{"element" + suffix: elements[suffix] for _, suffix in handlers.PER_FRAME}},
+                static)
+        stem = os.path.splitext(path)[0]
+        falsecolour.save_legend(stem + "_lux_legend.png", lo, hi, title="lux", log=True)
+        if df is not None:
+            falsecolour.save_legend(stem + "_df_legend.png", *ds.df_range, title="DF %")
+        attach(scene, path, self.blend_path)
+        stored = handlers.results(path)
+        if stored is not None:
+            if df is not None:
+                handlers.write_values(scene, stored, {
+                    "_df": df, "_df_fc": falsecolour.colours(df, *ds.df_range)})
+            handlers.show_frame(scene, stored, scene.frame_current)
+        seconds = self.seconds
+        seconds["store"] = time.perf_counter() - t
+        seconds["total"] = time.perf_counter() - self._t0
+        if done:
+            _relighters[scene.session_uid] = Relighter(self.solver, self.corners, ds, meta,
+                                                       res.radiance[-1] - patches.emission)
+        self.report = _report(self.job, ds, self.frames, done, self.failed, res, df, seconds,
+                              path, self.notes)
 
 
 class Relighter:

@@ -140,31 +140,62 @@ def daylight_settings(scene):
 
 class DaylightJob:
     """The daylight bake as a job of the modal machinery: the form factors step by
-    step (on the worker thread, cancellable), then the frames, stored and shown."""
+    step (on the worker thread, cancellable), then ``daylight.DaylightBake``'s steps
+    (the solves and the gather rays on a worker thread, the colours of one frame a
+    step), so that Esc stops it at any point with nothing written."""
 
     def __init__(self, context, objects, instancers=()):
         self.ds = daylight_settings(context.scene)
         self.objects, self.instancers = objects, instancers
         self._ff = BakeJob(objects, context.scene.radiosity, "form_factors", None, instancers)
+        self._bake, self._cancelled = None, False
         self.phase, self.fraction, self.report = "form factors", 0.0, None
         self.phases = self._ff.phases
+        self.tracker = _Share(self)
+
+    @property
+    def done(self):
+        """The whole bake's fraction done: the form factors count for half."""
+        if self._bake is None:
+            return 0.5 * self._ff.done
+        return 0.5 + 0.5 * self._bake.done
 
     def cancel(self):
+        self._cancelled = True
         self._ff.cancel()
+        if self._bake is not None:
+            self._bake.cancel()
 
     def step(self, context, threaded=True):
-        if self._ff.step(context, threaded) != FINISHED:
-            self.phase, self.fraction = self._ff.phase, 0.5 * self._ff.fraction
-            return RUNNING
-        self.report = daylight.bake_daylight(context, self.objects, context.scene.radiosity,
-                                             self.ds, instancers=self.instancers, job=self._ff)
-        self.phase, self.fraction = "done", 1.0
-        return FINISHED
+        if self._bake is None:
+            if self._ff.step(context, threaded) != FINISHED:
+                self.phase, self.fraction = self._ff.phase, self._ff.fraction
+                return RUNNING
+            self._bake = daylight.DaylightBake(context, self.objects, context.scene.radiosity,
+                                               self.ds, instancers=self.instancers,
+                                               job=self._ff)
+            if self._cancelled:  # Esc as the form factors finished
+                self._bake.cancel()
+        state = self._bake.step(context, threaded)
+        self.phase, self.fraction = self._bake.phase, self._bake.fraction
+        if state == FINISHED:
+            self.report = self._bake.report
+        return state
 
     def run(self, context):
         while self.step(context, threaded=False) != FINISHED:
             pass
         return self.report
+
+
+class _Share:
+    """What the status bar asks of a job's tracker: the share done, in words."""
+
+    def __init__(self, job):
+        self.job = job
+
+    def text(self):
+        return f"{100 * self.job.done:.0f}%"
 
 
 class RADIOSITY_OT_bake_daylight(JobOperator, bpy.types.Operator):

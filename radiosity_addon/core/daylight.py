@@ -35,7 +35,7 @@ from . import pipeline
 from . import sky as skymodels
 from .pipeline import BakeError, Light
 from .solvers import solve
-from .solvers.base import BREAKDOWN, DIVERGED
+from .solvers.base import BREAKDOWN, CANCELLED, DIVERGED, Cancelled
 from .system import RadiositySystem
 
 LUMINOUS_EFFICACY = 683.0
@@ -170,19 +170,24 @@ class FrameSolver:
         sources["lamp_irradiance_max"] = float(lamps.max())
         return replace(em, lamps=lamps, sources=sources)
 
-    def solve(self, lights, mode="block", *, skip_failed=False, x0=None) -> SolvedFrames:
+    def solve(self, lights, mode="block", *, skip_failed=False, x0=None,
+              progress=None) -> SolvedFrames:
         """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential" (warm-started).
 
         With ``skip_failed`` a frame whose light cannot be computed (an exception from
         the lamps or the sky) is left out and reported in ``failed``; the others are solved.
         ``x0`` (n, 3), sequential only: the first frame's start (e.g. B1 of a frame
-        solved before, when relighting).
+        solved before, when relighting). ``progress(fraction)`` is called after each
+        frame's light and each solver iteration; it may raise ``Cancelled``, which
+        stops the solve.
         """
+        say = progress or (lambda fraction: None)
         if mode not in ("block", "sequential"):
             raise ValueError(f"mode must be 'block' or 'sequential', not {mode!r}")
         seconds = {"emission": [], "solve": []}
         emissions, solved, failed = [], [], {}
         for i, light in enumerate(lights):
+            say(0.5 * i / max(1, len(lights)))
             t = time.perf_counter()
             try:
                 emissions.append(self.emission(light))
@@ -197,16 +202,16 @@ class FrameSolver:
         solves, histories = [], []
         if mode == "block" and E:
             t = time.perf_counter()
-            B, res = self._solve(np.concatenate(E, axis=1), None)
+            B, res = self._solve(np.concatenate(E, axis=1), None, lambda: say(0.75))
             seconds["block_solve"] = time.perf_counter() - t
             radiance = B.reshape(self.patches.n, len(E), 3).transpose(1, 0, 2)
             solves.append(_summary(res))
             histories.append(res.history)
         else:
             radiance, prev = [], x0
-            for e in E:
+            for k, e in enumerate(E):
                 t = time.perf_counter()
-                prev, res = self._solve(e, prev)
+                prev, res = self._solve(e, prev, lambda k=k: say(0.5 + 0.5 * k / len(E)))
                 seconds["solve"].append(time.perf_counter() - t)
                 radiance.append(prev)
                 solves.append(_summary(res))
@@ -221,21 +226,28 @@ class FrameSolver:
         return SolvedFrames(radiance, irradiance, illuminance(irradiance), seconds, solves,
                             histories, solved, failed, shadow)
 
-    def daylight_factor(self) -> np.ndarray:
-        """Daylight factor (%) of every patch under the CIE overcast sky (no sun)."""
+    def daylight_factor(self, progress=None) -> np.ndarray:
+        """Daylight factor (%) of every patch under the CIE overcast sky (no sun);
+        ``progress`` as ``solve``'s."""
         light = Light(sky=skymodels.cie_overcast(1.0))
-        res = self.solve([light])
+        res = self.solve([light], progress=progress)
         exterior = illuminance(skymodels.horizontal_irradiance(light.sky))
         return 100.0 * res.lux[0] / exterior
 
-    def _solve(self, E, x0):
-        """B of the columns of E (each scaled to unit max |E A| for the solve), result."""
+    def _solve(self, E, x0, tick=None):
+        """B of the columns of E (each scaled to unit max |E A| for the solve), result.
+
+        ``tick()`` runs after every iteration; a ``Cancelled`` it raises stops the solve
+        and is raised again here."""
         scale = np.abs(E * self.patches.area[:, None]).max(axis=0)
         scale[scale == 0] = 1.0
         rho = np.tile(self.patches.rho, (1, E.shape[1] // 3))
         system = RadiositySystem(self.ff, rho, E / scale, self.patches.area)
         res = solve(system, self.method, tol=self.tol, maxiter=self.maxiter,
-                    x0=None if x0 is None else x0 / scale)
+                    x0=None if x0 is None else x0 / scale,
+                    callback=None if tick is None else lambda record: tick())
+        if res.info == CANCELLED:
+            raise Cancelled("bake cancelled")
         if not np.isfinite(res.B).all():
             raise ValueError(f"the solve produced non-finite values: {res.message}")
         if res.info in (BREAKDOWN, DIVERGED):

@@ -6,7 +6,7 @@ import bpy
 import numpy as np
 import pytest
 
-from radiosity_addon.blender import daylight, daylight_panel
+from radiosity_addon.blender import daylight, daylight_panel, handlers
 from radiosity_addon.blender.bake import BakeError
 from tools.lab.blender_scenes import window_room_animation
 from tools.lab.weather import seville
@@ -95,3 +95,47 @@ def test_weather_file_gives_site_and_sky_per_frame(room):
     ds = daylight_panel.daylight_settings(scene)
     assert ds.sky == "CIE_CLEAR" and sorted(ds.sky_lux_by_frame) == [1, 2, 3]
     assert all(v[3] >= 0 for v in ds.sun_path.values())
+
+
+def _state(scene, path):
+    """Everything a cancelled bake must leave as it was."""
+    colours = {}
+    for ob in scene.objects:
+        if ob.type == "MESH":
+            for attr in ob.data.color_attributes:
+                colours[ob.name, attr.name] = _colours(ob, attr.name)
+    with open(path, "rb") as fh:
+        stored = fh.read()
+    return (colours, stored, scene.get(handlers.PROPERTY), scene.frame_current,
+            daylight.relighter(scene))
+
+
+@pytest.mark.parametrize("phase", ["form factors done", "solve frames", "light at vertices",
+                                   "colours of the frames"])
+def test_cancel_at_any_point_leaves_scene_attributes_and_cache_as_they_were(room, phase):
+    import time
+
+    from radiosity_addon.blender.scene_read import taking_part
+    from radiosity_addon.core.solvers.base import Cancelled
+
+    scene = room[0]
+    assert bpy.ops.radiosity.bake_daylight() == {"FINISHED"}
+    path = bpy.path.abspath(scene[handlers.PROPERTY])
+    scene.frame_set(2)
+    before = _state(scene, path)
+    p = scene.radiosity_day
+    p.hour_first, p.hour_last, p.frame_end = 10.0, 16.0, 4  # another bake: other results
+    meshes, names = taking_part(bpy.context, scene.radiosity.source, scene.radiosity.collection)
+    job = daylight_panel.DaylightJob(bpy.context, meshes, names)
+    with pytest.raises(Cancelled):
+        for _ in range(100000):
+            state = job.step(bpy.context, threaded=True)
+            assert state != "FINISHED", f"finished before reaching {phase}"
+            if (job._bake is not None) if phase == "form factors done" else job.phase == phase:
+                job.cancel()
+            time.sleep(0.001)
+    after = _state(scene, path)
+    assert after[1] == before[1] and after[2:] == before[2:]
+    assert after[0].keys() == before[0].keys()
+    for key, value in before[0].items():
+        np.testing.assert_array_equal(after[0][key], value, err_msg=str(key))
