@@ -35,7 +35,7 @@ from ..core.solvers.base import Cancelled
 from . import attributes, handlers, lighting
 from .bake import FINISHED, RUNNING, BakeError, BakeJob
 
-SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE")
+SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "PEREZ", "NONE")
 # Horizontal illuminance of the overcast sky when none is given: the 10 klx design sky.
 OVERCAST_LUX = 10000.0
 
@@ -48,8 +48,9 @@ class DaylightSettings:
     ----------
     frame_start, frame_end : int or None
         Frames to bake (inclusive); default the scene's frame range.
-    sky : {"WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE"}
-        The world colour as a uniform sky, or a CIE sky model.
+    sky : {"WORLD", "CIE_OVERCAST", "CIE_CLEAR", "PEREZ", "NONE"}
+        The world colour as a uniform sky, a CIE sky model, or the Perez all-weather
+        sky of a weather file's hour (``perez_by_frame``).
     sky_lux : float
         Horizontal illuminance (lux) of a CIE sky, sky only; 0: 10 klx overcast, or the
         typical clear-sky value for the sun's elevation (``sky.clear_day_illuminance``).
@@ -74,8 +75,11 @@ class DaylightSettings:
         {frame: [dx, dy, dz, strength]}: the sun of those frames (the direction its
         light travels, W/m^2), in place of the scene's sun lamp, which is not moved
         (the panel's site, date and hours); None: the sun lamp as animated.
-    sky_lux_by_frame : dict or None
-        {frame: lux}: ``sky_lux`` per frame (a weather file's diffuse illuminance).
+    perez_by_frame : dict or None
+        {frame: [sx, sy, sz, elevation, direct normal W/m^2, diffuse horizontal W/m^2,
+        diffuse horizontal lux, day of year]}: the hour of a weather file each frame
+        shows under the Perez sky (``core.perez.sky_luminance``; (sx, sy, sz) towards
+        the sun, elevation in degrees).
     """
 
     frame_start: int = None
@@ -92,11 +96,14 @@ class DaylightSettings:
     lux_range: tuple = (10.0, 100000.0)
     df_range: tuple = (0.0, 10.0)
     sun_path: dict = None
-    sky_lux_by_frame: dict = None
+    perez_by_frame: dict = None
 
     def __post_init__(self):
         if self.sky not in SKIES:
             raise ValueError(f"sky must be one of {', '.join(SKIES)}, not {self.sky!r}")
+        if self.sky == "PEREZ" and not self.perez_by_frame:
+            raise ValueError("the Perez sky needs the weather of every frame "
+                             "(perez_by_frame): choose a weather file")
         if self.solve_mode not in ("block", "sequential"):
             raise ValueError("solve_mode must be 'block' or 'sequential'")
         for name, lo, hi in (("sky_lux", 0.0, math.inf), ("ground_albedo", 0.0, 1.0),
@@ -171,8 +178,12 @@ def _sky(context, ds, lamps, notes):
         return skymodels.uniform(L) if (L > 0).any() else None
     suns = [lp for lp in lamps if lp.kind == "SUN"]
     towards = -suns[0].direction if suns else None
-    given = (ds.sky_lux_by_frame or {}).get(context.scene.frame_current, ds.sky_lux)
-    if ds.sky == "CIE_CLEAR":
+    given = ds.sky_lux
+    if ds.sky == "PEREZ":
+        sky = perez_sky(ds.perez_by_frame.get(context.scene.frame_current), ds.sky_colour)
+        if sky is None:
+            return None
+    elif ds.sky == "CIE_CLEAR":
         if towards is None:
             return None  # night, or no sun lamp: a clear sky without its sun is dark
         lux = given or skymodels.clear_day_illuminance(
@@ -190,6 +201,20 @@ def _sky(context, ds, lamps, notes):
     return sky
 
 
+def perez_sky(hour, colour=(1.0, 1.0, 1.0)):
+    """(NBINS, 3) radiance (W m^-2 sr^-1) of the Perez sky of ``hour`` (an entry of
+    ``DaylightSettings.perez_by_frame``), or None for an hour without diffuse light."""
+    from ..core import perez
+
+    if hour is None:
+        raise ValueError("no weather-file hour is given for this frame")
+    sx, sy, sz, elevation, direct, diffuse, lux, day = (float(v) for v in hour)
+    if not (diffuse > 0 and lux > 0):
+        return None
+    L = perez.sky_luminance([[sx, sy, sz]], [elevation], [direct], [diffuse], [lux], [day])[0]
+    return (L / core_daylight.LUMINOUS_EFFICACY)[:, None] * np.asarray(colour, dtype=float)
+
+
 def frame_light(context, ds, notes):
     """The lamps (all of them, the sun included) and the sky at the current frame."""
     lamps = lighting.scene_lamps(context, notes)
@@ -203,8 +228,8 @@ def frame_light(context, ds, notes):
         if entry[3] > 0:
             lamps.append(Lamp(kind="SUN", color=colour, power=float(entry[3]),
                               direction=np.asarray(entry[:3], dtype=np.float64)))
-    if ds.sky.startswith("CIE"):
-        # A CIE sky has a horizon: the earth hides a sun below it.
+    if ds.sky.startswith("CIE") or ds.sky == "PEREZ":
+        # These skies have a horizon: the earth hides a sun below it.
         lamps = [lp for lp in lamps if lp.kind != "SUN" or lp.direction[2] < 0]
     return pipeline.Light(lamps, _sky(context, ds, lamps, notes))
 

@@ -73,50 +73,78 @@ def _check(p):
     return date
 
 
+def weather_file(p):
+    """The ``epw.Weather`` of the panel's weather file (read once per path and file
+    date); ``BakeError`` in words if it cannot be read."""
+    import os
+
+    from ..core import epw
+
+    path = bpy.path.abspath(p.epw_path)
+    if not p.epw_path:
+        raise BakeError("weather file: choose an EnergyPlus weather file (.epw)")
+    try:
+        key = (path, os.stat(path).st_mtime_ns)
+    except OSError as exc:
+        raise BakeError(f"weather file: cannot read {path!r}: {exc.strerror or exc}") from None
+    if _weather_cache.get("key") != key:
+        try:
+            weather = epw.read_epw(path)
+        except (OSError, epw.EPWError) as exc:
+            raise BakeError(f"weather file: {exc}") from exc
+        _weather_cache.clear()
+        _weather_cache.update(key=key, weather=weather)
+    return _weather_cache["weather"]
+
+
+_weather_cache = {}
+
+
+def weather_site(scene, weather):
+    """(latitude, longitude, utc_offset, north_offset) under a weather file: the file's
+    site and standard time, or with ``epw_site`` off the panel's site, refused in words
+    when it lies more than 100 km from the file's (its climate is not the site's)."""
+    from ..core.annual import check_site
+
+    p = getattr(scene, PROPERTY)
+    lat, lon, _, north = site(scene)
+    if p.epw_site:
+        lat, lon = weather.latitude, weather.longitude
+    else:
+        try:
+            check_site(weather, lat, lon)
+        except ValueError as exc:
+            raise BakeError(str(exc).replace("pass max_distance_km=None to accept it anyway",
+                                             "turn on Site from File")) from exc
+    return lat, lon, weather.time_zone, north
+
+
 def sun_path(scene):
     """(DaylightSettings fields for the panel's sky, {frame: [dx, dy, dz, strength]}):
     where the sun stands per frame, and how strong it is, from the panel's settings.
 
+    Under a weather file the sky is the Perez all-weather sky of each frame's hour
+    (from the file's direct normal and diffuse horizontal irradiance; its level and
+    the sun's from the file's illuminance), the site and clock the file's.
+
     Raises ``BakeError`` for a date that does not exist, an empty frame range, a work
-    plane that is not a mesh, an unreadable weather file or hours without sun.
+    plane that is not a mesh, an unreadable weather file, a site far from the file's or
+    hours without sun.
     """
     p = getattr(scene, PROPERTY)
     date = _check(p)
-    lat, lon, utc, north = site(scene)
-    weather = None
-    if p.sky == "EPW":
-        from ..core import epw
-
-        try:
-            weather = epw.read_epw(bpy.path.abspath(p.epw_path))
-        except (OSError, epw.EPWError) as exc:
-            raise BakeError(f"weather file: {exc}") from exc
-        lat, lon, utc = weather.latitude, weather.longitude, weather.time_zone
-    tz = dt.timezone(dt.timedelta(hours=utc))
-    start = dt.datetime.combine(date, dt.time(), tzinfo=tz)
-    path, sky_lux = {}, {}
-    for f, hour in frame_hours(p).items():
-        pos = sun_position.solar_position(start + dt.timedelta(hours=hour), lat, lon)
-        towards = sun_position.direction(pos.azimuth, pos.elevation, north)
-        if weather is not None:
-            row = _weather_row(weather, date, hour)
-            direct = weather.data["direct_normal_illuminance"][row]
-            diffuse = weather.data["diffuse_horizontal_illuminance"][row]
-            if not (np.isfinite(direct) and np.isfinite(diffuse)):
-                raise BakeError("the weather file gives no illuminance (direct normal and "
-                                "diffuse horizontal) for these hours")
-            sky_lux[f] = float(diffuse)
-        else:
-            direct, _ = skymodels.clear_day_illuminance(pos.elevation)
-        strength = float(direct) / core_daylight.LUMINOUS_EFFICACY if pos.elevation > 0 else 0.0
-        path[f] = [*(-towards).tolist(), strength]
-    if not any(v[3] > 0 for v in path.values()) and p.sky != "WORLD":
+    weather = weather_file(p) if p.sky == "EPW" else None
+    path, perez = hour_light(scene, date, frame_hours(p), weather)
+    if weather is not None and not any(v[3] > 0 or perez[f][6] > 0 for f, v in path.items()):
+        raise BakeError("the weather file gives no daylight (no sun, no diffuse light) at "
+                        "any hour asked: choose other hours or another date")
+    if weather is None and not any(v[3] > 0 for v in path.values()) and p.sky != "WORLD":
         raise BakeError("the sun is below the horizon at every hour asked: choose other "
                         "hours or another date")
-    sky = {"EPW": "CIE_CLEAR"}.get(p.sky, p.sky)
+    sky = {"EPW": "PEREZ"}.get(p.sky, p.sky)
     fields = {"sky": sky, "sky_lux": 0.0 if p.sky == "EPW" else p.sky_lux,
               "ground_albedo": p.ground_albedo, "sun_path": path,
-              "sky_lux_by_frame": sky_lux or None}
+              "perez_by_frame": perez or None}
     return fields, path
 
 
@@ -127,6 +155,39 @@ def _weather_row(weather, date, hour):
     if not len(rows):
         raise BakeError(f"the weather file has no rows for {date:%d %B}")
     return int(rows[min(len(rows) - 1, max(0, int(hour)))])
+
+
+def hour_light(scene, date, hours, weather=None):
+    """({frame: [dx, dy, dz, sun strength W/m^2]}, {frame: Perez entry}) of the local
+    clock ``hours`` ({frame: hour}) of ``date``: the clear-day sun, or under
+    ``weather`` the file's sun and the entries of ``DaylightSettings.perez_by_frame``."""
+    lat, lon, utc, north = site(scene) if weather is None else weather_site(scene, weather)
+    tz = dt.timezone(dt.timedelta(hours=utc))
+    start = dt.datetime.combine(date, dt.time(), tzinfo=tz)
+    if weather is not None:
+        from ..core.annual import climate
+
+        rows = np.array([_weather_row(weather, date, h) for h in hours.values()])
+        levels = climate(weather, rows, ground_albedo=0.0, north_offset=north)
+    path, perez = {}, {}
+    for k, (f, hour) in enumerate(hours.items()):
+        pos = sun_position.solar_position(start + dt.timedelta(hours=hour), lat, lon)
+        towards = sun_position.direction(pos.azimuth, pos.elevation, north)
+        if weather is not None:
+            row, d = rows[k], weather.data
+            direct, diffuse = levels.sun_lux[k], levels.diffuse_lux[k]
+            if not (np.isfinite(direct) and np.isfinite(diffuse)):
+                raise BakeError("the weather file gives no illuminance (direct normal and "
+                                "diffuse horizontal) for these hours")
+            perez[f] = [*towards.tolist(), float(pos.elevation),
+                        float(d["direct_normal_irradiance"][row]),
+                        float(d["diffuse_horizontal_irradiance"][row]), float(diffuse),
+                        int(row) // 24 + 1]
+        else:
+            direct, _ = skymodels.clear_day_illuminance(pos.elevation)
+        strength = float(direct) / core_daylight.LUMINOUS_EFFICACY if pos.elevation > 0 else 0.0
+        path[f] = [*(-towards).tolist(), strength]
+    return path, perez
 
 
 def daylight_settings(scene):
@@ -232,18 +293,15 @@ def relight(scene, context=None):
     p = getattr(scene, PROPERTY)
     if r is None or running_job() is not None:
         return None
-    lat, lon, utc, north = site(scene)
     try:
         date = _check(p)
+        weather = weather_file(p) if r.ds.sky == "PEREZ" else None
+        path, perez = hour_light(scene, date, {scene.frame_current: p.hour}, weather)
     except BakeError:
         return None
-    tz = dt.timezone(dt.timedelta(hours=utc))
-    when = dt.datetime.combine(date, dt.time(), tzinfo=tz) + dt.timedelta(hours=p.hour)
-    pos = sun_position.solar_position(when, lat, lon)
-    towards = sun_position.direction(pos.azimuth, pos.elevation, north)
-    direct, _ = skymodels.clear_day_illuminance(pos.elevation)
-    strength = direct / core_daylight.LUMINOUS_EFFICACY if pos.elevation > 0 else 0.0
-    r.ds.sun_path = {scene.frame_current: [*(-towards).tolist(), strength]}
+    r.ds.sun_path = path
+    if perez:
+        r.ds.perez_by_frame = perez
     out = r.relight(context)
     p.relit_lux = float(np.mean(out["lux"]))
     return out["seconds"]
@@ -341,6 +399,10 @@ class DaylightPanelSettings(bpy.types.PropertyGroup):
     sky: bpy.props.EnumProperty(name="Sky", items=SKY_ITEMS, default="CIE_CLEAR")
     epw_path: bpy.props.StringProperty(name="Weather File", subtype="FILE_PATH",
                                        description="EnergyPlus weather file (.epw)")
+    epw_site: bpy.props.BoolProperty(
+        name="Site from File", default=True,
+        description="Take latitude and longitude from the weather file; off: the panel's "
+        "site (or Sun Position's), refused if more than 100 km from the file's")
     sky_lux: bpy.props.FloatProperty(name="Sky", default=0.0, min=0.0, soft_max=100000.0,
                                      description="Horizontal illuminance of the sky alone "
                                      "(lux); 0: 10 000 lx overcast, the clear-day value clear")
@@ -374,13 +436,19 @@ class RADIOSITY_PT_daylight(_Sidebar, bpy.types.Panel):
             col.prop(p, "use_sun_position")
         if p.sky == "EPW":
             col.prop(p, "epw_path", text="")
+            col.prop(p, "epw_site")
+            for line in weather_lines(scene):
+                col.label(text=line)
+        if p.sky == "EPW" and p.epw_site:
+            col.prop(p, "north_offset", text="North Offset (°)")
         elif p.use_sun_position and _sun_position_settings(scene) is not None:
             lat, lon, utc, north = site(scene)
             col.label(text=f"{lat:.3f}° N, {lon:.3f}° E, UTC {utc:+g} h (Sun Position)")
         else:
             col.prop(p, "latitude", text="Latitude (°)")
             col.prop(p, "longitude", text="Longitude (°)")
-            col.prop(p, "utc_offset", text="UTC Offset (h)")
+            if p.sky != "EPW":  # a weather file keeps its own standard time
+                col.prop(p, "utc_offset", text="UTC Offset (h)")
             col.prop(p, "north_offset", text="North Offset (°)")
         row = layout.row(align=True)
         row.prop(p, "year", text="")
@@ -411,6 +479,31 @@ class RADIOSITY_PT_daylight(_Sidebar, bpy.types.Panel):
             layout.prop(p, "show")
         for line in result_lines(_report(scene)):
             layout.label(text=line)
+
+
+def weather_lines(scene):
+    """What the panel shows of its weather file and the hour shown, each number with
+    its unit; the reason in words when the file cannot be used."""
+    p = getattr(scene, PROPERTY)
+    try:
+        weather = weather_file(p)
+        lat, lon, utc, _ = weather_site(scene, weather)
+    except BakeError as exc:
+        return [str(exc)[:120]]
+    lines = [f"{weather.city or 'Weather file'}: {weather.latitude:.2f}° N, "
+             f"{weather.longitude:.2f}° E, UTC {weather.time_zone:+g} h (standard time)"]
+    try:
+        date = _check(p)
+        row = _weather_row(weather, date, p.hour)
+    except BakeError:
+        return lines
+    d = weather.data
+    lines.append(f"Hour {p.hour:.1f} h: direct normal {d['direct_normal_irradiance'][row]:.0f} "
+                 f"W/m², diffuse horizontal {d['diffuse_horizontal_irradiance'][row]:.0f} W/m²")
+    lux = d["diffuse_horizontal_illuminance"][row]
+    if np.isfinite(lux):
+        lines.append(f"Diffuse horizontal illuminance: {lux:.0f} lx (Perez sky)")
+    return lines
 
 
 def _report(scene):

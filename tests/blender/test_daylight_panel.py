@@ -8,6 +8,7 @@ import pytest
 
 from radiosity_addon.blender import daylight, daylight_panel, handlers
 from radiosity_addon.blender.bake import BakeError
+from radiosity_addon.core import sky as skymodels
 from tools.lab.blender_scenes import window_room_animation
 from tools.lab.weather import seville
 
@@ -93,8 +94,55 @@ def test_weather_file_gives_site_and_sky_per_frame(room):
     p = scene.radiosity_day
     p.sky, p.epw_path = "EPW", path
     ds = daylight_panel.daylight_settings(scene)
-    assert ds.sky == "CIE_CLEAR" and sorted(ds.sky_lux_by_frame) == [1, 2, 3]
+    assert ds.sky == "PEREZ" and sorted(ds.perez_by_frame) == [1, 2, 3]
     assert all(v[3] >= 0 for v in ds.sun_path.values())
+    weather = daylight_panel.weather_file(p)
+    for f, entry in ds.perez_by_frame.items():
+        sky = daylight.perez_sky(entry)
+        # The hour's sky gives an unobstructed horizontal surface the file's diffuse
+        # horizontal illuminance, from its diffuse horizontal irradiance's row.
+        lux = 683.0 * skymodels.horizontal_irradiance(sky)[0]
+        np.testing.assert_allclose(lux, entry[6], rtol=1e-6)
+        row = daylight_panel._weather_row(weather, daylight_panel._check(p), 9.0 + 3 * (f - 1))
+        assert entry[5] == weather.data["diffuse_horizontal_irradiance"][row]
+        assert entry[6] == weather.data["diffuse_horizontal_illuminance"][row]
+    lines = daylight_panel.weather_lines(scene)
+    assert "UTC +1 h" in lines[0] and "W/m²" in lines[1] and lines[2].endswith("lx (Perez sky)")
+    assert bpy.ops.radiosity.bake_daylight() == {"FINISHED"}
+    report = daylight_panel._report(scene)
+    assert report["daylight"]["sky"] == "PEREZ" and report["solved_frames"] == [1, 2, 3]
+    assert all(e["work_plane_lux"]["mean"] > 0 for e in report["per_frame"])
+    p.hour = 11.0  # relights under the file's hour
+    assert p.relit_lux > 0
+
+
+def test_weather_file_far_from_the_site_is_refused_in_words(room):
+    path = seville()
+    if path is None:
+        pytest.skip("no EPW sample file installed")
+    scene = room[0]
+    p = scene.radiosity_day
+    p.sky, p.epw_path, p.epw_site = "EPW", path, False
+    p.use_sun_position, p.latitude, p.longitude = False, 55.0, 12.0
+    with pytest.raises(BakeError, match="km from the site"):
+        daylight_panel.daylight_settings(scene)
+    p.latitude, p.longitude = 37.4, -5.9  # Seville
+    assert daylight_panel.daylight_settings(scene).sky == "PEREZ"
+
+
+def test_a_broken_weather_file_is_refused_before_any_work(room, tmp_path):
+    path = seville()
+    if path is None:
+        pytest.skip("no EPW sample file installed")
+    lines = open(path, encoding="latin-1").read().splitlines()
+    cut = tmp_path / "cut.epw"
+    cut.write_text("\n".join(lines[:5000]), encoding="latin-1")
+    scene = room[0]
+    p = scene.radiosity_day
+    p.sky, p.epw_path = "EPW", str(cut)
+    with pytest.raises(BakeError, match="truncated"):
+        daylight_panel.daylight_settings(scene)
+    assert daylight.relighter(scene) is None
 
 
 def _state(scene, path):
