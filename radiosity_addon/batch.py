@@ -13,7 +13,9 @@ panel's Results show.
 With --daylight the frames (--frames A-B, default the scene's range) are baked into one
 results file that the add-on's frame handler plays back; farm chunks of one animation
 share --cache (form factors) and --results (frames); --attach then points the saved
-scene at the results. See docs/batch.md and docs/daylight.md.
+scene at the results. With --annual FILE.epw the work plane's (--work-plane) annual
+sDA and ASE go to a JSON file and its points' daylight autonomy and sun hours to colour
+attributes. See docs/batch.md, docs/daylight.md and docs/annual.md.
 """
 
 from __future__ import annotations
@@ -99,7 +101,8 @@ def parser():
     g.add_argument("--sky", choices=SKIES, default="WORLD")
     g.add_argument("--sky-lux", type=float, default=0.0,
                    help="horizontal illuminance of a CIE sky (0: typical value)")
-    g.add_argument("--ground-albedo", type=float, default=0.0)
+    g.add_argument("--ground-albedo", type=float, default=None,
+                   help="a diffuse ground below the horizon (default 0; 0.2 with --annual)")
     g.add_argument("--work-plane", default="", help="object whose lux statistics are reported")
     g.add_argument("--solve-mode", choices=("block", "sequential"), default="block")
     g.add_argument("--shadow-samples", type=int, default=None,
@@ -122,6 +125,15 @@ def parser():
     g.add_argument("--attach", action="store_true",
                    help="bake nothing: point the scene at --results (the frames baked by the "
                         "chunks) and save it, for playback and rendering")
+    g = p.add_argument_group("annual daylight metrics")
+    g.add_argument("--annual", metavar="FILE.epw",
+                   help="sDA300/50%% and ASE1000,250h of --work-plane over the LM-83 hours "
+                        "of this EnergyPlus weather file; writes the JSON to --report "
+                        "(default <input>_annual.json) and each point's daylight autonomy "
+                        "and sun hours as colour attributes; --location, if given, must lie "
+                        "within 100 km of the file's site")
+    g.add_argument("--transmittance", type=float, default=1.0,
+                   help="with --annual: one glazing factor on all daylight, in (0, 1]")
     return p
 
 
@@ -193,6 +205,17 @@ def check_options(args):
                         "[0, 48]")
     if not -14.0 <= args.utc_offset <= 14.0:
         raise BadOption(f"--utc-offset {args.utc_offset}: must lie in [-14, 14] hours")
+    if args.annual is not None:
+        if args.daylight or args.attach or args.gltf:
+            raise BadOption("--annual computes annual metrics; it does not go with "
+                            "--daylight, --attach or --gltf")
+        if not args.work_plane:
+            raise BadOption("--annual needs --work-plane NAME: the mesh whose points get "
+                            "the metrics")
+        if not 0.0 < args.transmittance <= 1.0:  # NaN fails too
+            raise BadOption(f"--transmittance {args.transmittance}: must lie in (0, 1]")
+    if args.ground_albedo is not None and not 0.0 <= args.ground_albedo <= 1.0:
+        raise BadOption(f"--ground-albedo {args.ground_albedo}: must lie in [0, 1]")
     if args.gltf is not None:
         if args.daylight:
             raise BadOption("--gltf exports a still bake; it does not go with --daylight")
@@ -208,6 +231,8 @@ def check_targets(args, out):
                (args.cache and os.path.abspath(args.cache), "--cache", True)]
     if args.daylight:
         targets.append((args.results and os.path.abspath(args.results), "--results", False))
+    if args.annual:
+        targets.append((_annual_json(args, out), "--report", False))
     for path, opt, folder in targets:
         if path:
             problem = _unwritable(path, folder)
@@ -281,12 +306,76 @@ def _daylight_settings(args, daylight):
     try:
         return daylight.DaylightSettings(
             frame_start=first, frame_end=last, sky=args.sky, sky_lux=args.sky_lux,
-            ground_albedo=args.ground_albedo, work_plane=args.work_plane,
+            ground_albedo=args.ground_albedo or 0.0, work_plane=args.work_plane,
             solve_mode=args.solve_mode, shadow_samples=args.shadow_samples,
             results_path=os.path.abspath(args.results) if args.results else "",
             daylight_factor=not args.no_daylight_factor)
     except ValueError as exc:
         raise BadOption(str(exc)) from None
+
+
+def _annual_json(args, out):
+    """Where ``--annual`` writes its JSON: ``--report``, else next to the input."""
+    if args.report:
+        return os.path.abspath(args.report)
+    return os.path.splitext(os.path.abspath(args.blend or out or "scene"))[0] + "_annual.json"
+
+
+def _weather(args):
+    """The ``--annual`` weather file, read before any work (``Failure`` in words)."""
+    from .core import epw
+
+    try:
+        weather = epw.read_epw(args.annual)
+    except epw.EPWError as exc:
+        raise Failure(f"--annual {args.annual}: {exc}") from None
+    if args.location is not None:
+        from .core.annual import check_site
+
+        try:
+            check_site(weather, *args.location)
+        except ValueError as exc:
+            raise Failure(f"--annual {args.annual} with --location: {exc}") from None
+    return weather
+
+
+def _annual(args, context, objects, instancers, settings, weather, out):
+    """Annual metrics of ``--work-plane``: colour attributes written, JSON saved."""
+    import bpy
+
+    from .blender import annual
+    from .blender.bake import BakeError
+
+    plane = bpy.data.objects.get(args.work_plane)
+    if plane is None:
+        raise Failure(f"--work-plane {args.work_plane}: no object of that name")
+    progress = Progress()
+    t = time.perf_counter()
+    try:
+        job = annual.AnnualBake(context, objects, settings, weather, plane,
+                                site=tuple(args.location) if args.location else None,
+                                instancers=instancers, progress=progress,
+                                transmittance=args.transmittance,
+                                ground_albedo=0.2 if args.ground_albedo is None
+                                else args.ground_albedo,
+                                north_offset=args.north_offset)
+        report = job.run(context)
+    except BakeError as exc:
+        raise Failure(str(exc)) from None
+    report["seconds"]["batch_total"] = time.perf_counter() - t
+    for note in report.get("notes", ()):
+        print(f"bake.py: note: {' '.join(str(note).split())}", file=sys.stderr)
+    if out:
+        bpy.ops.wm.save_as_mainfile(filepath=out, copy=out != bpy.data.filepath)
+    path = _annual_json(args, out)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as fh:
+        json.dump(report, fh, indent=1, default=str)
+    print(f"bake.py: {report['patches']} patches, {report['points']} points on "
+          f"{args.work_plane}, {report['hours']} h: sDA300/50% {100 * report['sda']:.1f} %, "
+          f"ASE1000,250h {100 * report['ase']:.1f} %, "
+          f"{report['seconds']['batch_total']:.2f} s; wrote {path}"
+          + (f"; saved {out}" if out else ""), file=sys.stderr)
 
 
 def _enable():
@@ -329,6 +418,7 @@ def run(args):
         raise Failure("no .blend given: pass one, or run as blender -b scene.blend --python ...")
     out = _output_path(args, blend)
     check_targets(args, out)
+    weather = _weather(args) if args.annual else None
     if args.blend:
         bpy.ops.wm.open_mainfile(filepath=blend)
     _enable()
@@ -342,6 +432,8 @@ def run(args):
     objects, instancers = _objects(context, args)
     if args.attach:
         return _attach(args, context.scene, out)
+    if weather is not None:
+        return _annual(args, context, objects, instancers, settings, weather, out)
     if args.location:
         _key_sun(args, context.scene, daylight)
     print(f"bake.py: estimate: {estimate.estimate(objects, settings).text()}", file=sys.stderr,

@@ -286,6 +286,43 @@ class RADIOSITY_OT_bake_daylight(JobOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+class RADIOSITY_OT_annual_daylight(JobOperator, bpy.types.Operator):
+    """Annual sDA300/50% and ASE1000,250h of the work plane from the weather file (LM-83 hours); writes each point's daylight autonomy and sun hours as colour attributes"""
+
+    bl_idname = "radiosity.annual_daylight"
+    bl_label = "Annual Metrics"
+    bl_options = {"UNDO"}
+    mode = "annual"
+
+    def _job(self, context, progress=None):
+        from . import annual
+
+        scene = context.scene
+        p = getattr(scene, PROPERTY)
+        meshes, names = self._objects(context)
+        try:
+            annual.check_work_plane(p.work_plane)
+            weather = weather_file(p)
+            lat, lon, _, north = weather_site(scene, weather)
+            job = annual.AnnualBake(context, meshes, scene.radiosity, weather, p.work_plane,
+                                    site=None if p.epw_site else (lat, lon),
+                                    instancers=names, progress=progress,
+                                    transmittance=p.transmittance,
+                                    ground_albedo=p.ground_albedo, north_offset=north)
+        except (BakeError, ValueError) as exc:  # reported by the job machinery
+            raise SceneReadError(str(exc)) from exc
+        job.tracker = _Share(job)
+        return job
+
+    def _finished(self, context, report):
+        self.report({"INFO"}, f"Radiosity: sDA300/50% {100 * report['sda']:.0f} %, "
+                              f"ASE1000,250h {100 * report['ase']:.0f} % of the work plane "
+                              f"({report['hours']} h)")
+        for note in report["notes"]:
+            self.report({"WARNING"}, note)
+        return {"FINISHED"}
+
+
 def relight(scene, context=None):
     """Re-solve the current hour of the panel after a daylight bake; seconds, or None."""
     context = context or bpy.context
@@ -311,15 +348,26 @@ SHOW_ITEMS = (
     ("RADIANCE", "Radiance", "The baked light, as a still bake shows it"),
     ("LUX", "Illuminance (lx)", "Illuminance in false colour, with a legend"),
     ("DF", "Daylight Factor (%)", "Daylight factor in false colour, with a legend"),
+    ("DA", "Daylight Autonomy (%)", "The work plane's annual daylight autonomy (share of "
+     "the LM-83 hours with at least 300 lx) in false colour"),
+    ("SUN_HOURS", "Sun Hours (h)", "The work plane's hours with more than 1000 lx of "
+     "direct sun in false colour"),
 )
-_SHOWN = {"RADIANCE": "", "LUX": "_lux_fc", "DF": "_df_fc"}
+_SHOWN = {"RADIANCE": "", "LUX": "_lux_fc", "DF": "_df_fc", "DA": "_da_fc",
+          "SUN_HOURS": "_sun_hours_fc"}
+_ANNUAL_SCALES = {"DA": (0.0, 100.0, False, "Daylight autonomy (%)"),
+                  "SUN_HOURS": (0.0, 500.0, False, "Sun hours (h)")}
 
 
 def legend_scale(scene):
     """(lo, hi, log, title) of the false colour shown on ``scene``'s meshes, or None."""
+    from . import annual
+
     p = getattr(scene, PROPERTY, None)
     if p is None or p.show == "RADIANCE":
         return None
+    if p.show in _ANNUAL_SCALES:
+        return _ANNUAL_SCALES[p.show] if annual.last_report(scene) else None
     path = handlers.results_path(scene)
     res = handlers.results(path) if path else None
     if res is None:
@@ -330,13 +378,23 @@ def legend_scale(scene):
 
 
 def _show(self, context):
+    from . import annual
+
     scene = context.scene
-    path = handlers.results_path(scene)
-    res = handlers.results(path) if path else None
-    if res is None:
-        return
-    obs = [scene.objects[name] for name, _, _ in res.meta["objects"] if name in scene.objects]
-    display.show(obs, res.meta["attribute"] + _SHOWN[self.show], 1.0)
+    if self.show in _ANNUAL_SCALES:
+        report = annual.last_report(scene)
+        ob = scene.objects.get(report["work_plane"]) if report else None
+        if ob is None:
+            return
+        obs, name = [ob], scene.radiosity.attribute_name + _SHOWN[self.show]
+    else:
+        path = handlers.results_path(scene)
+        res = handlers.results(path) if path else None
+        if res is None:
+            return
+        obs = [scene.objects[nm] for nm, _, _ in res.meta["objects"] if nm in scene.objects]
+        name = res.meta["attribute"] + _SHOWN[self.show]
+    display.show(obs, name, 1.0)
     for area in context.screen.areas if context.screen else ():
         if area.type == "VIEW_3D":
             area.tag_redraw()
@@ -407,6 +465,10 @@ class DaylightPanelSettings(bpy.types.PropertyGroup):
                                      description="Horizontal illuminance of the sky alone "
                                      "(lux); 0: 10 000 lx overcast, the clear-day value clear")
     ground_albedo: bpy.props.FloatProperty(name="Ground Albedo", default=0.2, min=0, max=1)
+    transmittance: bpy.props.FloatProperty(
+        name="Glazing Transmittance", default=1.0, min=0.01, max=1.0,
+        description="One factor on all daylight of the annual metrics (1: an open "
+        "opening; no angular dependence, no blinds)")
     work_plane: bpy.props.PointerProperty(name="Work Plane", type=bpy.types.Object,
                                           poll=lambda self, ob: ob.type == "MESH")
     live: bpy.props.BoolProperty(name="Live Relight", default=True,
@@ -475,7 +537,17 @@ class RADIOSITY_PT_daylight(_Sidebar, bpy.types.Panel):
             row.prop(p, "live")
             row.prop(p, "hour", text="Hour (h)")
             box.label(text=f"Mean illuminance: {p.relit_lux:.0f} lx")
-        if handlers.results_path(scene):
+        from . import annual
+
+        box = layout.box()
+        box.label(text="Annual (LM-83: 8:00-18:00, 3650 h)")
+        if p.sky != "EPW":
+            box.prop(p, "epw_path", text="")
+        box.prop(p, "transmittance")
+        box.operator("radiosity.annual_daylight", icon="TIME")
+        for line in annual.result_lines(annual.last_report(scene)):
+            box.label(text=line)
+        if handlers.results_path(scene) or annual.last_report(scene):
             layout.prop(p, "show")
         for line in result_lines(_report(scene)):
             layout.label(text=line)
@@ -531,7 +603,8 @@ def result_lines(report):
     return lines
 
 
-classes = (DaylightPanelSettings, RADIOSITY_OT_bake_daylight, RADIOSITY_PT_daylight)
+classes = (DaylightPanelSettings, RADIOSITY_OT_bake_daylight, RADIOSITY_OT_annual_daylight,
+           RADIOSITY_PT_daylight)
 
 
 def register_properties():

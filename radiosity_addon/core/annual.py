@@ -61,6 +61,7 @@ from . import perez, skydirs
 from .daylight import LUMA
 from .lamps import Lamp, direct_irradiance, irradiance_at
 from .solvers import solve
+from .solvers.base import Cancelled
 from .sun_position import direction, solar_position
 from .system import RadiositySystem
 
@@ -240,7 +241,7 @@ def annual(patches, ff, caster, work_plane, weather, *, site=None, max_distance_
            hours=None, transmittance=1.0, ground_albedo=0.2, north_offset=0.0,
            colour="luminance", sky_groups=(4, 8), sun_bins=(8, 32), sun_samples=1,
            cluster=3.0, method="cg", tol=1e-3, threshold=300.0, sda_fraction=0.5, ase_lux=1000.0,
-           ase_hours=250, udi_bounds=(100.0, 3000.0), seed=0) -> AnnualResult:
+           ase_hours=250, udi_bounds=(100.0, 3000.0), seed=0, progress=None) -> AnnualResult:
     """sDA, ASE, daylight autonomy and UDI of the ``work_plane`` patches over a year.
 
     Parameters
@@ -286,6 +287,9 @@ def annual(patches, ff, caster, work_plane, weather, *, site=None, max_distance_
         above ``high``.
     seed : int
         Of the stratified sun samples (``sun_samples`` > 1).
+    progress : callable, optional
+        ``progress(phase, fraction)`` during the work; it may raise (e.g.
+        ``solvers.base.Cancelled``), which stops the work and is raised again.
 
     Raises
     ------
@@ -304,6 +308,7 @@ def annual(patches, ff, caster, work_plane, weather, *, site=None, max_distance_
                     ase_hours=ase_hours, udi_bounds=tuple(udi_bounds), year=YEAR,
                     weighting="patch area")
     groups = group_of_bins(sky_groups)
+    say = progress or (lambda phase, fraction: None)
     notes = []
     if site is not None:
         km = check_site(weather, *site, max_distance_km=max_distance_km)
@@ -326,8 +331,12 @@ def annual(patches, ff, caster, work_plane, weather, *, site=None, max_distance_
     np.add.at(mean, which, clim.sun[sunny] * weights[:, None])
     mean /= np.linalg.norm(mean, axis=1)[:, None]
     suns = [Lamp(kind="SUN", color=(1.0, 1.0, 1.0), power=1.0, direction=-d) for d in mean]
-    H_sun = [_sun_on_patches(patches, ff, caster, s, sun_samples, seed) for s in suns]
+    H_sun = []
+    for k, s in enumerate(suns):
+        say("sun positions", k / len(suns))
+        H_sun.append(_sun_on_patches(patches, ff, caster, s, sun_samples, seed))
     seconds["sun_bins"] = time.perf_counter() - t
+    say("daylight coefficients", 0.0)
 
     t = time.perf_counter()
     bins = np.asarray(_dense(ff.sky_bins), dtype=np.float32)
@@ -336,7 +345,8 @@ def annual(patches, ff, caster, work_plane, weather, *, site=None, max_distance_
     H = np.concatenate([np.pi * (bins @ indicator).astype(np.float64)]
                        + [h[:, None] for h in H_sun], axis=1)
     indirect, info = _interreflection(patches, ff, H, wp, colour, method, tol,
-                                      clusters(patches, cluster))
+                                      clusters(patches, cluster),
+                                      lambda: say("daylight coefficients", 0.5))
     size = np.bincount(groups)
     D = (np.pi * bins[wp] + (indirect[:, : len(size)] / size)[:, groups]).astype(np.float32)
     S = indirect[:, len(size):].astype(np.float32)
@@ -344,8 +354,11 @@ def annual(patches, ff, caster, work_plane, weather, *, site=None, max_distance_
     settings.update(sun_bins_used=len(used), solve=info)
 
     t = time.perf_counter()
-    direct = _direct_sun(patches, caster, wp, clim, sunny)
+    say("direct sun", 0.0)
+    direct = _direct_sun(patches, caster, wp, clim, sunny,
+                         lambda f: say("direct sun", f))
     seconds["direct_sun"] = time.perf_counter() - t
+    say("hours", 0.0)
 
     t = time.perf_counter()
     # The ground is uniform: its 256 bins act as one column.
@@ -446,8 +459,10 @@ def clusters(patches, factor=2.0):
     return np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
 
 
-def _interreflection(patches, ff, H, wp, colour, method, tol, cluster):
+def _interreflection(patches, ff, H, wp, colour, method, tol, cluster, tick=None):
     """(m, c) interreflected illuminance at ``wp`` for direct illuminance columns ``H`` (n, c).
+
+    ``tick()`` runs after every iteration of the solve; what it raises stops it.
 
     With ``cluster`` (``clusters``) the bounces after the first are solved on the
     clusters: the first bounce from every patch is exact, pi F[wp] E; the rest,
@@ -465,13 +480,13 @@ def _interreflection(patches, ff, H, wp, colour, method, tol, cluster):
     if len(live):
         E, rho = E[:, live], rho[:, live]
         if cluster is None:
-            B, res = _solve(ff, rho, E, patches.area, method, tol)
+            B, res = _solve(ff, rho, E, patches.area, method, tol, tick)
             out[:, live] = np.pi * np.asarray(ff.matmul(B), dtype=np.float64)[wp]
         else:
             F_wp, F_wp_cols, F_c, area_c = _aggregate(ff, patches.area, cluster, wp)
             E_c = _cluster_mean(E, patches.area, cluster, area_c)
             rho_c = _cluster_mean(rho, patches.area, cluster, area_c)
-            B_c, res = _solve(F_c, rho_c, E_c, area_c, method, tol)
+            B_c, res = _solve(F_c, rho_c, E_c, area_c, method, tol, tick)
             out[:, live] = np.pi * (F_wp @ E.astype(np.float32)
                                     + F_wp_cols @ (B_c - E_c).astype(np.float32))
             info["clusters"] = int(len(area_c))
@@ -483,11 +498,25 @@ def _interreflection(patches, ff, H, wp, colour, method, tol, cluster):
     return out, info
 
 
-def _solve(F, rho, E, area, method, tol):
-    """B of ``E`` (n, c), each column scaled to unit max |E A| for the solve (B is linear)."""
+def _solve(F, rho, E, area, method, tol, tick=None):
+    """B of ``E`` (n, c), each column scaled to unit max |E A| for the solve (B is linear);
+    ``tick()`` after every iteration (an exception it raises stops the solve, and is
+    raised again)."""
     scale = np.abs(E * area[:, None]).max(axis=0)
+    raised = []
+
+    def callback(record):
+        try:
+            tick()
+        except BaseException as exc:  # noqa: BLE001 - raised again below
+            raised.append(exc)
+            raise Cancelled(str(exc)) from exc
+
     # No search for proportional columns: the lights of different bins never are.
-    res = solve(RadiositySystem(F, rho, E / scale, area), method, tol=tol, reduce=False)
+    res = solve(RadiositySystem(F, rho, E / scale, area), method, tol=tol, reduce=False,
+                callback=None if tick is None else callback)
+    if raised:
+        raise raised[0]
     if not np.isfinite(res.B).all():
         raise ValueError(f"the solve produced non-finite values: {res.message}")
     return res.B * scale, res
@@ -531,11 +560,11 @@ def _entries(matrix):
     return r, c, a[r, c].astype(np.float64)
 
 
-def _direct_sun(patches, caster, wp, clim, sunny):
+def _direct_sun(patches, caster, wp, clim, sunny, progress=None):
     """(H, m) direct sun illuminance at the work plane: one shadow ray per point and hour.
 
     Rays are built in float32 scene coordinates and traced a chunk of hours per task
-    on the caster's threads.
+    on the caster's threads; ``progress(fraction)`` after each chunk.
     """
     out = np.zeros((len(clim.hours), len(wp)), dtype=np.float32)
     normal = patches.normal[wp]
@@ -554,6 +583,8 @@ def _direct_sun(patches, caster, wp, clim, sunny):
         lit = caster.trace_local(origin[pp], sun[rows[hh]], "OCCLUDED", far) == -1
         return rows[hh[lit]], pp[lit], cos[hh[lit], pp[lit]]
 
-    for rows, pp, cos in caster.map(trace, range(0, len(sunny), step)):
+    for k, (rows, pp, cos) in enumerate(caster.map(trace, range(0, len(sunny), step))):
         out[rows, pp] = cos * clim.sun_lux[rows]
+        if progress is not None:
+            progress(min(1.0, (k + 1) * step / max(1, len(sunny))))
     return out
