@@ -217,10 +217,8 @@ class FrameSolver:
                 solves.append(_summary(res))
                 histories.append(res.history)
             radiance = np.array(radiance).reshape(len(E), self.patches.n, 3)
-        # The solve's B1 carries no emission: pi F B1 is the light of the other surfaces
-        # after the first bounce, whose emitted part is in the direct term.
         direct = np.array([em.direct for em in emissions]).reshape(radiance.shape)
-        irradiance = direct + self._indirect(radiance)
+        irradiance = self._irradiance(direct, radiance)
         radiance = radiance + self.patches.emission
         shadow = np.array([em.shadow_rayed for em in emissions]).reshape(radiance.shape)
         return SolvedFrames(radiance, irradiance, illuminance(irradiance), seconds, solves,
@@ -255,12 +253,24 @@ class FrameSolver:
                             "choose another method (direct or gauss_seidel), or auto")
         return res.B * scale, res
 
-    def _indirect(self, radiance):
-        """pi F B for every frame: irradiance from the other surfaces."""
-        F, n, _ = radiance.shape
-        flat = radiance.transpose(1, 0, 2).reshape(n, F * 3)
+    def _irradiance(self, direct, reflected):
+        """(F, n, 3) total irradiance of every frame from its ``direct`` part and its
+        solved ``reflected`` radiance B1 (no emission: pi F B1 is the light of the other
+        surfaces after the first bounce, whose emitted part is in the direct term).
+
+        Where rho > 0, H = pi B1 / rho (B1 = rho H / pi), as the still bake's
+        ``pipeline.lighting_only``: no product with F; elsewhere direct + pi F B1.
+        """
+        rho = self.patches.rho
+        with np.errstate(divide="ignore", invalid="ignore"):
+            H = np.where(rho > 0, np.pi * reflected / rho, 0.0)
+        if (rho > 0).all():
+            return H
+        F, n, _ = reflected.shape
+        flat = reflected.transpose(1, 0, 2).reshape(n, F * 3)
         out = np.asarray(self.ff.matmul(flat), dtype=np.float64)
-        return np.pi * out.reshape(n, F, 3).transpose(1, 0, 2)
+        indirect = np.pi * out.reshape(n, F, 3).transpose(1, 0, 2)
+        return np.where(rho > 0, H, direct + indirect)
 
 
 class SunRays:
