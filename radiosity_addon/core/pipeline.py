@@ -771,7 +771,7 @@ class GatherMatrix:
             return H
         # Sums over each non-empty row's entries by reduceat (a weighted bincount is
         # several times slower), in blocks of rows of about _GATHER_BLOCK entries,
-        # whose products stay in the cache (twice as fast as one pass over all).
+        # whose products stay in the cache.
         full = np.flatnonzero(self.indptr[1:] > self.indptr[:-1])
         edges = np.searchsorted(self.indptr[full], np.arange(0, self.indptr[-1],
                                                              _GATHER_BLOCK))
