@@ -220,3 +220,22 @@ def test_north_offset_turns_the_sun_and_bad_grids_are_refused(seville, room):
         annual.annual(patches, ff, caster, floor, seville, sky_groups=(3, 8))
     with pytest.raises(ValueError, match="sun_bins must be"):
         annual.annual(patches, ff, caster, floor, seville, sun_bins=(0, 8))
+
+
+@pytest.mark.parametrize("stop_at", ["sun positions", "daylight coefficients", "direct sun"])
+def test_progress_reports_each_stage_and_may_stop_the_work(room, seville, stop_at):
+    from radiosity_addon.core.solvers.base import Cancelled
+
+    patches, caster, ff, floor = room
+    seen = []
+
+    def progress(phase, fraction):
+        assert 0.0 <= fraction <= 1.0
+        seen.append(phase)
+        if phase == stop_at:
+            raise Cancelled("stopped")
+
+    with pytest.raises(Cancelled):
+        annual.annual(patches, ff, caster, floor, seville, progress=progress)
+    order = ["sun positions", "daylight coefficients", "direct sun"]
+    assert [p for p in dict.fromkeys(seen)] == order[:order.index(stop_at) + 1]

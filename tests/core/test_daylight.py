@@ -243,3 +243,22 @@ def test_blocked_gather_product_equals_one_pass():
     expect = np.stack([np.bincount(rows, weight * table[c, column], minlength=m)
                        for c in range(3)], axis=1)
     np.testing.assert_allclose(H, expect, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["block", "sequential"])
+def test_a_solve_stops_when_progress_raises(room, mode):
+    from radiosity_addon.core.solvers.base import Cancelled
+
+    patches, caster, ff = room
+    solver = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6)
+    calls = []
+
+    def progress(fraction):
+        calls.append(fraction)
+        if len(calls) > 3:  # inside the solve: after the frames' light
+            raise Cancelled("stopped")
+
+    lights = [pipeline.Light([_sun(35.0)]), pipeline.Light([_sun(20.0)])]
+    with pytest.raises(Cancelled):
+        solver.solve(lights, mode, progress=progress)
+    assert all(0.0 <= f <= 1.0 for f in calls)
