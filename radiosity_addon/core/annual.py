@@ -564,7 +564,9 @@ def _direct_sun(patches, caster, wp, clim, sunny, progress=None):
     """(H, m) direct sun illuminance at the work plane: one shadow ray per point and hour.
 
     Rays are built in float32 scene coordinates and traced a chunk of hours per task
-    on the caster's threads; ``progress(fraction)`` after each chunk.
+    on the caster's threads, one Embree call per hour: all its rays share the sun's
+    direction (one (1, 3) direction), so only the origins of the points facing the sun
+    are gathered. ``progress(fraction)`` after each chunk.
     """
     out = np.zeros((len(clim.hours), len(wp)), dtype=np.float32)
     normal = patches.normal[wp]
@@ -578,10 +580,17 @@ def _direct_sun(patches, caster, wp, clim, sunny, progress=None):
     def trace(s):
         rows = sunny[s:s + step]
         cos = sun[rows] @ normal_t
-        hh, pp = np.nonzero(cos > 0)
-        far = np.full(len(hh), np.inf, dtype=np.float32)
-        lit = caster.trace_local(origin[pp], sun[rows[hh]], "OCCLUDED", far) == -1
-        return rows[hh[lit]], pp[lit], cos[hh[lit], pp[lit]]
+        found = []
+        for h, row in enumerate(rows):
+            idx = np.flatnonzero(cos[h] > 0)
+            if not len(idx):
+                continue
+            o = origin if len(idx) == len(wp) else origin[idx]
+            lit = caster.trace_local(o, sun[row:row + 1], "OCCLUDED") == -1
+            found.append((np.full(int(lit.sum()), row), idx[lit], cos[h, idx[lit]]))
+        if not found:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.float32)
+        return tuple(np.concatenate(a) for a in zip(*found))
 
     for k, (rows, pp, cos) in enumerate(caster.map(trace, range(0, len(sunny), step))):
         out[rows, pp] = cos * clim.sun_lux[rows]
