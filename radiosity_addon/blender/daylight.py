@@ -323,8 +323,8 @@ class DaylightBake:
         if self._cancel:
             raise Cancelled("daylight bake cancelled")
         name = self.STEPS[self._next]
-        if name == "corner_frames" and self._frame < len(self._lights_solved):
-            self._corner_frame(context)  # one frame a step: bpy meshes, main thread
+        if name == "corner_frames" and threaded and self._frame < len(self._lights_solved):
+            self._corner_frame(context, 1)  # one frame a step: bpy meshes, main thread
             return RUNNING
         self._next += 1
         if threaded and name in self.THREADED:
@@ -425,18 +425,21 @@ class DaylightBake:
             progress=lambda f: self.progress("light at vertices", f))
         self.seconds["corners"] = time.perf_counter() - t
 
-    def _corner_frame(self, context):
+    def _corner_frame(self, context, count):
+        """The colours of the next ``count`` solved frames."""
         k, res = self._frame, self.res
         self.progress("colours of the frames", k / len(self._lights_solved))
-        one = core_daylight.SolvedFrames(res.radiance[k:k + 1], res.irradiance[k:k + 1],
-                                         res.lux[k:k + 1], shadow_rayed=res.shadow_rayed[k:k + 1])
-        self._elements.append(frame_elements(context.scene, self.corners, one,
-                                             [self._lights_solved[k]], self.ds.lux_range))
-        self._frame += 1
+        part = slice(k, k + count)
+        some = core_daylight.SolvedFrames(res.radiance[part], res.irradiance[part],
+                                          res.lux[part], shadow_rayed=res.shadow_rayed[part])
+        self._elements.append(frame_elements(context.scene, self.corners, some,
+                                             self._lights_solved[part], self.ds.lux_range))
+        self._frame = min(len(self._lights_solved), k + count)
 
     def _corner_frames(self, context):
-        while self._frame < len(self._lights_solved):  # the steps left (a synchronous run)
-            self._corner_frame(context)
+        left = len(self._lights_solved) - self._frame
+        if left:  # a synchronous run: all frames at once
+            self._corner_frame(context, left)
         parts = self._elements
         if parts:
             self.elements = {key: (parts[0][0][key] if key == "objects"
@@ -562,20 +565,33 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     first = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
     F, E = len(lights), int(first[-1])
     radiance, lux = np.zeros((F, E, 3), np.float32), np.zeros((F, E, 3), np.float32)
-    seconds = []
+    seconds, parts = [], [[] for _ in corners.objects]
     for k, light in enumerate(lights):
         t = time.perf_counter()
         reflected = res.radiance[k] - Le
         vl = corners.light(light, reflected, 1 if delta_lamps(light) else corner_samples)
         emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le), np.zeros_like(Le))
-        for j, (name, mapping, values, extra, H, Hc) in enumerate(
-                corners.colours(emission, reflected, res.irradiance[k], vl)):
-            sl = slice(first[j], first[j + 1])
-            radiance[k, sl] = attributes.per_domain(meshes[j], values, domain, mapping, extra)
-            lux_c = None if Hc is None else core_daylight.illuminance(Hc)[:, None]
-            lux[k, sl] = attributes.per_domain(meshes[j], core_daylight.illuminance(H)[:, None],
-                                               domain, mapping, lux_c)
+        for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k], vl)):
+            parts[j].append(part)
         seconds.append(time.perf_counter() - t)
+    # Each object's frames go to its domain together (their values side by side as
+    # channels): its mesh is read once for all of them.
+    t = time.perf_counter()
+    for j, frames in enumerate(parts):
+        if not frames:
+            continue
+        n_el, mapping = sizes[j], frames[0][1]
+        values = np.concatenate([f[2] for f in frames], axis=1)
+        extra = None if frames[0][3] is None else np.concatenate([f[3] for f in frames], axis=1)
+        per = attributes.per_domain(meshes[j], values, domain, mapping, extra)
+        radiance[:, first[j]:first[j + 1]] = per.reshape(n_el, F, 3).transpose(1, 0, 2)
+        lux_p = np.stack([core_daylight.illuminance(f[4]) for f in frames], axis=1)
+        lux_c = (None if frames[0][5] is None
+                 else np.stack([core_daylight.illuminance(f[5]) for f in frames], axis=1))
+        per = attributes.per_domain(meshes[j], lux_p, domain, mapping, lux_c)
+        lux[:, first[j]:first[j + 1]] = per.T[:, :, None]
+    share = (time.perf_counter() - t) / max(1, F)
+    seconds = [sec + share for sec in seconds]
     fc = falsecolour.colours(lux[..., 0], *lux_range, log=True).astype(np.float32)
     objects = [[o.name, int(first[j]), int(sizes[j])] for j, o in enumerate(corners.objects)]
     return {"objects": objects, "": radiance, "_lux": lux, "_lux_fc": fc}, seconds
