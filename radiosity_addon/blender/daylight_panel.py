@@ -561,7 +561,9 @@ def weather_lines(scene):
         weather = weather_file(p)
         lat, lon, utc, _ = weather_site(scene, weather)
     except BakeError as exc:
-        return [str(exc)[:120]]
+        import textwrap
+
+        return textwrap.wrap(str(exc), 60)
     lines = [f"{weather.city or 'Weather file'}: {weather.latitude:.2f}° N, "
              f"{weather.longitude:.2f}° E, UTC {weather.time_zone:+g} h (standard time)"]
     try:
