@@ -73,50 +73,78 @@ def _check(p):
     return date
 
 
+def weather_file(p):
+    """The ``epw.Weather`` of the panel's weather file (read once per path and file
+    date); ``BakeError`` in words if it cannot be read."""
+    import os
+
+    from ..core import epw
+
+    path = bpy.path.abspath(p.epw_path)
+    if not p.epw_path:
+        raise BakeError("weather file: choose an EnergyPlus weather file (.epw)")
+    try:
+        key = (path, os.stat(path).st_mtime_ns)
+    except OSError as exc:
+        raise BakeError(f"weather file: cannot read {path!r}: {exc.strerror or exc}") from None
+    if _weather_cache.get("key") != key:
+        try:
+            weather = epw.read_epw(path)
+        except (OSError, epw.EPWError) as exc:
+            raise BakeError(f"weather file: {exc}") from exc
+        _weather_cache.clear()
+        _weather_cache.update(key=key, weather=weather)
+    return _weather_cache["weather"]
+
+
+_weather_cache = {}
+
+
+def weather_site(scene, weather):
+    """(latitude, longitude, utc_offset, north_offset) under a weather file: the file's
+    site and standard time, or with ``epw_site`` off the panel's site, refused in words
+    when it lies more than 100 km from the file's (its climate is not the site's)."""
+    from ..core.annual import check_site
+
+    p = getattr(scene, PROPERTY)
+    lat, lon, _, north = site(scene)
+    if p.epw_site:
+        lat, lon = weather.latitude, weather.longitude
+    else:
+        try:
+            check_site(weather, lat, lon)
+        except ValueError as exc:
+            raise BakeError(str(exc).replace("pass max_distance_km=None to accept it anyway",
+                                             "turn on Site from File")) from exc
+    return lat, lon, weather.time_zone, north
+
+
 def sun_path(scene):
     """(DaylightSettings fields for the panel's sky, {frame: [dx, dy, dz, strength]}):
     where the sun stands per frame, and how strong it is, from the panel's settings.
 
+    Under a weather file the sky is the Perez all-weather sky of each frame's hour
+    (from the file's direct normal and diffuse horizontal irradiance; its level and
+    the sun's from the file's illuminance), the site and clock the file's.
+
     Raises ``BakeError`` for a date that does not exist, an empty frame range, a work
-    plane that is not a mesh, an unreadable weather file or hours without sun.
+    plane that is not a mesh, an unreadable weather file, a site far from the file's or
+    hours without sun.
     """
     p = getattr(scene, PROPERTY)
     date = _check(p)
-    lat, lon, utc, north = site(scene)
-    weather = None
-    if p.sky == "EPW":
-        from ..core import epw
-
-        try:
-            weather = epw.read_epw(bpy.path.abspath(p.epw_path))
-        except (OSError, epw.EPWError) as exc:
-            raise BakeError(f"weather file: {exc}") from exc
-        lat, lon, utc = weather.latitude, weather.longitude, weather.time_zone
-    tz = dt.timezone(dt.timedelta(hours=utc))
-    start = dt.datetime.combine(date, dt.time(), tzinfo=tz)
-    path, sky_lux = {}, {}
-    for f, hour in frame_hours(p).items():
-        pos = sun_position.solar_position(start + dt.timedelta(hours=hour), lat, lon)
-        towards = sun_position.direction(pos.azimuth, pos.elevation, north)
-        if weather is not None:
-            row = _weather_row(weather, date, hour)
-            direct = weather.data["direct_normal_illuminance"][row]
-            diffuse = weather.data["diffuse_horizontal_illuminance"][row]
-            if not (np.isfinite(direct) and np.isfinite(diffuse)):
-                raise BakeError("the weather file gives no illuminance (direct normal and "
-                                "diffuse horizontal) for these hours")
-            sky_lux[f] = float(diffuse)
-        else:
-            direct, _ = skymodels.clear_day_illuminance(pos.elevation)
-        strength = float(direct) / core_daylight.LUMINOUS_EFFICACY if pos.elevation > 0 else 0.0
-        path[f] = [*(-towards).tolist(), strength]
-    if not any(v[3] > 0 for v in path.values()) and p.sky != "WORLD":
+    weather = weather_file(p) if p.sky == "EPW" else None
+    path, perez = hour_light(scene, date, frame_hours(p), weather)
+    if weather is not None and not any(v[3] > 0 or perez[f][6] > 0 for f, v in path.items()):
+        raise BakeError("the weather file gives no daylight (no sun, no diffuse light) at "
+                        "any hour asked: choose other hours or another date")
+    if weather is None and not any(v[3] > 0 for v in path.values()) and p.sky != "WORLD":
         raise BakeError("the sun is below the horizon at every hour asked: choose other "
                         "hours or another date")
-    sky = {"EPW": "CIE_CLEAR"}.get(p.sky, p.sky)
+    sky = {"EPW": "PEREZ"}.get(p.sky, p.sky)
     fields = {"sky": sky, "sky_lux": 0.0 if p.sky == "EPW" else p.sky_lux,
               "ground_albedo": p.ground_albedo, "sun_path": path,
-              "sky_lux_by_frame": sky_lux or None}
+              "perez_by_frame": perez or None}
     return fields, path
 
 
@@ -127,6 +155,39 @@ def _weather_row(weather, date, hour):
     if not len(rows):
         raise BakeError(f"the weather file has no rows for {date:%d %B}")
     return int(rows[min(len(rows) - 1, max(0, int(hour)))])
+
+
+def hour_light(scene, date, hours, weather=None):
+    """({frame: [dx, dy, dz, sun strength W/m^2]}, {frame: Perez entry}) of the local
+    clock ``hours`` ({frame: hour}) of ``date``: the clear-day sun, or under
+    ``weather`` the file's sun and the entries of ``DaylightSettings.perez_by_frame``."""
+    lat, lon, utc, north = site(scene) if weather is None else weather_site(scene, weather)
+    tz = dt.timezone(dt.timedelta(hours=utc))
+    start = dt.datetime.combine(date, dt.time(), tzinfo=tz)
+    if weather is not None:
+        from ..core.annual import climate
+
+        rows = np.array([_weather_row(weather, date, h) for h in hours.values()])
+        levels = climate(weather, rows, ground_albedo=0.0, north_offset=north)
+    path, perez = {}, {}
+    for k, (f, hour) in enumerate(hours.items()):
+        pos = sun_position.solar_position(start + dt.timedelta(hours=hour), lat, lon)
+        towards = sun_position.direction(pos.azimuth, pos.elevation, north)
+        if weather is not None:
+            row, d = rows[k], weather.data
+            direct, diffuse = levels.sun_lux[k], levels.diffuse_lux[k]
+            if not (np.isfinite(direct) and np.isfinite(diffuse)):
+                raise BakeError("the weather file gives no illuminance (direct normal and "
+                                "diffuse horizontal) for these hours")
+            perez[f] = [*towards.tolist(), float(pos.elevation),
+                        float(d["direct_normal_irradiance"][row]),
+                        float(d["diffuse_horizontal_irradiance"][row]), float(diffuse),
+                        int(row) // 24 + 1]
+        else:
+            direct, _ = skymodels.clear_day_illuminance(pos.elevation)
+        strength = float(direct) / core_daylight.LUMINOUS_EFFICACY if pos.elevation > 0 else 0.0
+        path[f] = [*(-towards).tolist(), strength]
+    return path, perez
 
 
 def daylight_settings(scene):
@@ -140,31 +201,62 @@ def daylight_settings(scene):
 
 class DaylightJob:
     """The daylight bake as a job of the modal machinery: the form factors step by
-    step (on the worker thread, cancellable), then the frames, stored and shown."""
+    step (on the worker thread, cancellable), then ``daylight.DaylightBake``'s steps
+    (the solves and the gather rays on a worker thread, the colours of one frame a
+    step), so that Esc stops it at any point with nothing written."""
 
     def __init__(self, context, objects, instancers=()):
         self.ds = daylight_settings(context.scene)
         self.objects, self.instancers = objects, instancers
         self._ff = BakeJob(objects, context.scene.radiosity, "form_factors", None, instancers)
+        self._bake, self._cancelled = None, False
         self.phase, self.fraction, self.report = "form factors", 0.0, None
         self.phases = self._ff.phases
+        self.tracker = _Share(self)
+
+    @property
+    def done(self):
+        """The whole bake's fraction done: the form factors count for half."""
+        if self._bake is None:
+            return 0.5 * self._ff.done
+        return 0.5 + 0.5 * self._bake.done
 
     def cancel(self):
+        self._cancelled = True
         self._ff.cancel()
+        if self._bake is not None:
+            self._bake.cancel()
 
     def step(self, context, threaded=True):
-        if self._ff.step(context, threaded) != FINISHED:
-            self.phase, self.fraction = self._ff.phase, 0.5 * self._ff.fraction
-            return RUNNING
-        self.report = daylight.bake_daylight(context, self.objects, context.scene.radiosity,
-                                             self.ds, instancers=self.instancers, job=self._ff)
-        self.phase, self.fraction = "done", 1.0
-        return FINISHED
+        if self._bake is None:
+            if self._ff.step(context, threaded) != FINISHED:
+                self.phase, self.fraction = self._ff.phase, self._ff.fraction
+                return RUNNING
+            self._bake = daylight.DaylightBake(context, self.objects, context.scene.radiosity,
+                                               self.ds, instancers=self.instancers,
+                                               job=self._ff)
+            if self._cancelled:  # Esc as the form factors finished
+                self._bake.cancel()
+        state = self._bake.step(context, threaded)
+        self.phase, self.fraction = self._bake.phase, self._bake.fraction
+        if state == FINISHED:
+            self.report = self._bake.report
+        return state
 
     def run(self, context):
         while self.step(context, threaded=False) != FINISHED:
             pass
         return self.report
+
+
+class _Share:
+    """What the status bar asks of a job's tracker: the share done, in words."""
+
+    def __init__(self, job):
+        self.job = job
+
+    def text(self):
+        return f"{100 * self.job.done:.0f}%"
 
 
 class RADIOSITY_OT_bake_daylight(JobOperator, bpy.types.Operator):
@@ -194,6 +286,43 @@ class RADIOSITY_OT_bake_daylight(JobOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+class RADIOSITY_OT_annual_daylight(JobOperator, bpy.types.Operator):
+    """Annual sDA300/50% and ASE1000,250h of the work plane from the weather file (LM-83 hours); writes each point's daylight autonomy and sun hours as colour attributes"""
+
+    bl_idname = "radiosity.annual_daylight"
+    bl_label = "Annual Metrics"
+    bl_options = {"UNDO"}
+    mode = "annual"
+
+    def _job(self, context, progress=None):
+        from . import annual
+
+        scene = context.scene
+        p = getattr(scene, PROPERTY)
+        meshes, names = self._objects(context)
+        try:
+            annual.check_work_plane(p.work_plane)
+            weather = weather_file(p)
+            lat, lon, _, north = weather_site(scene, weather)
+            job = annual.AnnualBake(context, meshes, scene.radiosity, weather, p.work_plane,
+                                    site=None if p.epw_site else (lat, lon),
+                                    instancers=names, progress=progress,
+                                    transmittance=p.transmittance,
+                                    ground_albedo=p.ground_albedo, north_offset=north)
+        except (BakeError, ValueError) as exc:  # reported by the job machinery
+            raise SceneReadError(str(exc)) from exc
+        job.tracker = _Share(job)
+        return job
+
+    def _finished(self, context, report):
+        self.report({"INFO"}, f"Radiosity: sDA300/50% {100 * report['sda']:.0f} %, "
+                              f"ASE1000,250h {100 * report['ase']:.0f} % of the work plane "
+                              f"({report['hours']} h)")
+        for note in report["notes"]:
+            self.report({"WARNING"}, note)
+        return {"FINISHED"}
+
+
 def relight(scene, context=None):
     """Re-solve the current hour of the panel after a daylight bake; seconds, or None."""
     context = context or bpy.context
@@ -201,18 +330,15 @@ def relight(scene, context=None):
     p = getattr(scene, PROPERTY)
     if r is None or running_job() is not None:
         return None
-    lat, lon, utc, north = site(scene)
     try:
         date = _check(p)
+        weather = weather_file(p) if r.ds.sky == "PEREZ" else None
+        path, perez = hour_light(scene, date, {scene.frame_current: p.hour}, weather)
     except BakeError:
         return None
-    tz = dt.timezone(dt.timedelta(hours=utc))
-    when = dt.datetime.combine(date, dt.time(), tzinfo=tz) + dt.timedelta(hours=p.hour)
-    pos = sun_position.solar_position(when, lat, lon)
-    towards = sun_position.direction(pos.azimuth, pos.elevation, north)
-    direct, _ = skymodels.clear_day_illuminance(pos.elevation)
-    strength = direct / core_daylight.LUMINOUS_EFFICACY if pos.elevation > 0 else 0.0
-    r.ds.sun_path = {scene.frame_current: [*(-towards).tolist(), strength]}
+    r.ds.sun_path = path
+    if perez:
+        r.ds.perez_by_frame = perez
     out = r.relight(context)
     p.relit_lux = float(np.mean(out["lux"]))
     return out["seconds"]
@@ -222,15 +348,26 @@ SHOW_ITEMS = (
     ("RADIANCE", "Radiance", "The baked light, as a still bake shows it"),
     ("LUX", "Illuminance (lx)", "Illuminance in false colour, with a legend"),
     ("DF", "Daylight Factor (%)", "Daylight factor in false colour, with a legend"),
+    ("DA", "Daylight Autonomy (%)", "The work plane's annual daylight autonomy (share of "
+     "the LM-83 hours with at least 300 lx) in false colour"),
+    ("SUN_HOURS", "Sun Hours (h)", "The work plane's hours with more than 1000 lx of "
+     "direct sun in false colour"),
 )
-_SHOWN = {"RADIANCE": "", "LUX": "_lux_fc", "DF": "_df_fc"}
+_SHOWN = {"RADIANCE": "", "LUX": "_lux_fc", "DF": "_df_fc", "DA": "_da_fc",
+          "SUN_HOURS": "_sun_hours_fc"}
+_ANNUAL_SCALES = {"DA": (0.0, 100.0, False, "Daylight autonomy (%)"),
+                  "SUN_HOURS": (0.0, 500.0, False, "Sun hours (h)")}
 
 
 def legend_scale(scene):
     """(lo, hi, log, title) of the false colour shown on ``scene``'s meshes, or None."""
+    from . import annual
+
     p = getattr(scene, PROPERTY, None)
     if p is None or p.show == "RADIANCE":
         return None
+    if p.show in _ANNUAL_SCALES:
+        return _ANNUAL_SCALES[p.show] if annual.last_report(scene) else None
     path = handlers.results_path(scene)
     res = handlers.results(path) if path else None
     if res is None:
@@ -241,13 +378,23 @@ def legend_scale(scene):
 
 
 def _show(self, context):
+    from . import annual
+
     scene = context.scene
-    path = handlers.results_path(scene)
-    res = handlers.results(path) if path else None
-    if res is None:
-        return
-    obs = [scene.objects[name] for name, _, _ in res.meta["objects"] if name in scene.objects]
-    display.show(obs, res.meta["attribute"] + _SHOWN[self.show], 1.0)
+    if self.show in _ANNUAL_SCALES:
+        report = annual.last_report(scene)
+        ob = scene.objects.get(report["work_plane"]) if report else None
+        if ob is None:
+            return
+        obs, name = [ob], scene.radiosity.attribute_name + _SHOWN[self.show]
+    else:
+        path = handlers.results_path(scene)
+        res = handlers.results(path) if path else None
+        if res is None:
+            return
+        obs = [scene.objects[nm] for nm, _, _ in res.meta["objects"] if nm in scene.objects]
+        name = res.meta["attribute"] + _SHOWN[self.show]
+    display.show(obs, name, 1.0)
     for area in context.screen.areas if context.screen else ():
         if area.type == "VIEW_3D":
             area.tag_redraw()
@@ -310,10 +457,18 @@ class DaylightPanelSettings(bpy.types.PropertyGroup):
     sky: bpy.props.EnumProperty(name="Sky", items=SKY_ITEMS, default="CIE_CLEAR")
     epw_path: bpy.props.StringProperty(name="Weather File", subtype="FILE_PATH",
                                        description="EnergyPlus weather file (.epw)")
+    epw_site: bpy.props.BoolProperty(
+        name="Site from File", default=True,
+        description="Take latitude and longitude from the weather file; off: the panel's "
+        "site (or Sun Position's), refused if more than 100 km from the file's")
     sky_lux: bpy.props.FloatProperty(name="Sky", default=0.0, min=0.0, soft_max=100000.0,
                                      description="Horizontal illuminance of the sky alone "
                                      "(lux); 0: 10 000 lx overcast, the clear-day value clear")
     ground_albedo: bpy.props.FloatProperty(name="Ground Albedo", default=0.2, min=0, max=1)
+    transmittance: bpy.props.FloatProperty(
+        name="Glazing Transmittance", default=1.0, min=0.01, max=1.0,
+        description="One factor on all daylight of the annual metrics (1: an open "
+        "opening; no angular dependence, no blinds)")
     work_plane: bpy.props.PointerProperty(name="Work Plane", type=bpy.types.Object,
                                           poll=lambda self, ob: ob.type == "MESH")
     live: bpy.props.BoolProperty(name="Live Relight", default=True,
@@ -343,13 +498,19 @@ class RADIOSITY_PT_daylight(_Sidebar, bpy.types.Panel):
             col.prop(p, "use_sun_position")
         if p.sky == "EPW":
             col.prop(p, "epw_path", text="")
+            col.prop(p, "epw_site")
+            for line in weather_lines(scene):
+                col.label(text=line)
+        if p.sky == "EPW" and p.epw_site:
+            col.prop(p, "north_offset", text="North Offset (°)")
         elif p.use_sun_position and _sun_position_settings(scene) is not None:
             lat, lon, utc, north = site(scene)
             col.label(text=f"{lat:.3f}° N, {lon:.3f}° E, UTC {utc:+g} h (Sun Position)")
         else:
             col.prop(p, "latitude", text="Latitude (°)")
             col.prop(p, "longitude", text="Longitude (°)")
-            col.prop(p, "utc_offset", text="UTC Offset (h)")
+            if p.sky != "EPW":  # a weather file keeps its own standard time
+                col.prop(p, "utc_offset", text="UTC Offset (h)")
             col.prop(p, "north_offset", text="North Offset (°)")
         row = layout.row(align=True)
         row.prop(p, "year", text="")
@@ -376,10 +537,47 @@ class RADIOSITY_PT_daylight(_Sidebar, bpy.types.Panel):
             row.prop(p, "live")
             row.prop(p, "hour", text="Hour (h)")
             box.label(text=f"Mean illuminance: {p.relit_lux:.0f} lx")
-        if handlers.results_path(scene):
+        from . import annual
+
+        box = layout.box()
+        box.label(text="Annual (LM-83: 8:00-18:00, 3650 h)")
+        if p.sky != "EPW":
+            box.prop(p, "epw_path", text="")
+        box.prop(p, "transmittance")
+        box.operator("radiosity.annual_daylight", icon="TIME")
+        for line in annual.result_lines(annual.last_report(scene)):
+            box.label(text=line)
+        if handlers.results_path(scene) or annual.last_report(scene):
             layout.prop(p, "show")
         for line in result_lines(_report(scene)):
             layout.label(text=line)
+
+
+def weather_lines(scene):
+    """What the panel shows of its weather file and the hour shown, each number with
+    its unit; the reason in words when the file cannot be used."""
+    p = getattr(scene, PROPERTY)
+    try:
+        weather = weather_file(p)
+        lat, lon, utc, _ = weather_site(scene, weather)
+    except BakeError as exc:
+        import textwrap
+
+        return textwrap.wrap(str(exc), 60)
+    lines = [f"{weather.city or 'Weather file'}: {weather.latitude:.2f}° N, "
+             f"{weather.longitude:.2f}° E, UTC {weather.time_zone:+g} h (standard time)"]
+    try:
+        date = _check(p)
+        row = _weather_row(weather, date, p.hour)
+    except BakeError:
+        return lines
+    d = weather.data
+    lines.append(f"Hour {p.hour:.1f} h: direct normal {d['direct_normal_irradiance'][row]:.0f} "
+                 f"W/m², diffuse horizontal {d['diffuse_horizontal_irradiance'][row]:.0f} W/m²")
+    lux = d["diffuse_horizontal_illuminance"][row]
+    if np.isfinite(lux):
+        lines.append(f"Diffuse horizontal illuminance: {lux:.0f} lx (Perez sky)")
+    return lines
 
 
 def _report(scene):
@@ -407,7 +605,8 @@ def result_lines(report):
     return lines
 
 
-classes = (DaylightPanelSettings, RADIOSITY_OT_bake_daylight, RADIOSITY_PT_daylight)
+classes = (DaylightPanelSettings, RADIOSITY_OT_bake_daylight, RADIOSITY_OT_annual_daylight,
+           RADIOSITY_PT_daylight)
 
 
 def register_properties():

@@ -7,6 +7,11 @@ H_sky,i = pi * sum_k L_k sky_bins[i, k]. The emission side is the still bake's
 (``pipeline.emission``): emissive patches light the others by shadow rays, the solve
 carries the reflected light B1 and the outgoing radiance is B = Le + B1.
 
+The sun's shadow rays leave every frame from the same points: for a sun of angular
+size zero (a direction, as the panel's sun and the clear-day frames are) the points on the patches are kept once (``SunRays``), and a frame only
+traces, from the patches facing the sun, one ray per point along its direction; the
+irradiance is the one ``lamps.direct_irradiance`` estimates from the same points.
+
 Frames are solved either as one block (all frames' columns in one system: one
 factorisation or one sweep serves them all) or one after the other, each warm-started
 from the previous frame's radiance. Each column is scaled to unit max |E A| before the
@@ -22,7 +27,7 @@ in percent; the exterior reference counts the sky only (no ground, no sun).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -30,10 +35,13 @@ from . import pipeline
 from . import sky as skymodels
 from .pipeline import BakeError, Light
 from .solvers import solve
-from .solvers.base import BREAKDOWN, DIVERGED
+from .solvers.base import BREAKDOWN, CANCELLED, DIVERGED, Cancelled
 from .system import RadiositySystem
 
 LUMINOUS_EFFICACY = 683.0
+# Most shadow-ray points kept for the suns (12 bytes each); above, they are drawn again
+# every frame.
+_SUN_POINTS_MAX = 1 << 24
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
@@ -137,6 +145,7 @@ class FrameSolver:
         self.samples, self.seed = samples, seed
         self.emitter_samples = samples if emitter_samples is None else emitter_samples
         self._emitters = None
+        self._sun_rays = None
 
     def emission(self, light) -> pipeline.Emission:
         """The direct light of ``light`` (a ``pipeline.Light``), as the still bake's."""
@@ -144,23 +153,41 @@ class FrameSolver:
             self._emitters = pipeline.emitter_light(self.patches, self.ff, self.caster,
                                                     samples=self.emitter_samples,
                                                     seed=self.seed)
-        return pipeline.emission(self.patches, self.ff, self.caster, light,
-                                 samples=self.samples, seed=self.seed,
-                                 emitters=self._emitters)
+        keep = self.patches.n * self.samples <= _SUN_POINTS_MAX
+        suns = [lp for lp in light.lamps if keep and SunRays.serves(lp)]
+        rest = [lp for lp in light.lamps if not (keep and SunRays.serves(lp))]
+        em = pipeline.emission(self.patches, self.ff, self.caster,
+                               pipeline.Light(rest, light.sky), samples=self.samples,
+                               seed=self.seed, emitters=self._emitters)
+        if not suns:
+            return em
+        if self._sun_rays is None:
+            self._sun_rays = SunRays(self.patches, self.caster, self.samples, self.seed)
+        H = self.ff.open_mean(sum(self._sun_rays.irradiance(lp) for lp in suns))
+        sources = {**em.sources, "lamps": len(light.lamps), "lamp_samples": self.samples,
+                   "lamp_kinds": sorted({lp.kind for lp in light.lamps})}
+        lamps = em.lamps + H
+        sources["lamp_irradiance_max"] = float(lamps.max())
+        return replace(em, lamps=lamps, sources=sources)
 
-    def solve(self, lights, mode="block", *, skip_failed=False, x0=None) -> SolvedFrames:
+    def solve(self, lights, mode="block", *, skip_failed=False, x0=None,
+              progress=None) -> SolvedFrames:
         """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential" (warm-started).
 
         With ``skip_failed`` a frame whose light cannot be computed (an exception from
         the lamps or the sky) is left out and reported in ``failed``; the others are solved.
         ``x0`` (n, 3), sequential only: the first frame's start (e.g. B1 of a frame
-        solved before, when relighting).
+        solved before, when relighting). ``progress(fraction)`` is called after each
+        frame's light and each solver iteration; it may raise ``Cancelled``, which
+        stops the solve.
         """
+        say = progress or (lambda fraction: None)
         if mode not in ("block", "sequential"):
             raise ValueError(f"mode must be 'block' or 'sequential', not {mode!r}")
         seconds = {"emission": [], "solve": []}
         emissions, solved, failed = [], [], {}
         for i, light in enumerate(lights):
+            say(0.5 * i / max(1, len(lights)))
             t = time.perf_counter()
             try:
                 emissions.append(self.emission(light))
@@ -175,45 +202,50 @@ class FrameSolver:
         solves, histories = [], []
         if mode == "block" and E:
             t = time.perf_counter()
-            B, res = self._solve(np.concatenate(E, axis=1), None)
+            B, res = self._solve(np.concatenate(E, axis=1), None, lambda: say(0.75))
             seconds["block_solve"] = time.perf_counter() - t
             radiance = B.reshape(self.patches.n, len(E), 3).transpose(1, 0, 2)
             solves.append(_summary(res))
             histories.append(res.history)
         else:
             radiance, prev = [], x0
-            for e in E:
+            for k, e in enumerate(E):
                 t = time.perf_counter()
-                prev, res = self._solve(e, prev)
+                prev, res = self._solve(e, prev, lambda k=k: say(0.5 + 0.5 * k / len(E)))
                 seconds["solve"].append(time.perf_counter() - t)
                 radiance.append(prev)
                 solves.append(_summary(res))
                 histories.append(res.history)
             radiance = np.array(radiance).reshape(len(E), self.patches.n, 3)
-        # The solve's B1 carries no emission: pi F B1 is the light of the other surfaces
-        # after the first bounce, whose emitted part is in the direct term.
         direct = np.array([em.direct for em in emissions]).reshape(radiance.shape)
-        irradiance = direct + self._indirect(radiance)
+        irradiance = self._irradiance(direct, radiance)
         radiance = radiance + self.patches.emission
         shadow = np.array([em.shadow_rayed for em in emissions]).reshape(radiance.shape)
         return SolvedFrames(radiance, irradiance, illuminance(irradiance), seconds, solves,
                             histories, solved, failed, shadow)
 
-    def daylight_factor(self) -> np.ndarray:
-        """Daylight factor (%) of every patch under the CIE overcast sky (no sun)."""
+    def daylight_factor(self, progress=None) -> np.ndarray:
+        """Daylight factor (%) of every patch under the CIE overcast sky (no sun);
+        ``progress`` as ``solve``'s."""
         light = Light(sky=skymodels.cie_overcast(1.0))
-        res = self.solve([light])
+        res = self.solve([light], progress=progress)
         exterior = illuminance(skymodels.horizontal_irradiance(light.sky))
         return 100.0 * res.lux[0] / exterior
 
-    def _solve(self, E, x0):
-        """B of the columns of E (each scaled to unit max |E A| for the solve), result."""
+    def _solve(self, E, x0, tick=None):
+        """B of the columns of E (each scaled to unit max |E A| for the solve), result.
+
+        ``tick()`` runs after every iteration; a ``Cancelled`` it raises stops the solve
+        and is raised again here."""
         scale = np.abs(E * self.patches.area[:, None]).max(axis=0)
         scale[scale == 0] = 1.0
         rho = np.tile(self.patches.rho, (1, E.shape[1] // 3))
         system = RadiositySystem(self.ff, rho, E / scale, self.patches.area)
         res = solve(system, self.method, tol=self.tol, maxiter=self.maxiter,
-                    x0=None if x0 is None else x0 / scale)
+                    x0=None if x0 is None else x0 / scale,
+                    callback=None if tick is None else lambda record: tick())
+        if res.info == CANCELLED:
+            raise Cancelled("bake cancelled")
         if not np.isfinite(res.B).all():
             raise ValueError(f"the solve produced non-finite values: {res.message}")
         if res.info in (BREAKDOWN, DIVERGED):
@@ -221,12 +253,76 @@ class FrameSolver:
                             "choose another method (direct or gauss_seidel), or auto")
         return res.B * scale, res
 
-    def _indirect(self, radiance):
-        """pi F B for every frame: irradiance from the other surfaces."""
-        F, n, _ = radiance.shape
-        flat = radiance.transpose(1, 0, 2).reshape(n, F * 3)
+    def _irradiance(self, direct, reflected):
+        """(F, n, 3) total irradiance of every frame from its ``direct`` part and its
+        solved ``reflected`` radiance B1 (no emission: pi F B1 is the light of the other
+        surfaces after the first bounce, whose emitted part is in the direct term).
+
+        Where rho > 0, H = pi B1 / rho (B1 = rho H / pi), as the still bake's
+        ``pipeline.lighting_only``: no product with F; elsewhere direct + pi F B1.
+        """
+        rho = self.patches.rho
+        with np.errstate(divide="ignore", invalid="ignore"):
+            H = np.where(rho > 0, np.pi * reflected / rho, 0.0)
+        if (rho > 0).all():
+            return H
+        F, n, _ = reflected.shape
+        flat = reflected.transpose(1, 0, 2).reshape(n, F * 3)
         out = np.asarray(self.ff.matmul(flat), dtype=np.float64)
-        return np.pi * out.reshape(n, F, 3).transpose(1, 0, 2)
+        indirect = np.pi * out.reshape(n, F, 3).transpose(1, 0, 2)
+        return np.where(rho > 0, H, direct + indirect)
+
+
+class SunRays:
+    """The shadow-ray points of ``lamps.direct_irradiance`` on every patch (``samples``
+    per patch, ``seed``), kept for any number of suns of angular size zero.
+
+    The points depend on the geometry only; a sun's irradiance on patch i is
+    cos(theta_i) S times the fraction of its points that see the sun (the patch is
+    flat: one cosine), traced only from the patches facing the sun.
+    """
+
+    def __init__(self, patches, caster, samples, seed=0):
+        from .sampling import RaySampler
+
+        n, N = patches.n, max(1, int(samples))
+        self.patches, self.caster, self.N = patches, caster, N
+        pos_shift = np.random.default_rng(seed).random((n, 4))  # direct_irradiance's
+        sampler = RaySampler(patches, N, caster.shift, caster.tri_offset)
+        self.origins = np.empty((n, N, 3), np.float32)  # in the caster's coordinates
+        step = max(1, (1 << 18) // N)
+        for p0 in range(0, n, step):
+            p1 = min(n, p0 + step)
+            o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
+            self.origins[p0:p1] = o.reshape(p1 - p0, N, 3)
+
+    @staticmethod
+    def serves(lamp):
+        """Whether ``lamp`` is a sun of angular size zero that casts shadows."""
+        return lamp.kind == "SUN" and lamp.angle <= 0 and lamp.cast_shadow
+
+    def irradiance(self, sun) -> np.ndarray:
+        """(n, 3) irradiance of ``sun`` (``serves``) on every patch, shadows included."""
+        towards = -np.asarray(sun.direction, dtype=np.float64)
+        cos = self.patches.normal @ towards
+        facing = np.flatnonzero(cos > 0)
+        seen = np.zeros(self.patches.n)
+        if len(facing) and sun.power != 0 and np.any(sun.color != 0):
+            seen[facing] = self._seen(facing, towards.astype(np.float32)[None])
+        return np.outer(seen * np.maximum(cos, 0.0), sun.radiance())
+
+    def _seen(self, facing, towards):
+        """Fraction of the points of each of the ``facing`` patches that see ``towards``."""
+        N, caster = self.N, self.caster
+        step = max(1, (1 << 17) // N)
+
+        def batch(k0):
+            idx = facing[k0:k0 + step]
+            o = self.origins[idx].reshape(-1, 3)
+            hit = caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
+            return (hit == -1).reshape(len(idx), N).mean(axis=1)
+
+        return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
 
 
 def _summary(res):
