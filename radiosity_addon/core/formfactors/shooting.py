@@ -244,28 +244,31 @@ class _Shooter:
             back = test[self._hits_back(prim[test], d[test])]
         else:  # every ray tested: its column and normal from one take of its row
             hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32))
-            np.add(hit[:, 3], self.row_key[:M], out=key)
             back = np.flatnonzero(self._facing(hit, d, ws) > 0.0)
+        fate = None
         if len(back):
             inside = self._inside(p0 + back // N, o[back], d[back])
-            key[back] = back // N * W + np.where(inside, self.DROPPED, self.BACK)
-        if N < self.N:  # a part of one patch's rays: ``merge`` makes its row
-            esc = np.flatnonzero(prim < 0)
-            return (np.bincount(key, minlength=W),
-                    np.bincount(skydirs.bin_index(d[esc]), minlength=skydirs.NBINS))
-        if self.dense_keys:
+            fate = np.where(inside, self.DROPPED, self.BACK)
+        if not self.dense_keys and N == self.N:  # whole rows, sorted within each
+            r, c, cnt = self._row_entries(hit[:, 3], back, fate, P, N, ws)
+            extra = c >= self.MISS
+            rows = np.bincount(r[extra] * 3 + (c[extra] - self.MISS), weights=cnt[extra],
+                               minlength=3 * P).astype(np.int64).reshape(P, 3)
+            keep = ~extra
+            r, c, cnt = r[keep], c[keep], cnt[keep]
+        else:
+            if not self.pair_table:
+                np.add(hit[:, 3], self.row_key[:M], out=key)
+            if len(back):
+                key[back] = back // N * W + fate
+            if N < self.N:  # a part of one patch's rays: ``merge`` makes its row
+                esc = np.flatnonzero(prim < 0)
+                return (np.bincount(key, minlength=W),
+                        np.bincount(skydirs.bin_index(d[esc]), minlength=skydirs.NBINS))
             counts = np.bincount(key, minlength=P * W).reshape(P, W)
             r, c = np.nonzero(counts[:, :self.n]) if self.F is None else (None, None)
             cnt = None if r is None else counts[r, c]
             rows = counts[:, self.MISS:]
-        else:
-            key.reshape(P, N).sort(axis=1)  # rows are in order already: sort within each
-            r, c, cnt = _distinct(key, W)
-            rows = np.zeros((P, 3), np.int64)
-            extra = c >= self.MISS
-            np.add.at(rows, (r[extra], c[extra] - self.MISS), cnt[extra])
-            keep = ~extra
-            r, c, cnt = r[keep], c[keep], cnt[keep]
         # Rays that started inside an object are no samples of the patch's view: each
         # row is the fraction of the rest (a patch wholly inside keeps a zero row).
         kept = N - rows[:, 2]
@@ -291,8 +294,49 @@ class _Shooter:
                             out=self.bins[p0:p1], casting="unsafe")
             return back_hits, entries, None
         sr, sc, scnt = _distinct(np.sort(sky_key), skydirs.NBINS)
-        return back_hits, len(c), ((np.bincount(r, minlength=P), c, cnt * scale[r]),
-                                   (np.bincount(sr, minlength=P), sc, scnt * scale[sr]))
+        # float32 here: the matrix's own type, half the bytes ``finish`` concatenates.
+        return back_hits, len(c), ((np.bincount(r, minlength=P), c,
+                                    (cnt * scale[r]).astype(np.float32)),
+                                   (np.bincount(sr, minlength=P), sc,
+                                    (scnt * scale[sr]).astype(np.float32)))
+
+    def _row_entries(self, col, back, fate, P, N, ws):
+        """Rows, columns and multiplicities of the distinct columns of each patch's N
+        rays, columns in order within each row: ``col`` (P * N,) is each ray's column,
+        ``fate`` the column of the back-hitting rays ``back`` instead.
+
+        Sorted as 16-bit values (NumPy's stable sort is a radix sort there: about 6x
+        faster than sorting the int32 columns): the columns themselves while they fit,
+        else their ranks among the batch's distinct columns, of which there are at most
+        ``BATCH_RAYS``.
+        """
+        M = P * N
+        c16 = ws.get("c16", (M,), np.uint16)
+        if self.width <= 1 << 16:
+            np.copyto(c16, col, casting="unsafe")
+            if len(back):
+                c16[back] = fate
+            labels = None
+        else:
+            c32 = ws.get("c32", (M,), np.int32)
+            c32[:] = col
+            if len(back):
+                c32[back] = fate
+            present = ws.get("present", (self.width,), bool)
+            present[:] = False
+            present[c32] = True
+            labels = np.flatnonzero(present).astype(np.int32)
+            rank = ws.get("rank", (self.width,), np.uint16)
+            rank[labels] = np.arange(len(labels), dtype=np.uint16)
+            np.take(rank, c32, out=c16)
+        c16.reshape(P, N).sort(axis=1, kind="stable")
+        new = ws.get("new", (M,), bool)
+        np.not_equal(c16[1:], c16[:-1], out=new[1:])
+        new[::N] = True  # each row starts a run
+        starts = np.flatnonzero(new)
+        c = c16[starts]
+        c = c.astype(np.int32) if labels is None else labels[c]
+        return starts // N, c, np.diff(starts, append=M)
 
     def merge(self, span, part):
         """``part`` of batch ``span`` as ``finish`` takes it, in batch order; the parts of
@@ -318,8 +362,8 @@ class _Shooter:
             self.bins[p0, sc] = sky[sc] * scale
             csr = None
         else:
-            csr = ((np.array([len(c)]), c, counts[c] * scale),
-                   (np.array([len(sc)]), sc, sky[sc] * scale))
+            csr = ((np.array([len(c)]), c, (counts[c] * scale).astype(np.float32)),
+                   (np.array([len(sc)]), sc, (sky[sc] * scale).astype(np.float32)))
         return int(counts[self.BACK]), len(c), csr, seconds
 
     def finish(self, parts):
@@ -346,5 +390,5 @@ def _distinct(key, width):
 
 def _csr_from_parts(parts, shape):
     indptr = np.concatenate([[0], np.cumsum(np.concatenate([p[0] for p in parts]))])
-    return CSRMatrix(indptr, np.concatenate([p[1] for p in parts]),
-                     np.concatenate([p[2] for p in parts]).astype(np.float32), shape)
+    indices = np.concatenate([p[1] for p in parts]).astype(np.int32, copy=False)
+    return CSRMatrix(indptr, indices, np.concatenate([p[2] for p in parts]), shape)
