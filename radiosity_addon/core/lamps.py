@@ -34,8 +34,9 @@ from .sampling import RaySampler, tangent_frames
 
 KINDS = ("POINT", "SPOT", "AREA", "SUN")
 SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
-# Rays per batch of patches: bounded working memory on big scenes.
-_BATCH_RAYS = 1 << 18
+# Points per batch of patches (each lamp's shadow rays from them): bounded working
+# memory, and batches small enough to share out over the ray caster's threads.
+_BATCH_RAYS = 1 << 15
 # Plastic number: its 2-D Kronecker set spreads the points on a lamp evenly.
 _PLASTIC = 1.324717957244746
 
@@ -166,12 +167,18 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
     pos_shift = rng.random((n, 4))
     light_shift = rng.random((len(lamps), n, 2))
     step = max(1, _BATCH_RAYS // N)
-    for p0 in range(0, n, step):
-        p1 = min(n, p0 + step)
+    spans = [(p0, min(n, p0 + step)) for p0 in range(0, n, step)]
+
+    def batch(span):
+        # On a worker thread: the sampling is NumPy, the tracing Embree (both release
+        # the GIL), so the batches run side by side on every core.
+        p0, p1 = span
         o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
-        x = o.astype(np.float64) + caster.shift
         nrm = np.repeat(patches.normal[p0:p1], N, axis=0)
-        H[p0:p1] = _estimate(x, nrm, caster, lamps, light_shift[:, p0:p1], N)
+        return _estimate(o, nrm, caster, lamps, light_shift[:, p0:p1], N, local=True)
+
+    for (p0, p1), h in zip(spans, caster.map(batch, spans)):
+        H[p0:p1] = h
     return H
 
 
@@ -210,22 +217,30 @@ def _lit(lamps):
     return [lp for lp in lamps if lp.power != 0 and np.any(lp.color != 0)]
 
 
-def _estimate(x, nrm, caster, lamps, light_shift, N):
+def _estimate(x, nrm, caster, lamps, light_shift, N, local=False):
     """(len(x) / N, 3) mean irradiance of consecutive groups of N points ``x``.
 
     ``light_shift`` (lamps, groups, 2) shifts each group's stratified light samples.
+    ``local``: ``x`` are float32 origins in the caster's recentred coordinates, lifted
+    off their surfaces, and the shadow rays are traced on the calling thread; else ``x``
+    are world positions (float64) traced on the caster's threads.
     """
     H = np.zeros((len(x) // N, 3))
     template = _light_points(N)
+    world = x.astype(np.float64) + caster.shift if local else x
     for k, lamp in enumerate(lamps):
-        u = ((template[None] + light_shift[k, :, None]) % 1.0).reshape(-1, 2)
-        w, dist, weight = _light_sample(lamp, x, u)
+        u = (template[None] + light_shift[k, :, None]).reshape(-1, 2)
+        u -= u >= 1.0  # both in [0, 1): the same as % 1.0 (exact), several times faster
+        w, dist, weight = _light_sample(lamp, world, u)
         cos_x = np.einsum("ij,ij->i", w, nrm)
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if len(live) == 0:
             continue
-        seen = (caster.visible(x[live], w[live], dist[live]) if lamp.cast_shadow
-                else np.ones(len(live), dtype=bool))
+        if not lamp.cast_shadow:
+            seen = np.ones(len(live), dtype=bool)
+        else:  # np.take: several times faster than fancy indexing of (m, 3) rows
+            visible = caster.visible_local if local else caster.visible
+            seen = visible(np.take(x, live, axis=0), np.take(w, live, axis=0), dist[live])
         contrib = np.zeros(len(x))
         contrib[live[seen]] = weight[live[seen]] * cos_x[live[seen]]
         H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
@@ -253,20 +268,18 @@ def _light_sample(lamp, x, u):
     if lamp.kind == "AREA":
         return _area_sample(lamp, x, u)
     to_c = lamp.position - x
-    d = np.linalg.norm(to_c, axis=1)
-    axis = to_c / d[:, None]
+    d = _norm(to_c)
+    axis = _scaled(to_c, 1.0 / d)
     r = lamp.radius
     if r <= 0:
         w, dist, weight = axis, d, 1.0 / d ** 2
     elif lamp.soft_falloff:
         # Disk of radius r through the centre, facing the receiver (Cycles' "soft falloff").
-        frames = tangent_frames(-axis)
+        t, b = _tangents(-axis)
         rr, phi = r * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
-        y = (lamp.position + (rr * np.cos(phi))[:, None] * frames[:, 0]
-             + (rr * np.sin(phi))[:, None] * frames[:, 1])
-        v = y - x
-        dist = np.linalg.norm(v, axis=1)
-        w = v / dist[:, None]
+        v = to_c + _scaled(t, rr * np.cos(phi)) + _scaled(b, rr * np.sin(phi))  # y - x
+        dist = _norm(v)
+        w = _scaled(v, 1.0 / dist)
         cos_l = np.einsum("ij,ij->i", w, axis)  # the disk's normal is -axis, seen from x
         weight = np.pi * r * r * cos_l / dist ** 2
     else:
@@ -299,10 +312,12 @@ def _area_sample(lamp, x, u):
         a, b = 0.5 * rr * np.cos(phi), 0.5 * rr * np.sin(phi)
     else:
         a, b = u[:, 0] - 0.5, u[:, 1] - 0.5
-    y = lamp.position + a[:, None] * eu + b[:, None] * ev
-    v = y - x
-    dist = np.linalg.norm(v, axis=1)
-    w = v / np.maximum(dist, 1e-300)[:, None]
+    # y = position + a eu + b ev as one (m, 3) by (3, 3) product.
+    coef = np.empty((len(a), 3))
+    coef[:, 0], coef[:, 1], coef[:, 2] = a, b, 1.0
+    v = coef @ np.array([eu, ev, lamp.position]) - x
+    dist = _norm(v)
+    w = _scaled(v, 1.0 / np.maximum(dist, 1e-300))
     cos_l = -(w @ lamp.direction)  # one-sided: light leaves along the lamp's -Z
     weight = np.where(cos_l > 0, lamp.area * cos_l / np.maximum(dist, 1e-300) ** 2, 0.0)
     if lamp.spread < np.pi:
@@ -319,6 +334,32 @@ def _spread_attenuation(spread, cos_l):
     norm = 1.0 / (tan_half - half) if half > 0.05 else 3.0 / half ** 3
     tan_a = np.sqrt(np.maximum(1 - cos_l ** 2, 0.0)) / np.maximum(cos_l, 1e-12)
     return np.maximum((tan_half - tan_a) * norm, 0.0)
+
+
+def _norm(v):
+    """Lengths (m,) of the rows of ``v`` (m, 3), faster than ``np.linalg.norm``."""
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def _scaled(v, f):
+    """Rows of ``v`` (m, 3) times ``f`` (m,) (faster than broadcasting ``f[:, None]``)."""
+    return np.einsum("ij,i->ij", v, f)
+
+
+def _tangents(n):
+    """The first two rows of ``sampling.tangent_frames(n)``, by components (the
+    cross products of (m, 3) rows are slow)."""
+    n0, n1, n2 = n.T
+    by_x = np.abs(n0) < 0.9  # the helper axis: x, else y
+    t0, t1, t2 = np.where(by_x, 0.0, -n2), np.where(by_x, n2, 0.0), np.where(by_x, -n1, n0)
+    inv = 1.0 / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    t0 *= inv
+    t1 *= inv
+    t2 *= inv
+    t, b = np.empty((len(n), 3)), np.empty((len(n), 3))
+    t[:, 0], t[:, 1], t[:, 2] = t0, t1, t2
+    b[:, 0], b[:, 1], b[:, 2] = n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0
+    return t, b
 
 
 def _cone(axis, one_minus_cos, u):

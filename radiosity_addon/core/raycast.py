@@ -129,6 +129,14 @@ class RayCaster:
         return _prim_and_distance(self._scene.run(origins, directions, query="INTERSECT",
                                                   output=1))
 
+    def visible_local(self, origins, directions, dists):
+        """``visible`` for rays already in scene coordinates, on the calling thread (as
+        ``trace_local``)."""
+        dists = np.array(dists, dtype=np.float32)  # embreex writes into it
+        return self._scene.run(np.ascontiguousarray(origins, dtype=np.float32),
+                               np.ascontiguousarray(directions, dtype=np.float32),
+                               dists=dists, query="OCCLUDED") == -1
+
     def map(self, fn, items):
         """Yield ``fn(item)`` for each item in order, computed on ``threads`` threads.
 
