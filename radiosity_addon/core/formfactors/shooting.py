@@ -250,12 +250,7 @@ class _Shooter:
             inside = self._inside(p0 + back // N, o[back], d[back])
             fate = np.where(inside, self.DROPPED, self.BACK)
         if not self.dense_keys and N == self.N:  # whole rows, sorted within each
-            r, c, cnt = self._row_entries(hit[:, 3], back, fate, P, N, ws)
-            extra = c >= self.MISS
-            rows = np.bincount(r[extra] * 3 + (c[extra] - self.MISS), weights=cnt[extra],
-                               minlength=3 * P).astype(np.int64).reshape(P, 3)
-            keep = ~extra
-            r, c, cnt = r[keep], c[keep], cnt[keep]
+            per_row, c, cnt, rows = self._row_entries(hit[:, 3], back, fate, P, N, ws)
         else:
             if not self.pair_table:
                 np.add(hit[:, 3], self.row_key[:M], out=key)
@@ -268,6 +263,7 @@ class _Shooter:
             counts = np.bincount(key, minlength=P * W).reshape(P, W)
             r, c = np.nonzero(counts[:, :self.n]) if self.F is None else (None, None)
             cnt = None if r is None else counts[r, c]
+            per_row = None if r is None else np.bincount(r, minlength=P)
             rows = counts[:, self.MISS:]
         # Rays that started inside an object are no samples of the patch's view: each
         # row is the fraction of the rest (a patch wholly inside keeps a zero row).
@@ -286,6 +282,7 @@ class _Shooter:
                             casting="unsafe")
                 entries = np.count_nonzero(counts[:, :self.n])
             else:
+                r = np.repeat(np.arange(P), per_row)
                 self.F[p0 + r, c] = cnt * scale[r]
                 entries = len(c)
             if len(sky_key):  # else closed around these patches: the rows stay zero
@@ -295,15 +292,18 @@ class _Shooter:
             return back_hits, entries, None
         sr, sc, scnt = _distinct(np.sort(sky_key), skydirs.NBINS)
         # float32 here: the matrix's own type, half the bytes ``finish`` concatenates.
-        return back_hits, len(c), ((np.bincount(r, minlength=P), c,
-                                    (cnt * scale[r]).astype(np.float32)),
+        return back_hits, len(c), ((per_row, c,
+                                    (cnt * np.repeat(scale, per_row)).astype(np.float32)),
                                    (np.bincount(sr, minlength=P), sc,
                                     (scnt * scale[sr]).astype(np.float32)))
 
     def _row_entries(self, col, back, fate, P, N, ws):
-        """Rows, columns and multiplicities of the distinct columns of each patch's N
-        rays, columns in order within each row: ``col`` (P * N,) is each ray's column,
-        ``fate`` the column of the back-hitting rays ``back`` instead.
+        """The entries of P whole rows of N rays each, columns in order within each row:
+        ``col`` (P * N,) is each ray's column, ``fate`` the column of the back-hitting
+        rays ``back`` instead.
+
+        Returns (entries per row (P,), their columns, their multiplicities, (P, 3) rays
+        per row that missed, hit a back or were dropped).
 
         Sorted as 16-bit values (NumPy's stable sort is a radix sort there: about 6x
         faster than sorting the int32 columns): the columns themselves while they fit,
@@ -312,6 +312,7 @@ class _Shooter:
         """
         M = P * N
         c16 = ws.get("c16", (M,), np.uint16)
+        extras = np.array([self.MISS, self.BACK, self.DROPPED])
         if self.width <= 1 << 16:
             np.copyto(c16, col, casting="unsafe")
             if len(back):
@@ -329,14 +330,27 @@ class _Shooter:
             rank = ws.get("rank", (self.width,), np.uint16)
             rank[labels] = np.arange(len(labels), dtype=np.uint16)
             np.take(rank, c32, out=c16)
-        c16.reshape(P, N).sort(axis=1, kind="stable")
+            # An extra column absent from the batch gets a code no ray has.
+            extras = np.where(present[extras], rank[extras], len(labels))
+        grid = c16.reshape(P, N)
+        grid.sort(axis=1, kind="stable")
         new = ws.get("new", (M,), bool)
         np.not_equal(c16[1:], c16[:-1], out=new[1:])
         new[::N] = True  # each row starts a run
         starts = np.flatnonzero(new)
-        c = c16[starts]
+        cnt = np.diff(starts, append=M)
+        code = c16[starts]
+        # The extra columns are the three largest: they end each row, one run each.
+        first = extras.min()
+        entry = code < first
+        rows = np.zeros((P, 3), np.int64)
+        if not entry.all():
+            for k, e in enumerate(extras):
+                rows[:, k] = np.count_nonzero(grid == e, axis=1)
+        per_row = np.count_nonzero(new.reshape(P, N), axis=1) - np.count_nonzero(rows, axis=1)
+        c = code[entry]
         c = c.astype(np.int32) if labels is None else labels[c]
-        return starts // N, c, np.diff(starts, append=M)
+        return per_row, c, cnt[entry], rows
 
     def merge(self, span, part):
         """``part`` of batch ``span`` as ``finish`` takes it, in batch order; the parts of
