@@ -8,8 +8,10 @@ peak resident memory (``resource.getrusage``) of one size does not mix with anot
   solve, vertex light (direct light and the gather at the corners, then the colours);
 - peak resident memory after the bake, and the memory plan's estimate;
 - rays/s of the form factors against raw embreex on the same scene in the same run:
-  every k-th batch of the very rays ``shoot`` generates, pre-built, traced by the same
-  worker threads (as ``bench_formfactors.throughput``);
+  all the very rays ``shoot`` generates, once, pre-built in chunks and traced by the
+  same worker threads (as ``bench_formfactors.throughput``), only the tracing timed;
+- the emission's seconds against raw embreex tracing its shadow rays (a sample of its
+  batches, pre-built, OCCLUDED on the same threads);
 - the solve's seconds per iteration against one three-column product with F and one
   pass over its values (``data.sum()``); other methods on the same system (``--methods``);
 - the fitted exponent of each stage's time against patches (log-log least squares), and
@@ -42,7 +44,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 SIZES = (4, 8, 17)
 MILLION = 37
 STAGES = ("form_factors", "emission", "solve", "vertex_light")
-# Rays traced raw per size (a sample of the batches, spread over the scene).
+# Rays pre-built at a time for the raw traces (bounded memory).
 RAW_RAYS = 1 << 23
 
 
@@ -59,23 +61,64 @@ def _best(run, repeats=3):
     return min(times)
 
 
-def raw_rate(patches, rays_per_patch, caster, max_rays=RAW_RAYS):
-    """Raw embreex rays/s on every k-th batch of the rays ``shoot`` generates."""
+def raw_rate(patches, rays_per_patch, caster, chunk_rays=RAW_RAYS):
+    """Raw embreex: (rays, rays/s) tracing every ray ``shoot`` generates, once.
+
+    The very rays of the pipeline's batches (same point set, shifts and batches), on the
+    same scene and worker threads (``RayCaster.map``, ``trace_local``, INTERSECT), pre-built
+    in chunks of at most ``chunk_rays`` (bounded memory); only the tracing is timed.
+    """
     from radiosity_addon.core.formfactors import shooting
 
     shooter = shooting._Shooter(patches, rays_per_patch, 0, caster, "csr")
     batches = shooting._batches(shooter.sampler, rays_per_patch, caster.threads)
-    total = sum((p1 - p0) * (k1 - k0) for p0, p1, k0, k1 in batches)
-    step = max(1, -(-total // max_rays))
-    rays = [shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1)
-            for p0, p1, k0, k1 in batches[::step]]
-    count = sum(len(o) for o, _ in rays)
-
-    def raw():
+    count, seconds, i = 0, 0.0, 0
+    while i < len(batches):
+        rays = []
+        while i < len(batches) and sum(len(o) for o, _ in rays) < chunk_rays:
+            p0, p1, k0, k1 = batches[i]
+            rays.append(shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1))
+            i += 1
+        t = time.perf_counter()
         for _ in caster.map(lambda od: caster.trace_local(*od), rays):
             pass
+        seconds += time.perf_counter() - t
+        count += sum(len(o) for o, _ in rays)
+    return count, count / seconds
 
-    return count, count / _best(raw, 2)
+
+def raw_shadow_rate(patches, caster, lamps, samples, max_points=RAW_RAYS // 4):
+    """Raw embreex on lamp shadow rays: (rays, rays/s) of every k-th batch of
+    ``lamps.direct_irradiance``'s points, pre-built (OCCLUDED, the same threads), and
+    the shadow rays of all the points estimated from that sample."""
+    from radiosity_addon.core import lamps as lamps_mod
+    from radiosity_addon.core.sampling import RaySampler
+
+    n, N = patches.n, samples
+    rng = np.random.default_rng(0)
+    sampler = RaySampler(patches, N, caster.shift, caster.tri_offset)
+    pos_shift = rng.random((n, 4))
+    step = max(1, lamps_mod._BATCH_RAYS // N)
+    spans = [(p0, min(n, p0 + step)) for p0 in range(0, n, step)]
+    every = max(1, -(-n * N // max_points))
+    rays, sampled = [], 0
+    template = lamps_mod._light_points(N)
+    for p0, p1 in spans[::every]:
+        o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
+        x = o.astype(np.float64) + caster.shift
+        nrm = np.repeat(patches.normal[p0:p1], N, axis=0)
+        sampled += len(o)
+        for lamp in lamps:
+            u = ((template[None] + rng.random((p1 - p0, 1, 2))) % 1.0).reshape(-1, 2)
+            w, dist, weight = lamps_mod._light_sample(lamp, x, u)
+            live = np.flatnonzero((weight > 0) & (np.einsum("ij,ij->i", w, nrm) > 0))
+            rays.append((np.ascontiguousarray(o[live]), w[live].astype(np.float32),
+                         dist[live].astype(np.float32)))
+    count = sum(len(r[0]) for r in rays)
+    t = time.perf_counter()
+    for _ in caster.map(lambda r: caster.trace_local(r[0], r[1], "OCCLUDED", r[2]), rays):
+        pass
+    return count * n * N / max(1, sampled), count / (time.perf_counter() - t)
 
 
 def child(k, rays_per_patch, order, method, methods, budget_mb):
@@ -134,6 +177,12 @@ def child(k, rays_per_patch, order, method, methods, budget_mb):
     out["pipeline_rays_per_s"] = ff.stats["rays"] / ff.stats["seconds"]
     out["raw_rays"], out["raw_rays_per_s"] = raw_rate(patches, rays_per_patch, caster)
     out["ratio"] = out["pipeline_rays_per_s"] / out["raw_rays_per_s"]
+    out["shadow_rays"], out["raw_shadow_rays_per_s"] = raw_shadow_rate(
+        patches, caster, lamps, settings.lamp_samples())
+    # Emission seconds in units of its shadow rays' raw tracing time (1: it costs
+    # what its rays cost).
+    out["emission_per_raw"] = seconds["emission"] * out["raw_shadow_rays_per_s"] / max(
+        1.0, out["shadow_rays"])
     X = np.asarray(system.E, dtype=np.float32)
     out["product_seconds"] = _best(lambda: F.matmul(X))
     data = getattr(F, "data", None)
@@ -189,8 +238,8 @@ def run_size(k, args, order, methods):
 def markdown(results):
     rows = ["| patches | order | form factors s | emission s | solve s | vertex light s | "
             "total s | solve share | peak RSS GB | estimate GB | pipeline / raw Mrays/s | "
-            "method, iterations | s per iteration / product / pass |",
-            "|" + "---|" * 13]
+            "method, iterations | s per iteration / product / pass | emission / raw shadow s |",
+            "|" + "---|" * 14]
     for r in results:
         if "seconds" not in r:
             continue
@@ -202,7 +251,8 @@ def markdown(results):
             f"{r['estimated_bytes'] / 2 ** 30:.2f} | {r['pipeline_rays_per_s'] / 1e6:.2f} / "
             f"{r['raw_rays_per_s'] / 1e6:.2f} ({r['ratio']:.2f}) | {r['method']}, "
             f"{r['iterations']} | {r.get('seconds_per_iteration', 0):.3f} / "
-            f"{r['product_seconds']:.3f} / {r['pass_seconds']:.4f} |")
+            f"{r['product_seconds']:.3f} / {r['pass_seconds']:.4f} | "
+            f"{r['emission_per_raw']:.2f} |")
     return "\n".join(rows)
 
 
