@@ -110,7 +110,7 @@ def raw_shadow_rate(patches, caster, lamps, samples, max_points=RAW_RAYS // 4):
         sampled += len(o)
         for lamp in lamps:
             u = ((template[None] + rng.random((p1 - p0, 1, 2))) % 1.0).reshape(-1, 2)
-            w, dist, weight = lamps_mod._light_sample(lamp, x, u)
+            w, dist, weight = lamps_mod._light_sample(lamp, x.T, u.T)
             live = np.flatnonzero((weight > 0) & (np.einsum("ij,ij->i", w, nrm) > 0))
             rays.append((np.ascontiguousarray(o[live]), w[live].astype(np.float32),
                          dist[live].astype(np.float32)))

@@ -226,23 +226,28 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False):
     are world positions (float64) traced on the caster's threads.
     """
     H = np.zeros((len(x) // N, 3))
-    template = _light_points(N)
-    world = x.astype(np.float64) + caster.shift if local else x
+    template = _light_points(N).T
+    # World positions, component-major (see ``_light_sample``).
+    world = np.array(x.T, dtype=np.float64, order="C")
+    if local:
+        world += caster.shift[:, None]
     for k, lamp in enumerate(lamps):
-        u = (template[None] + light_shift[k, :, None]).reshape(-1, 2)
-        u -= u >= 1.0  # both in [0, 1): the same as % 1.0 (exact), several times faster
+        u = []
+        for c in range(2):  # (groups, N) sums: no broadcast over a short last axis
+            uc = (template[c] + light_shift[k, :, c, None]).reshape(-1)
+            uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), several times faster
+            u.append(uc)
         w, dist, weight = _light_sample(lamp, world, u)
         cos_x = np.einsum("ij,ij->i", w, nrm)
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if len(live) == 0:
             continue
-        if not lamp.cast_shadow:
-            seen = np.ones(len(live), dtype=bool)
-        else:  # np.take: several times faster than fancy indexing of (m, 3) rows
+        if lamp.cast_shadow:  # np.take: several times faster than fancy indexing (m, 3) rows
             visible = caster.visible_local if local else caster.visible
-            seen = visible(np.take(x, live, axis=0), np.take(w, live, axis=0), dist[live])
+            live = live[visible(np.take(x, live, axis=0), np.take(w, live, axis=0),
+                                dist[live])]
         contrib = np.zeros(len(x))
-        contrib[live[seen]] = weight[live[seen]] * cos_x[live[seen]]
+        contrib[live] = weight[live] * cos_x[live]
         H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
     return H
 
@@ -253,46 +258,51 @@ def _light_points(count):
     return (np.arange(1, count + 1)[:, None] * alpha) % 1.0
 
 
-def _light_sample(lamp, x, u):
+def _light_sample(lamp, xt, u):
     """Direction to the lamp (m, 3), shadow-ray length (m,) and weight (m,) per point.
 
+    ``xt`` (3, m) are the points, component-major (every NumPy loop then runs over the
+    m points, not over three coordinates); ``u`` is a pair of (m,) arrays in [0, 1):
+    each point's light sample. The directions are a view of a (3, m) array.
+
     ``weight * cos(receiver) * lamp.radiance()`` is an unbiased estimate of the
-    irradiance at ``x`` (the weight is a solid angle, or 1 / d^2 for a point lamp).
+    irradiance at the points (the weight is a solid angle, or 1 / d^2 for a point lamp).
     """
+    m = xt.shape[1]
     if lamp.kind == "SUN":
         half = 0.5 * lamp.angle
         w = _cone(-lamp.direction[None], 1.0 - np.cos(half), u) if half > 0 else \
-            np.broadcast_to(-lamp.direction, x.shape)
+            np.broadcast_to(-lamp.direction, (m, 3))
         solid = 2 * np.pi * (1 - np.cos(half)) if half > 0 else 1.0
-        return w, np.full(len(x), 1e30), np.full(len(x), solid)
+        return w, np.full(m, 1e30), np.full(m, solid)
     if lamp.kind == "AREA":
-        return _area_sample(lamp, x, u)
-    to_c = lamp.position - x
-    d = _norm(to_c)
-    axis = _scaled(to_c, 1.0 / d)
+        return _area_sample(lamp, xt, u)
+    to_c = lamp.position[:, None] - xt
+    d = _length(to_c)
+    axis = to_c / d
     r = lamp.radius
     if r <= 0:
         w, dist, weight = axis, d, 1.0 / d ** 2
     elif lamp.soft_falloff:
         # Disk of radius r through the centre, facing the receiver (Cycles' "soft falloff").
         t, b = _tangents(-axis)
-        rr, phi = r * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
-        v = to_c + _scaled(t, rr * np.cos(phi)) + _scaled(b, rr * np.sin(phi))  # y - x
-        dist = _norm(v)
-        w = _scaled(v, 1.0 / dist)
-        cos_l = np.einsum("ij,ij->i", w, axis)  # the disk's normal is -axis, seen from x
+        rr, phi = r * np.sqrt(u[0]), 2 * np.pi * u[1]
+        v = to_c + t * (rr * np.cos(phi)) + b * (rr * np.sin(phi))  # y - x
+        dist = _length(v)
+        w = v / dist
+        cos_l = (w * axis).sum(axis=0)  # the disk's normal is -axis, seen from x
         weight = np.pi * r * r * cos_l / dist ** 2
     else:
         # Sphere: uniform directions in the cone it subtends; its solid angle is the weight.
         sin2 = np.minimum((r / d) ** 2, 1.0)
         one_minus_cos = sin2 / (1 + np.sqrt(1 - sin2))
-        w = _cone(axis, one_minus_cos, u)
-        cos_t = np.einsum("ij,ij->i", w, axis)
+        w = _cone(axis.T, one_minus_cos, u).T
+        cos_t = (w * axis).sum(axis=0)
         dist = d * cos_t - np.sqrt(np.maximum(r * r - d * d * (1 - cos_t ** 2), 0.0))
         weight = np.where(d > r, 2 * np.pi * one_minus_cos, 0.0)
     if lamp.kind == "SPOT":
-        weight = weight * spot_attenuation(lamp, -w)
-    return w, dist * (1 - 1e-6), weight
+        weight = weight * spot_attenuation(lamp, -w.T)
+    return w.T, dist * (1 - 1e-6), weight
 
 
 def spot_attenuation(lamp, rays):
@@ -305,24 +315,24 @@ def spot_attenuation(lamp, rays):
     return t * t * (3 - 2 * t)
 
 
-def _area_sample(lamp, x, u):
+def _area_sample(lamp, xt, u):
     eu, ev = lamp.extents
     if lamp.shape in ("DISK", "ELLIPSE"):
-        rr, phi = np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
+        rr, phi = np.sqrt(u[0]), 2 * np.pi * u[1]
         a, b = 0.5 * rr * np.cos(phi), 0.5 * rr * np.sin(phi)
     else:
-        a, b = u[:, 0] - 0.5, u[:, 1] - 0.5
-    # y = position + a eu + b ev as one (m, 3) by (3, 3) product.
-    coef = np.empty((len(a), 3))
-    coef[:, 0], coef[:, 1], coef[:, 2] = a, b, 1.0
-    v = coef @ np.array([eu, ev, lamp.position]) - x
-    dist = _norm(v)
-    w = _scaled(v, 1.0 / np.maximum(dist, 1e-300))
-    cos_l = -(w @ lamp.direction)  # one-sided: light leaves along the lamp's -Z
+        a, b = u[0] - 0.5, u[1] - 0.5
+    v = np.outer(eu, a)  # y - x, y = position + a eu + b ev
+    v += np.outer(ev, b)
+    v += lamp.position[:, None]
+    v -= xt
+    dist = _length(v)
+    w = v / np.maximum(dist, 1e-300)
+    cos_l = -(lamp.direction @ w)  # one-sided: light leaves along the lamp's -Z
     weight = np.where(cos_l > 0, lamp.area * cos_l / np.maximum(dist, 1e-300) ** 2, 0.0)
     if lamp.spread < np.pi:
         weight = weight * _spread_attenuation(lamp.spread, cos_l)
-    return w, dist * (1 - 1e-6), weight
+    return w.T, dist * (1 - 1e-6), weight
 
 
 def _spread_attenuation(spread, cos_l):
@@ -336,38 +346,28 @@ def _spread_attenuation(spread, cos_l):
     return np.maximum((tan_half - tan_a) * norm, 0.0)
 
 
-def _norm(v):
-    """Lengths (m,) of the rows of ``v`` (m, 3), faster than ``np.linalg.norm``."""
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
-
-
-def _scaled(v, f):
-    """Rows of ``v`` (m, 3) times ``f`` (m,) (faster than broadcasting ``f[:, None]``)."""
-    return np.einsum("ij,i->ij", v, f)
+def _length(v):
+    """Lengths (m,) of the columns of ``v`` (3, m)."""
+    return np.sqrt(np.einsum("ij,ij->j", v, v))
 
 
 def _tangents(n):
-    """The first two rows of ``sampling.tangent_frames(n)``, by components (the
-    cross products of (m, 3) rows are slow)."""
-    n0, n1, n2 = n.T
+    """The first two rows of ``sampling.tangent_frames`` of the columns of ``n`` (3, m),
+    as (3, m) arrays."""
+    n0, n1, n2 = n
     by_x = np.abs(n0) < 0.9  # the helper axis: x, else y
-    t0, t1, t2 = np.where(by_x, 0.0, -n2), np.where(by_x, n2, 0.0), np.where(by_x, -n1, n0)
-    inv = 1.0 / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-    t0 *= inv
-    t1 *= inv
-    t2 *= inv
-    t, b = np.empty((len(n), 3)), np.empty((len(n), 3))
-    t[:, 0], t[:, 1], t[:, 2] = t0, t1, t2
-    b[:, 0], b[:, 1], b[:, 2] = n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0
-    return t, b
+    t = np.stack([np.where(by_x, 0.0, -n2), np.where(by_x, n2, 0.0), np.where(by_x, -n1, n0)])
+    t /= _length(t)
+    t0, t1, t2 = t
+    return t, np.stack([n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0])
 
 
 def _cone(axis, one_minus_cos, u):
     """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``."""
-    axis = np.broadcast_to(axis, (len(u), 3))
-    cos_t = 1.0 - one_minus_cos * u[:, 0]
+    axis = np.broadcast_to(axis, (len(u[0]), 3))
+    cos_t = 1.0 - one_minus_cos * u[0]
     sin_t = np.sqrt(np.maximum(1.0 - cos_t ** 2, 0.0))
-    phi = 2 * np.pi * u[:, 1]
+    phi = 2 * np.pi * u[1]
     f = tangent_frames(axis)
     return ((sin_t * np.cos(phi))[:, None] * f[:, 0] + (sin_t * np.sin(phi))[:, None] * f[:, 1]
             + cos_t[:, None] * f[:, 2])
