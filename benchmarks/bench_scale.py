@@ -169,6 +169,7 @@ def child(k, rays_per_patch, order, method, methods, budget_mb):
     out.update(seconds=seconds, storage=ff.stats["storage"], nnz=int(getattr(F, "nnz", 0)),
                matrix_bytes=F.nbytes, padded_bytes=getattr(F, "padded_nbytes", 0),
                ff_stats={key: ff.stats[key] for key in ("seconds", "rays", "stage_seconds",
+                                                        "serial_seconds",
                                                         "threads", "density", "dropped",
                                                         "back_hits")},
                method=r.method, method_reason=sol.reason, iterations=r.iterations,

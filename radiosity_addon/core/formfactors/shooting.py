@@ -64,6 +64,9 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     shooter = _Shooter(patches, int(rays_per_patch), seed, caster, storage)
     n, N = patches.n, shooter.N
     batches = _batches(shooter.sampler, N, caster.threads)
+    t1 = time.perf_counter()
+    caster.commit()  # Embree's BVH build, on the first use of this caster
+    t2 = time.perf_counter()
     parts = []
     # closing(): a cancelling progress callback stops the workers before it propagates.
     with closing(caster.map(shooter.batch, batches)) as results:
@@ -73,15 +76,20 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
                 parts.append(part)
             if progress is not None:
                 progress((span[1] - 1 + span[3] / N) / n)
+    t3 = time.perf_counter()
     M, sky_bins = shooter.finish(parts)
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
                      sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)
+    t4 = time.perf_counter()
     stats = {"rays": n * N, "seconds": time.perf_counter() - t0, "threads": caster.threads,
              "back_hits": shooter.back_hits / max(1, n * N),
              "dropped": float(1.0 - shooter.kept.sum() / max(1, n * N)), "storage": M.storage,
              # Seconds summed over the worker threads, per stage.
              "stage_seconds": dict(zip(("generate", "trace", "count"),
                                        shooter.stage_seconds.tolist())),
+             # Seconds on the calling thread alone: the point set and tables, the BVH
+             # build, the matrix from the batches' parts.
+             "serial_seconds": {"setup": t1 - t0, "commit": t2 - t1, "finish": t4 - t3},
              "bytes": M.nbytes, "density": shooter.nnz / max(1, n * n)}
     return FormFactors(M, sky, N, "shooting", stats, sky_bins, shooter.kept / N)
 
