@@ -194,21 +194,16 @@ class RaySampler:
         template = np.stack([np.r_[base[:, 0] - 1.0, base[:, 0]],
                              np.tile(base[:, 1], 2)]).astype(np.float32)
         self.windows = np.lib.stride_tricks.sliding_window_view(template, N, axis=1)
-        # The same as rows (u1, u2, 1), for rectangles' one matrix product per patch.
-        rows = np.stack([template[0], template[1], np.ones(2 * N, np.float32)], axis=1)
-        self.rect_windows = np.lib.stride_tricks.as_strided(
-            rows, (N + 1, N, 3), (rows.strides[0],) + rows.strides, writeable=False)
         # Local cosine-distributed directions (Malley), the same for every patch: one
         # elevation shift per sampler, the azimuth shift a per-patch frame rotation.
         u3 = (base[:, 2] + elevation_shift) % 1.0
         phi = 2.0 * np.pi * base[:, 3]
         r = np.sqrt(u3)
         local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1.0 - u3)], axis=1)
-        # Twice in a row too, windowed like the positions (a patch's rays keep each
-        # template point's position and direction together).
-        local = np.tile(local, (2, 1)).astype(np.float32)
-        self.local_windows = np.lib.stride_tricks.as_strided(
-            local, (N + 1, N, 3), (local.strides[0],) + local.strides, writeable=False)
+        # Twice in a row too, component-major, windowed like the positions (a patch's
+        # rays keep each template point's position and direction together).
+        local = np.tile(local.T, (1, 2)).astype(np.float32)  # (3, 2N)
+        self.local_windows = np.lib.stride_tricks.sliding_window_view(local, N, axis=1)
 
     def _triangle_table(self, frac, v0, e1, e2, normal, epsilon):
         """Per triangle: lifted corner (3), edges (3 + 3), area slice start, 1 / its width.
@@ -235,10 +230,9 @@ class RaySampler:
 
         ``shifts`` (p1 - p0, 4) in [0, 1) are the patches' Cranley-Patterson shifts of
         position (columns 0, 1) and azimuth (column 3); column 2 is unused (the
-        elevation shift is the sampler's). Origins are C-contiguous on rectangles and
-        else a transposed view of a C-contiguous (3, M) array (Embree reads either),
-        directions are C-contiguous. With a ``Workspace`` both live in it until its
-        next use. Spans of rectangles only take the fast path (``runs`` splits patches
+        elevation shift is the sampler's). Origins and directions are transposed views
+        of C-contiguous (3, M) arrays (Embree reads any strides). With a ``Workspace``
+        both live in it until its next use. Spans of rectangles only take the fast path (``runs`` splits patches
         into such spans).
         """
         ws = workspace or Workspace()
@@ -250,22 +244,33 @@ class RaySampler:
         # window view copies whole rows, much faster than a per-ray take).
         start = np.minimum(c0, N)
         s32 = s.astype(np.float32)
+        u = self.windows[:, start, k0:k1]  # (2, P, K)
+        _shift(u[0], u[1], s32, ws)
         if self.rect[p0:p1].all():
-            u = self.rect_windows[start, k0:k1]  # (P, K, 3): rows (u1, u2, 1)
-            _shift(u[..., 0], u[..., 1], s32, ws)
-            # corner + u1 edge1 + u2 edge2: one (K x 3) by (3 x 3) product per patch.
-            origins = np.matmul(u, self.rect_table[p0:p1],
-                                out=ws.get("origins", (P, K, 3), np.float32)).reshape(-1, 3)
+            # corner + u1 edge1 + u2 edge2, component by component: every loop runs
+            # over the (P, K) rays (a batched (K x 3) by (3 x 3) product costs more).
+            table = self.rect_table[p0:p1, :, :, None]  # (P, 3, 3, 1)
+            origins = ws.get("origins", (3, P, K), np.float32)
+            tmp = ws.get("tmp", (P, K), np.float32)
+            for j in range(3):
+                np.multiply(u[0], table[:, 0, j], out=origins[j])
+                origins[j] += np.multiply(u[1], table[:, 1, j], out=tmp)
+                origins[j] += table[:, 2, j]
+            origins = origins.reshape(3, -1).T
         else:
-            u = self.windows[:, start, k0:k1]  # (2, P, K)
-            _shift(u[0], u[1], s32, ws)
             origins = self._triangle_origins(p0, p1, s, c0, u, k0, k1).T
         # Directions: the shared local set, in each patch's ray order, times its frame
         # rotated by the azimuth shift (one batched matrix product).
-        frame = turned(self.frames[p0:p1], 2.0 * np.pi * s[:, 3])
-        dirs = np.matmul(self.local_windows[start, k0:k1], frame.astype(np.float32),
-                         out=ws.get("dirs", (P, K, 3), np.float32))
-        return origins, dirs.reshape(-1, 3)
+        frame = turned(self.frames[p0:p1], 2.0 * np.pi * s[:, 3]).astype(np.float32)
+        local = self.local_windows[:, start, k0:k1]  # (3, P, K)
+        frame = frame[:, :, :, None]  # (P, 3, 3, 1)
+        dirs = ws.get("dirs", (3, P, K), np.float32)
+        tmp = ws.get("tmp", (P, K), np.float32)
+        for j in range(3):
+            np.multiply(local[0], frame[:, 0, j], out=dirs[j])
+            dirs[j] += np.multiply(local[1], frame[:, 1, j], out=tmp)
+            dirs[j] += np.multiply(local[2], frame[:, 2, j], out=tmp)
+        return origins, dirs.reshape(3, -1).T
 
     def runs(self, step):
         """(p0, p1) spans of at most ``step`` patches, each all rectangles or none."""
