@@ -235,14 +235,14 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False):
         u = []
         for c in range(2):  # (groups, N) sums: no broadcast over a short last axis
             uc = (template[c] + light_shift[k, :, c, None]).reshape(-1)
-            uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), several times faster
+            uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), and cheaper
             u.append(uc)
         w, dist, weight = _light_sample(lamp, world, u)
         cos_x = np.einsum("ij,ij->i", w, nrm)
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if len(live) == 0:
             continue
-        if lamp.cast_shadow:  # np.take: several times faster than fancy indexing (m, 3) rows
+        if lamp.cast_shadow:  # np.take: cheaper than fancy indexing of (m, 3) rows
             visible = caster.visible_local if local else caster.visible
             live = live[visible(np.take(x, live, axis=0), np.take(w, live, axis=0),
                                 dist[live])]

@@ -313,8 +313,8 @@ class _Shooter:
         Returns (entries per row (P,), their columns, their multiplicities, (P, 3) rays
         per row that missed, hit a back or were dropped).
 
-        Sorted as 16-bit values (NumPy's stable sort is a radix sort there: about 6x
-        faster than sorting the int32 columns): the columns themselves while they fit,
+        Sorted as 16-bit values (NumPy's stable sort is a radix sort there, far cheaper
+        than sorting int32 keys; docs/scale.md): the columns themselves while they fit,
         else their ranks among the batch's distinct columns, of which there are at most
         ``BATCH_RAYS``.
         """
