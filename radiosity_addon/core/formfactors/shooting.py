@@ -67,17 +67,16 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     t1 = time.perf_counter()
     caster.commit()  # Embree's BVH build, on the first use of this caster
     t2 = time.perf_counter()
-    parts = []
     # closing(): a cancelling progress callback stops the workers before it propagates.
     with closing(caster.map(shooter.batch, batches)) as results:
         for span, part in zip(batches, results):
             part = shooter.merge(span, part)
             if part is not None:
-                parts.append(part)
+                shooter.collect(part)
             if progress is not None:
                 progress((span[1] - 1 + span[3] / N) / n)
     t3 = time.perf_counter()
-    M, sky_bins = shooter.finish(parts)
+    M, sky_bins = shooter.finish()
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
                      sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)
     t4 = time.perf_counter()
@@ -88,7 +87,7 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
              "stage_seconds": dict(zip(("generate", "trace", "count"),
                                        shooter.stage_seconds.tolist())),
              # Seconds on the calling thread alone: the point set and tables, the BVH
-             # build, the matrix from the batches' parts.
+             # build, the matrix from the rows collected.
              "serial_seconds": {"setup": t1 - t0, "commit": t2 - t1, "finish": t4 - t3},
              "bytes": M.nbytes, "density": shooter.nnz / max(1, n * n)}
     return FormFactors(M, sky, N, "shooting", stats, sky_bins, shooter.kept / N)
@@ -162,6 +161,10 @@ class _Shooter:
         self.F = np.zeros((n, n), np.float32) if storage == "dense" else None
         self.bins = np.zeros((n, skydirs.NBINS), np.float32) if storage == "dense" else None
         self.kept = np.full(n, N, np.int64)  # rays of each patch not dropped
+        self.back_hits, self.nnz, self.stage_seconds = 0, 0, np.zeros(3)
+        if storage == "csr":  # a row holds at most one entry per ray and per column
+            self.rows = _Rows((n, n), min(N, n))
+            self.sky_rows = _Rows((n, skydirs.NBINS), min(N, skydirs.NBINS))
         self._sums = None  # counts of the patch being shot in parts (``merge``)
         self._local = threading.local()  # one Workspace per worker thread
 
@@ -388,15 +391,21 @@ class _Shooter:
                    (np.array([len(sc)]), sc, (sky[sc] * scale).astype(np.float32)))
         return int(counts[self.BACK]), len(c), csr, seconds
 
-    def finish(self, parts):
-        """The matrix and the sky bins from the batches' results, in batch order."""
-        self.back_hits = sum(p[0] for p in parts)
-        self.nnz = sum(p[1] for p in parts)
-        self.stage_seconds = sum(p[3] for p in parts)
+    def collect(self, part):
+        """Take a batch's result from ``merge``, in batch order (on the calling thread,
+        while the workers go on)."""
+        self.back_hits += part[0]
+        self.nnz += part[1]
+        self.stage_seconds += part[3]
+        if part[2] is not None:
+            self.rows.append(*part[2][0])
+            self.sky_rows.append(*part[2][1])
+
+    def finish(self):
+        """The matrix and the sky bins of the results collected."""
         if self.storage == "dense":
             return DenseMatrix(self.F), self.bins
-        return (_csr_from_parts([p[2][0] for p in parts], (self.n, self.n)),
-                _csr_from_parts([p[2][1] for p in parts], (self.n, skydirs.NBINS)))
+        return self.rows.matrix(), self.sky_rows.matrix()
 
 
 def _distinct(key, width):
@@ -410,7 +419,32 @@ def _distinct(key, width):
     return r, c, np.diff(np.append(starts, len(key)))
 
 
-def _csr_from_parts(parts, shape):
-    indptr = np.concatenate([[0], np.cumsum(np.concatenate([p[0] for p in parts]))])
-    indices = np.concatenate([p[1] for p in parts]).astype(np.int32, copy=False)
-    return CSRMatrix(indptr, indices, np.concatenate([p[2] for p in parts]), shape)
+class _Rows:
+    """CSR rows appended in order into arrays of their largest possible size.
+
+    Each batch's rows are copied in as they arrive, and the arrays are cut to the
+    entries at the end in place (a shrinking realloc): no concatenation of every part
+    on the calling thread after the last batch. Only the pages written are ever
+    touched, so the unused tail costs address space, not memory.
+    """
+
+    def __init__(self, shape, per_row):
+        self.shape = shape
+        self.indices = np.empty(shape[0] * per_row, np.int32)
+        self.data = np.empty(shape[0] * per_row, np.float32)
+        self.counts, self.nnz = [], 0
+
+    def append(self, counts, columns, values):
+        """Rows with ``counts`` (rows,) entries each, their ``columns`` and ``values``."""
+        end = self.nnz + len(columns)
+        self.indices[self.nnz:end] = columns
+        self.data[self.nnz:end] = values
+        self.counts.append(counts)
+        self.nnz = end
+
+    def matrix(self):
+        # No view of these arrays is kept (appends only write through slices).
+        self.indices.resize(self.nnz, refcheck=False)
+        self.data.resize(self.nnz, refcheck=False)
+        indptr = np.concatenate([[0], np.cumsum(np.concatenate(self.counts))])
+        return CSRMatrix(indptr, self.indices, self.data, self.shape)
