@@ -15,7 +15,8 @@ _SMALL_N = 2048
 # "auto" uses quadrature while its visibility rays, (Gauss points)^2 at most, stay
 # below this (about a second here, see the docs).
 _QUADRATURE_MAX_RAYS = 1 << 22
-# Bytes per stored CSR entry while it is built (batch parts, then the concatenation),
+# Bytes per stored CSR entry while it is built (the rows' arrays, 8, and the batch
+# parts still in flight; counted as 16),
 # and while reciprocity transposes and adds (COO keys, sort order, two copies: the
 # peak measured with tracemalloc on 18 432 patches x 256 rays was 154 bytes per entry).
 _CSR_BUILD_BYTES, _CSR_RECIPROCITY_BYTES = 16, 160
