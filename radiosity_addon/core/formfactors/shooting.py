@@ -302,7 +302,7 @@ class _Shooter:
                             out=self.bins[p0:p1], casting="unsafe")
             return back_hits, entries, None
         sr, sc, scnt = _distinct(np.sort(sky_key), skydirs.NBINS)
-        # float32 here: the matrix's own type, half the bytes ``finish`` concatenates.
+        # float32 here: the matrix's own type, as ``_Rows`` keeps them.
         return back_hits, len(c), ((per_row, c,
                                     (cnt * np.repeat(scale, per_row)).astype(np.float32)),
                                    (np.bincount(sr, minlength=P), sc,
