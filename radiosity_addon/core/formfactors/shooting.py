@@ -64,24 +64,31 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     shooter = _Shooter(patches, int(rays_per_patch), seed, caster, storage)
     n, N = patches.n, shooter.N
     batches = _batches(shooter.sampler, N, caster.threads)
-    parts = []
+    t1 = time.perf_counter()
+    caster.commit()  # Embree's BVH build, on the first use of this caster
+    t2 = time.perf_counter()
     # closing(): a cancelling progress callback stops the workers before it propagates.
     with closing(caster.map(shooter.batch, batches)) as results:
         for span, part in zip(batches, results):
             part = shooter.merge(span, part)
             if part is not None:
-                parts.append(part)
+                shooter.collect(part)
             if progress is not None:
                 progress((span[1] - 1 + span[3] / N) / n)
-    M, sky_bins = shooter.finish(parts)
+    t3 = time.perf_counter()
+    M, sky_bins = shooter.finish()
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
                      sky_bins.sum(axis=1, dtype=np.float64), dtype=np.float64)
+    t4 = time.perf_counter()
     stats = {"rays": n * N, "seconds": time.perf_counter() - t0, "threads": caster.threads,
              "back_hits": shooter.back_hits / max(1, n * N),
              "dropped": float(1.0 - shooter.kept.sum() / max(1, n * N)), "storage": M.storage,
              # Seconds summed over the worker threads, per stage.
              "stage_seconds": dict(zip(("generate", "trace", "count"),
                                        shooter.stage_seconds.tolist())),
+             # Seconds on the calling thread alone: the point set and tables, the BVH
+             # build, the matrix from the rows collected.
+             "serial_seconds": {"setup": t1 - t0, "commit": t2 - t1, "finish": t4 - t3},
              "bytes": M.nbytes, "density": shooter.nnz / max(1, n * n)}
     return FormFactors(M, sky, N, "shooting", stats, sky_bins, shooter.kept / N)
 
@@ -156,6 +163,10 @@ class _Shooter:
         self.F = np.zeros((n, n), np.float32) if storage == "dense" else None
         self.bins = np.zeros((n, skydirs.NBINS), np.float32) if storage == "dense" else None
         self.kept = np.full(n, N, np.int64)  # rays of each patch not dropped
+        self.back_hits, self.nnz, self.stage_seconds = 0, 0, np.zeros(3)
+        if storage == "csr":  # a row holds at most one entry per ray and per column
+            self.rows = _Rows((n, n), min(N, n))
+            self.sky_rows = _Rows((n, skydirs.NBINS), min(N, skydirs.NBINS))
         self._sums = None  # counts of the patch being shot in parts (``merge``)
         self._local = threading.local()  # one Workspace per worker thread
 
@@ -248,29 +259,27 @@ class _Shooter:
             back = test[self._hits_back(prim[test], d[test])]
         else:  # every ray tested: its column and normal from one take of its row
             hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32))
-            np.add(hit[:, 3], self.row_key[:M], out=key)
             back = np.flatnonzero(self._facing(hit, d, ws) > 0.0)
+        fate = None
         if len(back):
             inside = self._inside(p0 + back // N, o[back], d[back])
-            key[back] = back // N * W + np.where(inside, self.DROPPED,
-                                                 self.back_column[prim[back]])
-        if N < self.N:  # a part of one patch's rays: ``merge`` makes its row
-            esc = np.flatnonzero(prim < 0)
-            return (np.bincount(key, minlength=W),
-                    np.bincount(skydirs.bin_index(d[esc]), minlength=skydirs.NBINS))
-        if self.dense_keys:
+            fate = np.where(inside, self.DROPPED, self.back_column[prim[back]])
+        if not self.dense_keys and N == self.N:  # whole rows, sorted within each
+            per_row, c, cnt, rows = self._row_entries(hit[:, 3], back, fate, P, N, ws)
+        else:
+            if not self.pair_table:
+                np.add(hit[:, 3], self.row_key[:M], out=key)
+            if len(back):
+                key[back] = back // N * W + fate
+            if N < self.N:  # a part of one patch's rays: ``merge`` makes its row
+                esc = np.flatnonzero(prim < 0)
+                return (np.bincount(key, minlength=W),
+                        np.bincount(skydirs.bin_index(d[esc]), minlength=skydirs.NBINS))
             counts = np.bincount(key, minlength=P * W).reshape(P, W)
             r, c = np.nonzero(counts[:, :self.n]) if self.F is None else (None, None)
             cnt = None if r is None else counts[r, c]
+            per_row = None if r is None else np.bincount(r, minlength=P)
             rows = counts[:, self.MISS:]
-        else:
-            key.reshape(P, N).sort(axis=1)  # rows are in order already: sort within each
-            r, c, cnt = _distinct(key, W)
-            rows = np.zeros((P, 3), np.int64)
-            extra = c >= self.MISS
-            np.add.at(rows, (r[extra], c[extra] - self.MISS), cnt[extra])
-            keep = ~extra
-            r, c, cnt = r[keep], c[keep], cnt[keep]
         # Rays that started inside an object are no samples of the patch's view: each
         # row is the fraction of the rest (a patch wholly inside keeps a zero row).
         kept = N - rows[:, 2]
@@ -288,6 +297,7 @@ class _Shooter:
                             casting="unsafe")
                 entries = np.count_nonzero(counts[:, :self.n])
             else:
+                r = np.repeat(np.arange(P), per_row)
                 self.F[p0 + r, c] = cnt * scale[r]
                 entries = len(c)
             if len(sky_key):  # else closed around these patches: the rows stay zero
@@ -296,8 +306,66 @@ class _Shooter:
                             out=self.bins[p0:p1], casting="unsafe")
             return back_hits, entries, None
         sr, sc, scnt = _distinct(np.sort(sky_key), skydirs.NBINS)
-        return back_hits, len(c), ((np.bincount(r, minlength=P), c, cnt * scale[r]),
-                                   (np.bincount(sr, minlength=P), sc, scnt * scale[sr]))
+        # float32 here: the matrix's own type, as ``_Rows`` keeps them.
+        return back_hits, len(c), ((per_row, c,
+                                    (cnt * np.repeat(scale, per_row)).astype(np.float32)),
+                                   (np.bincount(sr, minlength=P), sc,
+                                    (scnt * scale[sr]).astype(np.float32)))
+
+    def _row_entries(self, col, back, fate, P, N, ws):
+        """The entries of P whole rows of N rays each, columns in order within each row:
+        ``col`` (P * N,) is each ray's column, ``fate`` the column of the back-hitting
+        rays ``back`` instead.
+
+        Returns (entries per row (P,), their columns, their multiplicities, (P, 3) rays
+        per row that missed, hit a back or were dropped).
+
+        Sorted as 16-bit values (NumPy's stable sort is a radix sort there, far cheaper
+        than sorting int32 keys; docs/scale.md): the columns themselves while they fit,
+        else their ranks among the batch's distinct columns, of which there are at most
+        ``BATCH_RAYS``.
+        """
+        M = P * N
+        c16 = ws.get("c16", (M,), np.uint16)
+        extras = np.array([self.MISS, self.BACK, self.DROPPED])
+        if self.width <= 1 << 16:
+            np.copyto(c16, col, casting="unsafe")
+            if len(back):
+                c16[back] = fate
+            labels = None
+        else:
+            c32 = ws.get("c32", (M,), np.int32)
+            c32[:] = col
+            if len(back):
+                c32[back] = fate
+            present = ws.get("present", (self.width,), bool)
+            present[:] = False
+            present[c32] = True
+            labels = np.flatnonzero(present).astype(np.int32)
+            rank = ws.get("rank", (self.width,), np.uint16)
+            rank[labels] = np.arange(len(labels), dtype=np.uint16)
+            np.take(rank, c32, out=c16)
+            # An extra column absent from the batch gets a code no ray has.
+            extras = np.where(present[extras], rank[extras], len(labels))
+        grid = c16.reshape(P, N)
+        grid.sort(axis=1, kind="stable")
+        new = ws.get("new", (M,), bool)
+        np.not_equal(c16[1:], c16[:-1], out=new[1:])
+        new[::N] = True  # each row starts a run
+        starts = np.flatnonzero(new)
+        cnt = np.diff(starts, append=M)
+        code = c16[starts]
+        # The extra columns are the three largest: they end each row, one run each.
+        first = extras.min()
+        entry = code < first
+        rows = np.zeros((P, 3), np.int64)
+        if not entry.all():
+            for k, e in enumerate(extras):
+                rows[:, k] = np.count_nonzero(grid == e, axis=1)
+        per_row = np.count_nonzero(new.reshape(P, N), axis=1) - np.count_nonzero(rows, axis=1)
+        c = code[entry]
+        c = c.astype(np.int32) if labels is None else labels[c]
+        return per_row, c, cnt[entry], rows
 
     def merge(self, span, part):
         """``part`` of batch ``span`` as ``finish`` takes it, in batch order; the parts of
@@ -323,19 +391,25 @@ class _Shooter:
             self.bins[p0, sc] = sky[sc] * scale
             csr = None
         else:
-            csr = ((np.array([len(c)]), c, counts[c] * scale),
-                   (np.array([len(sc)]), sc, sky[sc] * scale))
+            csr = ((np.array([len(c)]), c, (counts[c] * scale).astype(np.float32)),
+                   (np.array([len(sc)]), sc, (sky[sc] * scale).astype(np.float32)))
         return int(counts[self.BACK]), len(c), csr, seconds
 
-    def finish(self, parts):
-        """The matrix and the sky bins from the batches' results, in batch order."""
-        self.back_hits = sum(p[0] for p in parts)
-        self.nnz = sum(p[1] for p in parts)
-        self.stage_seconds = sum(p[3] for p in parts)
+    def collect(self, part):
+        """Take a batch's result from ``merge``, in batch order (on the calling thread,
+        while the workers go on)."""
+        self.back_hits += part[0]
+        self.nnz += part[1]
+        self.stage_seconds += part[3]
+        if part[2] is not None:
+            self.rows.append(*part[2][0])
+            self.sky_rows.append(*part[2][1])
+
+    def finish(self):
+        """The matrix and the sky bins of the results collected."""
         if self.storage == "dense":
             return DenseMatrix(self.F), self.bins
-        return (_csr_from_parts([p[2][0] for p in parts], (self.n, self.n)),
-                _csr_from_parts([p[2][1] for p in parts], (self.n, skydirs.NBINS)))
+        return self.rows.matrix(), self.sky_rows.matrix()
 
 
 def _distinct(key, width):
@@ -349,7 +423,32 @@ def _distinct(key, width):
     return r, c, np.diff(np.append(starts, len(key)))
 
 
-def _csr_from_parts(parts, shape):
-    indptr = np.concatenate([[0], np.cumsum(np.concatenate([p[0] for p in parts]))])
-    return CSRMatrix(indptr, np.concatenate([p[1] for p in parts]),
-                     np.concatenate([p[2] for p in parts]).astype(np.float32), shape)
+class _Rows:
+    """CSR rows appended in order into arrays of their largest possible size.
+
+    Each batch's rows are copied in as they arrive, and the arrays are cut to the
+    entries at the end in place (a shrinking realloc): no concatenation of every part
+    on the calling thread after the last batch. Only the pages written are ever
+    touched, so the unused tail costs address space, not memory.
+    """
+
+    def __init__(self, shape, per_row):
+        self.shape = shape
+        self.indices = np.empty(shape[0] * per_row, np.int32)
+        self.data = np.empty(shape[0] * per_row, np.float32)
+        self.counts, self.nnz = [], 0
+
+    def append(self, counts, columns, values):
+        """Rows with ``counts`` (rows,) entries each, their ``columns`` and ``values``."""
+        end = self.nnz + len(columns)
+        self.indices[self.nnz:end] = columns
+        self.data[self.nnz:end] = values
+        self.counts.append(counts)
+        self.nnz = end
+
+    def matrix(self):
+        # No view of these arrays is kept (appends only write through slices).
+        self.indices.resize(self.nnz, refcheck=False)
+        self.data.resize(self.nnz, refcheck=False)
+        indptr = np.concatenate([[0], np.cumsum(np.concatenate(self.counts))])
+        return CSRMatrix(indptr, self.indices, self.data, self.shape)
