@@ -7,10 +7,12 @@ H_sky,i = pi * sum_k L_k sky_bins[i, k]. The emission side is the still bake's
 (``pipeline.emission``): emissive patches light the others by shadow rays, the solve
 carries the reflected light B1 and the outgoing radiance is B = Le + B1.
 
-The sun's shadow rays leave every frame from the same points: for a sun of angular
-size zero (a direction, as the panel's sun and the clear-day frames are) the points on the patches are kept once (``SunRays``), and a frame only
-traces, from the patches facing the sun, one ray per point along its direction; the
-irradiance is the one ``lamps.direct_irradiance`` estimates from the same points.
+The sun's shadow rays leave every frame from the same points: the points on the
+patches and their light samples are kept once (``SunRays``), and a frame only traces,
+from the patches facing the sun, one ray per point: along the sun's direction for a sun
+of angular size zero, along the point's fixed offset in the disc turned to the frame's
+sun for a disc sun (Blender's default, 0.526 degrees). The irradiance is the one
+``lamps.direct_irradiance`` estimates from the same points and samples.
 
 Frames are solved either as one block (all frames' columns in one system: one
 factorisation or one sweep serves them all) or one after the other, each warm-started
@@ -275,19 +277,26 @@ class FrameSolver:
 
 class SunRays:
     """The shadow-ray points of ``lamps.direct_irradiance`` on every patch (``samples``
-    per patch, ``seed``), kept for any number of suns of angular size zero.
+    per patch, ``seed``) and their light samples, kept for any number of suns.
 
-    The points depend on the geometry only; a sun's irradiance on patch i is
-    cos(theta_i) S times the fraction of its points that see the sun (the patch is
-    flat: one cosine), traced only from the patches facing the sun.
+    The points and the samples depend on the geometry and the seed only. A sun of
+    angular size zero sends every ray of a patch along one line (the patch is flat:
+    one cosine); a disc sun's rays take the still bake's directions in its cone (each
+    point's fixed offset in the disc, rotated to the sun's direction), so a lone sun
+    gets ``direct_irradiance``'s estimate from the same rays. Rays are traced only
+    where they leave a patch's front.
     """
 
     def __init__(self, patches, caster, samples, seed=0):
+        from .lamps import _light_points
         from .sampling import RaySampler
 
         n, N = patches.n, max(1, int(samples))
         self.patches, self.caster, self.N = patches, caster, N
-        pos_shift = np.random.default_rng(seed).random((n, 4))  # direct_irradiance's
+        rng = np.random.default_rng(seed)  # direct_irradiance's draws, in its order
+        pos_shift = rng.random((n, 4))
+        self.light_shift = rng.random((1, n, 2))[0]  # of the first lamp lit
+        self.template = _light_points(N)
         sampler = RaySampler(patches, N, caster.shift, caster.tri_offset)
         self.origins = np.empty((n, N, 3), np.float32)  # in the caster's coordinates
         step = max(1, (1 << 18) // N)
@@ -298,18 +307,25 @@ class SunRays:
 
     @staticmethod
     def serves(lamp):
-        """Whether ``lamp`` is a sun of angular size zero that casts shadows."""
-        return lamp.kind == "SUN" and lamp.angle <= 0 and lamp.cast_shadow
+        """Whether ``lamp`` is a sun that casts shadows."""
+        return lamp.kind == "SUN" and lamp.cast_shadow
 
     def irradiance(self, sun) -> np.ndarray:
         """(n, 3) irradiance of ``sun`` (``serves``) on every patch, shadows included."""
         towards = -np.asarray(sun.direction, dtype=np.float64)
+        half = 0.5 * max(sun.angle, 0.0)
         cos = self.patches.normal @ towards
-        facing = np.flatnonzero(cos > 0)
-        seen = np.zeros(self.patches.n)
+        # A disc reaches a patch whose view of its centre is up to half its size below
+        # the horizon.
+        facing = np.flatnonzero(cos > (-np.sin(half) if half > 0 else 0.0))
+        lit = np.zeros(self.patches.n)
         if len(facing) and sun.power != 0 and np.any(sun.color != 0):
-            seen[facing] = self._seen(facing, towards.astype(np.float32)[None])
-        return np.outer(seen * np.maximum(cos, 0.0), sun.radiance())
+            if half > 0:
+                lit[facing] = self._disc(facing, towards, half)
+            else:
+                lit[facing] = self._seen(facing, towards.astype(np.float32)[None])
+                lit *= np.maximum(cos, 0.0)
+        return np.outer(lit, sun.radiance())
 
     def _seen(self, facing, towards):
         """Fraction of the points of each of the ``facing`` patches that see ``towards``."""
@@ -321,6 +337,39 @@ class SunRays:
             o = self.origins[idx].reshape(-1, 3)
             hit = caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
             return (hit == -1).reshape(len(idx), N).mean(axis=1)
+
+        return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
+
+    def _disc(self, facing, towards, half):
+        """Mean of solid angle x cos x visibility over the points of each ``facing``
+        patch, for a disc of half-angle ``half`` around ``towards``."""
+        from .sampling import tangent_frames
+
+        N, caster, template = self.N, self.caster, self.template
+        t, b, axis = tangent_frames(towards[None])[0]  # the frame lamps._cone rotates into
+        one_minus_cos = 1.0 - np.cos(half)
+        solid = 2 * np.pi * one_minus_cos
+        step = max(1, (1 << 17) // N)
+
+        def batch(k0):
+            idx = facing[k0:k0 + step]
+            u = []
+            for c in range(2):  # as lamps._estimate: both in [0, 1)
+                uc = (template[:, c] + self.light_shift[idx, c, None]).reshape(-1)
+                uc -= uc >= 1.0
+                u.append(uc)
+            cos_t = 1.0 - one_minus_cos * u[0]
+            sin_t = np.sqrt(np.maximum(1.0 - cos_t ** 2, 0.0))
+            phi = 2 * np.pi * u[1]
+            w = ((sin_t * np.cos(phi))[:, None] * t + (sin_t * np.sin(phi))[:, None] * b
+                 + cos_t[:, None] * axis)
+            cos_x = np.einsum("ij,ij->i", w, np.repeat(self.patches.normal[idx], N, axis=0))
+            live = np.flatnonzero(cos_x > 0)
+            o = self.origins[idx].reshape(-1, 3)
+            contrib = np.zeros(len(cos_x))
+            seen = caster.visible_local(o[live], w[live], np.full(len(live), 1e30))
+            contrib[live[seen]] = solid * cos_x[live[seen]]
+            return contrib.reshape(len(idx), N).mean(axis=1)
 
         return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
 

@@ -262,3 +262,31 @@ def test_a_solve_stops_when_progress_raises(room, mode):
     with pytest.raises(Cancelled):
         solver.solve(lights, mode, progress=progress)
     assert all(0.0 <= f <= 1.0 for f in calls)
+
+
+def test_kept_sun_rays_give_the_still_bakes_disc_sun(room):
+    """A disc sun (Blender's default 0.526 degrees, and a wide one): the kept points
+    and disc offsets, turned to each frame's sun, give ``direct_irradiance``'s
+    estimate from the same rays; a second seed (the estimate drawn again) agrees
+    within its noise."""
+    from dataclasses import replace
+
+    from radiosity_addon.core.lamps import direct_irradiance
+
+    patches, caster, ff = room
+    rays = daylight.SunRays(patches, caster, 32, seed=3)
+    for angle in (np.radians(0.526), np.radians(20.0)):
+        for elevation, azimuth in ((35.0, 180.0), (10.0, 250.0), (60.0, 120.0)):
+            sun = replace(_sun(elevation, azimuth), angle=float(angle))
+            kept = rays.irradiance(sun)
+            np.testing.assert_allclose(
+                kept, direct_irradiance(patches, caster, [sun], samples=32, seed=3),
+                rtol=0, atol=1e-9)
+    # Unbiased: kept rays of eight seeds against one dense redrawn estimate.
+    sun = replace(_sun(10.0, 250.0), angle=float(np.radians(20.0)))
+    kept = np.mean([daylight.SunRays(patches, caster, 32, seed=s).irradiance(sun)[:, 0]
+                    for s in range(8)], axis=0)
+    dense = direct_irradiance(patches, caster, [sun], samples=1024, seed=11)[:, 0]
+    total = patches.area @ dense
+    assert abs(patches.area @ kept - total) < 0.02 * total
+    assert daylight.SunRays.serves(replace(_sun(30.0), angle=0.01))
