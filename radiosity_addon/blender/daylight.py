@@ -423,6 +423,8 @@ class DaylightBake:
         self.corners = pipeline.FrameCorners(
             self.patches, self.data.objects, self.geometry, self.s,
             progress=lambda f: self.progress("light at vertices", f))
+        if self.corners.gather is not None:  # the frames' gather products in one
+            self.corners.gather = core_daylight.FrameGather(self.corners.gather)
         self.seconds["corners"] = time.perf_counter() - t
 
     def _corner_frame(self, context, count):
@@ -550,6 +552,11 @@ def relighter(scene):
     return _relighters.get(scene.session_uid)
 
 
+# Frames whose gather products are computed together (``FrameGather.prepare``): their
+# columns side by side, a few MB per frame at 10 000 patches.
+_GATHER_FRAMES = 8
+
+
 def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     """The colours of every solved frame in the attributes' domain, as a still bake of
     that frame's light writes them (``pipeline.FrameCorners``: the corners' direct
@@ -566,14 +573,25 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     F, E = len(lights), int(first[-1])
     radiance, lux = np.zeros((F, E, 3), np.float32), np.zeros((F, E, 3), np.float32)
     seconds, parts = [], [[] for _ in corners.objects]
+    batched = isinstance(corners.gather, core_daylight.FrameGather)
     for k, light in enumerate(lights):
         t = time.perf_counter()
+        if batched and k % _GATHER_FRAMES == 0:
+            chunk = slice(k, k + _GATHER_FRAMES)
+            corners.gather.prepare(res.radiance[chunk] - Le, [lt.sky for lt in lights[chunk]])
+            t = time.perf_counter() - t  # the product of the chunk, shared by its frames
+            seconds.extend([t / len(lights[chunk])] * len(lights[chunk]))
+            t = time.perf_counter()
         reflected = res.radiance[k] - Le
         vl = corners.light(light, reflected, 1 if delta_lamps(light) else corner_samples)
         emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le), np.zeros_like(Le))
         for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k], vl)):
             parts[j].append(part)
-        seconds.append(time.perf_counter() - t)
+        spent = time.perf_counter() - t
+        if batched:
+            seconds[k] += spent
+        else:
+            seconds.append(spent)
     # Each object's frames go to its domain together (their values side by side as
     # channels): its mesh is read once for all of them.
     t = time.perf_counter()

@@ -290,3 +290,27 @@ def test_kept_sun_rays_give_the_still_bakes_disc_sun(room):
     total = patches.area @ dense
     assert abs(patches.area @ kept - total) < 0.02 * total
     assert daylight.SunRays.serves(replace(_sun(30.0), angle=0.01))
+
+
+def test_frame_gather_equals_the_gather_matrix():
+    """``FrameGather``: frames prepared together, a frame alone, empty rows, a uniform
+    and a per-bin sky, none: ``GatherMatrix.irradiance``'s sums."""
+    rng = np.random.default_rng(1)
+    m, n = 2000, 300
+    lengths = rng.integers(0, 200, m)
+    lengths[[0, 7, m - 1]] = 0
+    indptr = np.r_[0, np.cumsum(lengths)]
+    column = np.concatenate([np.sort(rng.choice(n + NBINS, k, replace=False))
+                             for k in lengths]).astype(np.int32)
+    weight = rng.random(indptr[-1]).astype(np.float32)
+    g = pipeline.GatherMatrix(m, n, indptr, column, weight, 64)
+    fg = daylight.FrameGather(g)
+    B = rng.random((3, n, 3)) - 0.1  # negative B1 is clipped, as the matrix's
+    skies = [rng.random(3), rng.random((NBINS, 3)), None]
+    fg.prepare(B, skies)
+    for k in range(3):
+        want = g.irradiance(B[k], skies[k])
+        np.testing.assert_allclose(fg.irradiance(B[k], skies[k]), want, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(fg.irradiance(B[k] + 0.01, skies[k]),
+                                   g.irradiance(B[k] + 0.01, skies[k]), rtol=1e-5, atol=1e-9)
+    assert fg.m == m and len(fg.column) == len(column)
