@@ -27,7 +27,7 @@ import os
 import sys
 import time
 
-SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "NONE")
+SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "PEREZ", "NONE")
 
 
 class Failure(Exception):
@@ -99,6 +99,11 @@ def parser():
     g.add_argument("--daylight", action="store_true", help="bake the frames of the animation")
     g.add_argument("--frames", type=_frames, metavar="A-B", help="frames to bake (a chunk)")
     g.add_argument("--sky", choices=SKIES, default="WORLD")
+    g.add_argument("--weather", metavar="FILE.epw",
+                   help="with --sky PEREZ: the EnergyPlus weather file whose hours the "
+                        "frames show (--date, --hours over the scene's frame range; the "
+                        "file's site and standard time; --location, if given, must lie "
+                        "within 100 km)")
     g.add_argument("--sky-lux", type=float, default=0.0,
                    help="horizontal illuminance of a CIE sky (0: typical value)")
     g.add_argument("--ground-albedo", type=float, default=None,
@@ -214,6 +219,18 @@ def check_options(args):
                             "the metrics")
         if not 0.0 < args.transmittance <= 1.0:  # NaN fails too
             raise BadOption(f"--transmittance {args.transmittance}: must lie in (0, 1]")
+    if (args.sky == "PEREZ") != (args.weather is not None):
+        raise BadOption("--sky PEREZ and --weather FILE.epw go together: the Perez sky "
+                        "of each frame's hour comes from the weather file")
+    if args.weather is not None:
+        if not args.daylight:
+            raise BadOption("--sky PEREZ --weather bakes daylight frames: add --daylight")
+        if args.date is None:
+            raise BadOption("--sky PEREZ needs --date YYYY-MM-DD: the day of the weather "
+                            "file the frames show")
+        if args.sky_lux:
+            raise BadOption("--sky-lux sets a CIE sky's level; the Perez sky's comes "
+                            "from the weather file")
     if args.ground_albedo is not None and not 0.0 <= args.ground_albedo <= 1.0:
         raise BadOption(f"--ground-albedo {args.ground_albedo}: must lie in [0, 1]")
     if args.gltf is not None:
@@ -301,17 +318,43 @@ class Progress:
             print(f"bake.py: {phase} {100 * fraction:3.0f}%", file=sys.stderr, flush=True)
 
 
-def _daylight_settings(args, daylight):
+def _daylight_settings(args, daylight, scene=None, weather=None):
     first, last = args.frames or (None, None)
+    hours = {}
+    if weather is not None:
+        hours = _weather_frames(args, scene, weather)
     try:
         return daylight.DaylightSettings(
             frame_start=first, frame_end=last, sky=args.sky, sky_lux=args.sky_lux,
             ground_albedo=args.ground_albedo or 0.0, work_plane=args.work_plane,
             solve_mode=args.solve_mode, shadow_samples=args.shadow_samples,
             results_path=os.path.abspath(args.results) if args.results else "",
-            daylight_factor=not args.no_daylight_factor)
+            daylight_factor=not args.no_daylight_factor, **hours)
     except ValueError as exc:
         raise BadOption(str(exc)) from None
+
+
+def _weather_frames(args, scene, weather):
+    """``sun_path`` and ``perez_by_frame`` of the ``--weather`` hours: ``--hours`` spread
+    over the scene's frame range on ``--date``, at the file's site and standard time,
+    as the panel's Weather File sky (``daylight_panel.site_light``)."""
+    from .blender import daylight_panel
+    from .core.pipeline import BakeError
+
+    f0, f1 = scene.frame_start, scene.frame_end
+    h0, h1 = args.hours
+    hours = {f: h0 + (h1 - h0) * (f - f0) / max(1, f1 - f0) for f in range(f0, f1 + 1)}
+    place = (weather.latitude, weather.longitude, weather.time_zone, args.north_offset)
+    try:
+        path, perez = daylight_panel.site_light(place, args.date, hours, weather)
+    except BakeError as exc:
+        raise Failure(f"--weather {args.weather}: {exc}") from None
+    first, last = args.frames or (f0, f1)
+    if not any(path[f][3] > 0 or perez[f][6] > 0 for f in path if first <= f <= last):
+        raise Failure(f"--weather {args.weather}: the file gives no daylight (no sun, no "
+                      f"diffuse light) on {args.date} at any frame's hour: choose other "
+                      "--hours or another --date")
+    return {"sun_path": path, "perez_by_frame": perez}
 
 
 def _annual_json(args, out):
@@ -321,21 +364,23 @@ def _annual_json(args, out):
     return os.path.splitext(os.path.abspath(args.blend or out or "scene"))[0] + "_annual.json"
 
 
-def _weather(args):
-    """The ``--annual`` weather file, read before any work (``Failure`` in words)."""
+def _weather(args, option="--annual"):
+    """The weather file of ``--annual`` (or ``--weather``), read before any work
+    (``Failure`` in words)."""
     from .core import epw
 
+    path = args.annual if option == "--annual" else args.weather
     try:
-        weather = epw.read_epw(args.annual)
+        weather = epw.read_epw(path)
     except epw.EPWError as exc:
-        raise Failure(f"--annual {args.annual}: {exc}") from None
+        raise Failure(f"{option} {path}: {exc}") from None
     if args.location is not None:
         from .core.annual import check_site
 
         try:
             check_site(weather, *args.location)
         except ValueError as exc:
-            raise Failure(f"--annual {args.annual} with --location: {exc}") from None
+            raise Failure(f"{option} {path} with --location: {exc}") from None
     return weather
 
 
@@ -419,6 +464,7 @@ def run(args):
     out = _output_path(args, blend)
     check_targets(args, out)
     weather = _weather(args) if args.annual else None
+    sky_weather = _weather(args, "--weather") if args.weather else None
     if args.blend:
         bpy.ops.wm.open_mainfile(filepath=blend)
     _enable()
@@ -427,14 +473,15 @@ def run(args):
 
     context = bpy.context
     settings = bake_settings(context.scene.radiosity, args)
-    ds = _daylight_settings(args, daylight) if args.daylight else None
+    ds = (_daylight_settings(args, daylight, context.scene, sky_weather) if args.daylight
+          else None)
     store_settings(context.scene.radiosity, settings)
     objects, instancers = _objects(context, args)
     if args.attach:
         return _attach(args, context.scene, out)
     if weather is not None:
         return _annual(args, context, objects, instancers, settings, weather, out)
-    if args.location:
+    if args.location and sky_weather is None:  # the weather file's hours place the sun
         _key_sun(args, context.scene, daylight)
     print(f"bake.py: estimate: {estimate.estimate(objects, settings).text()}", file=sys.stderr,
           flush=True)

@@ -161,7 +161,14 @@ def hour_light(scene, date, hours, weather=None):
     """({frame: [dx, dy, dz, sun strength W/m^2]}, {frame: Perez entry}) of the local
     clock ``hours`` ({frame: hour}) of ``date``: the clear-day sun, or under
     ``weather`` the file's sun and the entries of ``DaylightSettings.perez_by_frame``."""
-    lat, lon, utc, north = site(scene) if weather is None else weather_site(scene, weather)
+    return site_light(site(scene) if weather is None else weather_site(scene, weather),
+                      date, hours, weather)
+
+
+def site_light(place, date, hours, weather=None):
+    """``hour_light`` at ``place`` (latitude, longitude, utc_offset, north_offset): the
+    batch script's, which has no panel."""
+    lat, lon, utc, north = place
     tz = dt.timezone(dt.timedelta(hours=utc))
     start = dt.datetime.combine(date, dt.time(), tzinfo=tz)
     if weather is not None:

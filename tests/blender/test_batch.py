@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import os
 import shlex
@@ -210,3 +211,39 @@ def test_documented_cache_examples_hit_the_cache(cornell_blend, tmp_path):
         report = words[words.index("--report") + 1]
         sources.append(json.loads(open(report).read())["form_factors"]["source"])
     assert sources == ["computed"] + ["disk cache"] * (len(runs) - 1)
+
+
+def test_daylight_frames_under_the_weather_files_perez_sky(empty_scene, tmp_path):
+    """``--sky PEREZ --weather FILE.epw``: the frames show the file's hours (its sun and
+    Perez sky, the panel's ``site_light``); wrong combinations are refused before any
+    work, a day without daylight writes nothing."""
+    from radiosity_addon.blender import daylight_panel
+    from radiosity_addon.core import epw
+    from tools.lab.weather import synthetic_lines, write_epw
+
+    _, sun = window_room_animation(frames=(1, 3))
+    sun.animation_data_clear()
+    blend = tmp_path / "room.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    weather = write_epw(tmp_path, synthetic_lines())
+    report = tmp_path / "day.json"
+    common = [blend, "--daylight", "--sky", "PEREZ", "--weather", weather, "--date",
+              "2019-06-21", "--cache", tmp_path / "ff", "--no-save", "--no-daylight-factor"]
+    out = _run(*common, "--hours", 9, 17, "--report", report, "--results", tmp_path / "p.npz")
+    assert out.returncode == 0, out.stderr
+    r = json.loads(report.read_text())
+    assert r["daylight"]["sky"] == "PEREZ" and r["solved_frames"] == [1, 2, 3]
+    path, perez = daylight_panel.site_light((37.42, -5.9, 1.0, 0.0), dt.date(2019, 6, 21),
+                                            {1: 9.0, 2: 13.0, 3: 17.0}, epw.read_epw(weather))
+    assert {int(f): v for f, v in r["daylight"]["perez_by_frame"].items()} == perez
+    res = frame_cache.load(tmp_path / "p.npz")
+    assert (res.arrays["lux"].mean(axis=1) > 0).all()
+    for args, code, message in (
+            (["--sky", "PEREZ", "--daylight"], 2, "--weather"),
+            (["--daylight", "--sky", "PEREZ", "--weather", weather], 2, "--date"),
+            (["--sky", "CIE_CLEAR", "--weather", weather, "--daylight"], 2, "go together")):
+        bad = _run(blend, *args)
+        assert bad.returncode == code and message in bad.stderr.strip().splitlines()[-1]
+    night = _run(*common, "--hours", 0, 4, "--results", tmp_path / "night.npz")
+    assert night.returncode == 1 and "no daylight" in night.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "night.npz").exists()
