@@ -36,9 +36,13 @@ def _rms(a, b):
     return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
 
 
-@pytest.mark.parametrize("frame", [1, 3])
-def test_frame_equals_the_still_bake_of_its_sun_and_sky(room, tmp_path, frame):
+@pytest.mark.parametrize("frame, sun_angle", [(1, 0.0), (3, 0.0), (2, 0.526)])
+def test_frame_equals_the_still_bake_of_its_sun_and_sky(room, tmp_path, frame, sun_angle):
+    """Also for a disc sun (Blender's default angle, 0.526 degrees): the frames' kept
+    points and disc offsets are the still bake's rays."""
     scene, objects = room
+    sun = next(ob for ob in scene.objects if ob.type == "LIGHT" and ob.data.type == "SUN")
+    sun.data.angle = np.radians(sun_angle)
     scene.frame_set(frame)
     bake(bpy.context, objects, scene.radiosity)
     still = {ob.name: _colours(ob) for ob in objects}
