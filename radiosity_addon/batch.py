@@ -13,7 +13,7 @@ panel's Results show.
 With --daylight the frames (--frames A-B, default the scene's range) are baked into one
 results file that the add-on's frame handler plays back; farm chunks of one animation
 share --cache (form factors) and --results (frames); --attach then points the saved
-scene at the results. With --annual FILE.epw the work plane's (--work-plane) annual
+scene at the results; --sky PEREZ --weather FILE.epw shows the weather file's hours. With --annual FILE.epw the work plane's (--work-plane) annual
 sDA and ASE go to a JSON file and its points' daylight autonomy and sun hours to colour
 attributes. See docs/batch.md, docs/daylight.md and docs/annual.md.
 """
