@@ -14,7 +14,8 @@ vertices). Then
   fields do): shadow rays, the sky, a warm-started solve, the corners' light by one
   product, the colours written; ``resolve_full_seconds`` the same with the bake's
   shadow rays and tolerance;
-- ``frame_cost``: the bake's first frame against its later ones (``frame_seconds``).
+- ``frame_cost``: the bake's first frame against its later ones (``frame_seconds``);
+  ``frame_emission_seconds`` each frame's direct light (the sun's shadow rays, the sky).
 
 Writes ``relight.json`` to ``--out``. Run: ``make bench-relight`` or
 ``python benchmarks/bench_relight.py --out out/bench``.
@@ -107,6 +108,7 @@ def main(argv=None):
         "resolve_max_seconds": float(np.max(resolve)),
         "resolve_full_seconds": float(np.median(full)),
         "frame_cost": report["frame_seconds"],
+        "frame_emission_seconds": [e["emission_seconds"] for e in report["per_frame"]],
         "seconds": report["seconds"],
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
     }

@@ -572,26 +572,21 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     first = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
     F, E = len(lights), int(first[-1])
     radiance, lux = np.zeros((F, E, 3), np.float32), np.zeros((F, E, 3), np.float32)
-    seconds, parts = [], [[] for _ in corners.objects]
+    seconds, parts = np.zeros(F), [[] for _ in corners.objects]
     batched = isinstance(corners.gather, core_daylight.FrameGather)
     for k, light in enumerate(lights):
         t = time.perf_counter()
         if batched and k % _GATHER_FRAMES == 0:
             chunk = slice(k, k + _GATHER_FRAMES)
             corners.gather.prepare(res.radiance[chunk] - Le, [lt.sky for lt in lights[chunk]])
-            t = time.perf_counter() - t  # the product of the chunk, shared by its frames
-            seconds.extend([t / len(lights[chunk])] * len(lights[chunk]))
+            seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])  # shared
             t = time.perf_counter()
         reflected = res.radiance[k] - Le
         vl = corners.light(light, reflected, 1 if delta_lamps(light) else corner_samples)
         emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le), np.zeros_like(Le))
         for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k], vl)):
             parts[j].append(part)
-        spent = time.perf_counter() - t
-        if batched:
-            seconds[k] += spent
-        else:
-            seconds.append(spent)
+        seconds[k] += time.perf_counter() - t
     # Each object's frames go to its domain together (their values side by side as
     # channels): its mesh is read once for all of them.
     t = time.perf_counter()
@@ -609,7 +604,7 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
         per = attributes.per_domain(meshes[j], lux_p, domain, mapping, lux_c)
         lux[:, first[j]:first[j + 1]] = per.T[:, :, None]
     share = (time.perf_counter() - t) / max(1, F)
-    seconds = [sec + share for sec in seconds]
+    seconds = [float(sec + share) for sec in seconds]
     fc = falsecolour.colours(lux[..., 0], *lux_range, log=True).astype(np.float32)
     objects = [[o.name, int(first[j]), int(sizes[j])] for j, o in enumerate(corners.objects)]
     return {"objects": objects, "": radiance, "_lux": lux, "_lux_fc": fc}, seconds
