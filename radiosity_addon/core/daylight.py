@@ -365,10 +365,11 @@ class SunRays:
                  + cos_t[:, None] * axis)
             cos_x = np.einsum("ij,ij->i", w, np.repeat(self.patches.normal[idx], N, axis=0))
             live = np.flatnonzero(cos_x > 0)
-            o = self.origins[idx].reshape(-1, 3)
             contrib = np.zeros(len(cos_x))
-            seen = caster.visible_local(o[live], w[live], np.full(len(live), 1e30))
-            contrib[live[seen]] = solid * cos_x[live[seen]]
+            if len(live):
+                o = self.origins[idx].reshape(-1, 3)
+                seen = caster.visible_local(o[live], w[live], np.full(len(live), 1e30))
+                contrib[live[seen]] = solid * cos_x[live[seen]]
             return contrib.reshape(len(idx), N).mean(axis=1)
 
         return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
@@ -395,6 +396,8 @@ class FrameGather:
         self._kept = {}
 
     def __getattr__(self, name):
+        if name == "gather":  # not set yet (a copy being made): no recursion
+            raise AttributeError(name)
         return getattr(self.gather, name)
 
     def prepare(self, reflected, skies):

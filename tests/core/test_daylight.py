@@ -314,3 +314,21 @@ def test_frame_gather_equals_the_gather_matrix():
         np.testing.assert_allclose(fg.irradiance(B[k] + 0.01, skies[k]),
                                    g.irradiance(B[k] + 0.01, skies[k]), rtol=1e-5, atol=1e-9)
     assert fg.m == m and len(fg.column) == len(column)
+
+
+def test_disc_sun_grazing_the_floor_and_from_below(room):
+    """A disc sun whose cone only grazes the floor (its centre below the floor's horizon
+    by less than the disc's half-angle) and one from below: finite, and the still
+    bake's estimate from the same rays."""
+    from dataclasses import replace
+
+    from radiosity_addon.core.lamps import direct_irradiance
+
+    patches, caster, _ = room
+    rays = daylight.SunRays(patches, caster, 16, seed=2)
+    for elevation in (-1.0, -89.0):
+        sun = replace(_sun(elevation), angle=float(np.radians(4.0)))
+        H = rays.irradiance(sun)
+        assert np.isfinite(H).all()
+        np.testing.assert_allclose(H, direct_irradiance(patches, caster, [sun], samples=16,
+                                                        seed=2), rtol=0, atol=1e-9)
