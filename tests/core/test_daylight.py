@@ -262,3 +262,73 @@ def test_a_solve_stops_when_progress_raises(room, mode):
     with pytest.raises(Cancelled):
         solver.solve(lights, mode, progress=progress)
     assert all(0.0 <= f <= 1.0 for f in calls)
+
+
+def test_kept_sun_rays_give_the_still_bakes_disc_sun(room):
+    """A disc sun (Blender's default 0.526 degrees, and a wide one): the kept points
+    and disc offsets, turned to each frame's sun, give ``direct_irradiance``'s
+    estimate from the same rays; a second seed (the estimate drawn again) agrees
+    within its noise."""
+    from dataclasses import replace
+
+    from radiosity_addon.core.lamps import direct_irradiance
+
+    patches, caster, ff = room
+    rays = daylight.SunRays(patches, caster, 32, seed=3)
+    for angle in (np.radians(0.526), np.radians(20.0)):
+        for elevation, azimuth in ((35.0, 180.0), (10.0, 250.0), (60.0, 120.0)):
+            sun = replace(_sun(elevation, azimuth), angle=float(angle))
+            kept = rays.irradiance(sun)
+            np.testing.assert_allclose(
+                kept, direct_irradiance(patches, caster, [sun], samples=32, seed=3),
+                rtol=0, atol=1e-9)
+    # Unbiased: kept rays of eight seeds against one dense redrawn estimate.
+    sun = replace(_sun(10.0, 250.0), angle=float(np.radians(20.0)))
+    kept = np.mean([daylight.SunRays(patches, caster, 32, seed=s).irradiance(sun)[:, 0]
+                    for s in range(8)], axis=0)
+    dense = direct_irradiance(patches, caster, [sun], samples=1024, seed=11)[:, 0]
+    total = patches.area @ dense
+    assert abs(patches.area @ kept - total) < 0.02 * total
+    assert daylight.SunRays.serves(replace(_sun(30.0), angle=0.01))
+
+
+def test_frame_gather_equals_the_gather_matrix():
+    """``FrameGather``: frames prepared together, a frame alone, empty rows, a uniform
+    and a per-bin sky, none: ``GatherMatrix.irradiance``'s sums."""
+    rng = np.random.default_rng(1)
+    m, n = 2000, 300
+    lengths = rng.integers(0, 200, m)
+    lengths[[0, 7, m - 1]] = 0
+    indptr = np.r_[0, np.cumsum(lengths)]
+    column = np.concatenate([np.sort(rng.choice(n + NBINS, k, replace=False))
+                             for k in lengths]).astype(np.int32)
+    weight = rng.random(indptr[-1]).astype(np.float32)
+    g = pipeline.GatherMatrix(m, n, indptr, column, weight, 64)
+    fg = daylight.FrameGather(g)
+    B = rng.random((3, n, 3)) - 0.1  # negative B1 is clipped, as the matrix's
+    skies = [rng.random(3), rng.random((NBINS, 3)), None]
+    fg.prepare(B, skies)
+    for k in range(3):
+        want = g.irradiance(B[k], skies[k])
+        np.testing.assert_allclose(fg.irradiance(B[k], skies[k]), want, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(fg.irradiance(B[k] + 0.01, skies[k]),
+                                   g.irradiance(B[k] + 0.01, skies[k]), rtol=1e-5, atol=1e-9)
+    assert fg.m == m and len(fg.column) == len(column)
+
+
+def test_disc_sun_grazing_the_floor_and_from_below(room):
+    """A disc sun whose cone only grazes the floor (its centre below the floor's horizon
+    by less than the disc's half-angle) and one from below: finite, and the still
+    bake's estimate from the same rays."""
+    from dataclasses import replace
+
+    from radiosity_addon.core.lamps import direct_irradiance
+
+    patches, caster, _ = room
+    rays = daylight.SunRays(patches, caster, 16, seed=2)
+    for elevation in (-1.0, -89.0):
+        sun = replace(_sun(elevation), angle=float(np.radians(4.0)))
+        H = rays.irradiance(sun)
+        assert np.isfinite(H).all()
+        np.testing.assert_allclose(H, direct_irradiance(patches, caster, [sun], samples=16,
+                                                        seed=2), rtol=0, atol=1e-9)
