@@ -18,16 +18,15 @@ fractions, 0..1), ``hours``, ``patches``, ``points``, ``seconds`` and the settin
 from __future__ import annotations
 
 import json
-import threading
 import time
 
 import numpy as np
 
 from ..core import annual as core_annual
 from ..core import falsecolour
-from ..core.solvers.base import Cancelled
 from . import attributes
-from .bake import FINISHED, RUNNING, BakeError, BakeJob
+from .bake import BakeError, BakeJob
+from .stepping import FINISHED, RUNNING, Stepped
 
 SUFFIXES = ("_da", "_da_fc", "_sun_hours", "_sun_hours_fc")
 DA_RANGE, SUN_HOURS_RANGE = (0.0, 100.0), (0.0, 500.0)
@@ -43,9 +42,9 @@ def check_work_plane(ob):
         raise BakeError(f"the work plane '{ob.name}' is a {ob.type.lower()}, not a mesh")
 
 
-class AnnualBake:
+class AnnualBake(Stepped):
     """The annual metrics of the mesh ``plane`` among ``objects`` in steps, as
-    ``daylight.DaylightBake``: ``step`` returns ``bake.RUNNING`` or ``bake.FINISHED``
+    ``daylight.DaylightBake``: ``step`` returns ``stepping.RUNNING`` or ``stepping.FINISHED``
     (then ``report`` is set), ``cancel`` makes the next step raise ``Cancelled``.
 
     ``weather`` is an ``epw.Weather``; ``site`` (latitude, longitude) is checked against
@@ -76,7 +75,7 @@ class AnnualBake:
             except attributes.ColourAttributeError as exc:
                 raise BakeError(str(exc)) from exc
         self.phase, self.fraction, self.report = "form factors", 0.0, None
-        self._next, self._cancel, self._thread, self._error = 0, False, None, None
+        self._next = 0
         self._t0 = time.perf_counter()
 
     @property
@@ -85,39 +84,27 @@ class AnnualBake:
             return 0.5 * self.job.done
         return min(1.0, 0.5 + 0.5 * self.fraction)
 
+    cancelled_text = "annual metrics cancelled"
+
     def cancel(self):
-        self._cancel = True
+        super().cancel()
         self.job.cancel()
 
-    def progress(self, phase, fraction):
-        self.phase, self.fraction = phase, float(fraction)
-        self._say(phase, fraction)
-        if self._cancel:
-            raise Cancelled("annual metrics cancelled")
-
     def step(self, context, threaded=True):
-        if self._thread is not None:
-            if self._thread.is_alive():
-                return RUNNING
-            self._thread = None
-            if self._error is not None:
-                raise self._error
-        if self._cancel:
-            raise Cancelled("annual metrics cancelled")
+        if self._busy():
+            return RUNNING
+        self._stop_if_cancelled()
         if self._next == 0:  # the form factors, stepped (threaded) by their own job
             if self.job.step(context, threaded) != FINISHED:
                 self.phase, self.fraction = self.job.phase, self.job.fraction
                 return RUNNING
-            if self._cancel:
-                raise Cancelled("annual metrics cancelled")
+            self._stop_if_cancelled()
             self._next = 1
             return RUNNING
         name = self.STEPS[self._next]
         self._next += 1
         if threaded and name == "year":
-            self._thread = threading.Thread(target=self._worker, daemon=True,
-                                            name="radiosity annual")
-            self._thread.start()
+            self._start(lambda: self._year(None), "radiosity annual")
             return RUNNING
         getattr(self, "_" + name)(context)
         return FINISHED if self._next == len(self.STEPS) else RUNNING
@@ -126,12 +113,6 @@ class AnnualBake:
         while self.step(context, threaded=False) != FINISHED:
             pass
         return self.report
-
-    def _worker(self):
-        try:
-            self._year(None)  # no bpy on a worker
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
-            self._error = exc
 
     def _year(self, _):
         t = time.perf_counter()

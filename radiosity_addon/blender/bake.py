@@ -8,7 +8,6 @@ memory, so a re-solve after a material or light change skips them.
 
 from __future__ import annotations
 
-import threading
 import time
 
 from ..core import pipeline
@@ -16,14 +15,12 @@ from ..core.progress import Progress, expected_seconds, learn_stage
 from ..core.patches import PatchError
 from ..core.pipeline import BakeError
 from ..core.settings import SettingsError
-from ..core.solvers.base import Cancelled
 from . import attributes
 from .lighting import has_light, scene_lamps, world_radiance
 from .patching import coarse_mesh_notes
 from .properties import bake_settings
 from .scene_read import SceneReadError, read_scene
-
-RUNNING, FINISHED = "RUNNING", "FINISHED"
+from .stepping import FINISHED, RUNNING, Stepped
 # Phases of each kind of job; the threaded ones never touch bpy.
 MODES = {
     "bake": ("read", "form_factors", "lighting", "solve", "gather", "write"),
@@ -46,7 +43,7 @@ def clear_stored_form_factors():
     _STORE.clear()
 
 
-class BakeJob:
+class BakeJob(Stepped):
     """One bake, ``mode`` one of ``MODES``, advanced phase by phase with ``step``.
 
     ``objects`` receive colours (every rendered object takes part); ``settings`` is a
@@ -73,12 +70,11 @@ class BakeJob:
         self.seconds, self.notes, self.report = {}, [], None
         self.scene = self.geometry = self.light = self.emission = self.system = None
         self.solution = self.vertex_light = self.colours = self.compared = self.refined = None
-        self._say, self._next, self._cancel = progress, 0, False
+        self._say, self._next = progress or (lambda phase, fraction: None), 0
         self._current, self._lights, self.written = None, None, False
         # Until the scene is read, the patches are counted as faces of the meshes.
         faces = sum(len(getattr(ob.data, "polygons", ())) for ob in self.objects)
         self.tracker = Progress(expected_seconds(self.phases, faces, self.settings))
-        self._thread = self._error = None
 
     @property
     def patches(self):
@@ -95,19 +91,12 @@ class BakeJob:
         return self.tracker.seconds_left()
 
     # -- driving -------------------------------------------------------------------
-    def cancel(self):
-        """Ask the job to stop at its next progress report; nothing will be written."""
-        self._cancel = True
+    cancelled_text = "bake cancelled"
 
     def progress(self, phase, fraction):
-        """Record progress (any thread); raise ``Cancelled`` once ``cancel`` was called."""
-        self.phase, self.fraction = phase, float(fraction)
         if self._current is not None:
             self.tracker.update(self._current, fraction)
-        if self._say is not None:
-            self._say(phase, fraction)
-        if self._cancel:
-            raise Cancelled("bake cancelled")
+        super().progress(phase, fraction)
 
     def step(self, context, threaded=True):
         """Advance the job; return ``RUNNING`` or ``FINISHED`` (then ``report`` is set).
@@ -116,12 +105,8 @@ class BakeJob:
         thread and later calls poll it. Raises ``BakeError`` or ``Cancelled``. Once
         the colours are written the job finishes even if cancelled since.
         """
-        if self._thread is not None:
-            if self._thread.is_alive():
-                return RUNNING
-            self._thread = None
-            if self._error is not None:
-                raise self._error
+        if self._busy():
+            return RUNNING
         if self._next == len(self.phases):
             if self.report is None:
                 if self._cancel and self.written:
@@ -129,14 +114,12 @@ class BakeJob:
                                       "finished (Edit > Undo removes it)")
                 self.report = self._report()
             return FINISHED
-        if self._cancel:
-            raise Cancelled("bake cancelled")
+        self._stop_if_cancelled()
         name = self.phases[self._next]
         self._next += 1
         if threaded and name in THREADED:
-            self._thread = threading.Thread(target=self._worker, args=(name,), daemon=True,
-                                            name=f"radiosity {name}")
-            self._thread.start()
+            # No context: a worker must not touch bpy.
+            self._start(lambda: self._timed(name, None), f"radiosity {name}")
         else:
             self._timed(name, context)
         return RUNNING
@@ -146,12 +129,6 @@ class BakeJob:
         while self.step(context, threaded=False) == RUNNING:
             pass
         return self.report
-
-    def _worker(self, name):
-        try:
-            self._timed(name, None)  # no context: a worker must not touch bpy
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
-            self._error = exc
 
     def _timed(self, name, context):
         t = time.perf_counter()

@@ -20,7 +20,6 @@ import datetime as dt
 import hashlib
 import math
 import os
-import threading
 import time
 from dataclasses import asdict, dataclass
 
@@ -31,9 +30,9 @@ from ..core import daylight as core_daylight
 from ..core import falsecolour, frame_cache, pipeline, sun_position
 from ..core import sky as skymodels
 from ..core.ffcache import cache_key
-from ..core.solvers.base import Cancelled
 from . import attributes, handlers, lighting
-from .bake import FINISHED, RUNNING, BakeError, BakeJob
+from .bake import BakeError, BakeJob
+from .stepping import FINISHED, RUNNING, Stepped
 
 SKIES = ("WORLD", "CIE_OVERCAST", "CIE_CLEAR", "PEREZ", "NONE")
 # Horizontal illuminance of the overcast sky when none is given: the 10 klx design sky.
@@ -268,10 +267,10 @@ def bake_daylight(context, objects, settings, ds, progress=None, instancers=(),
                         job).run(context)
 
 
-class DaylightBake:
+class DaylightBake(Stepped):
     """``bake_daylight`` in steps, for a modal operator: ``step`` runs the next one
     (the solves and the gather rays on a worker thread when ``threaded``) and returns
-    ``bake.RUNNING`` or ``bake.FINISHED`` (then ``report`` is set).
+    ``stepping.RUNNING`` or ``stepping.FINISHED`` (then ``report`` is set).
 
     ``cancel`` stops it at the next progress report, and raises ``Cancelled`` from
     ``step``: until the last step (``store``) nothing is written (the colour
@@ -290,8 +289,7 @@ class DaylightBake:
         self.job, self._progress = job, progress
         self._say = progress or (lambda phase, fraction: None)
         self.phase, self.fraction, self.report = "form factors", 0.0, None
-        self.seconds, self._next, self._cancel = {}, 0, False
-        self._thread = self._error = None
+        self.seconds, self._next = {}, 0
         self._t0 = time.perf_counter()
 
     @property
@@ -299,38 +297,27 @@ class DaylightBake:
         """Fraction of the steps done, 0..1."""
         return (self._next - 1 + self.fraction) / len(self.STEPS) if self._next else 0.0
 
+    cancelled_text = "daylight bake cancelled"
+
     def cancel(self):
-        self._cancel = True
+        super().cancel()
         if self.job is not None:
             self.job.cancel()
 
-    def progress(self, phase, fraction):
-        """Record progress (any thread); raise ``Cancelled`` once ``cancel`` was called."""
-        self.phase, self.fraction = phase, float(fraction)
-        self._say(phase, fraction)
-        if self._cancel:
-            raise Cancelled("daylight bake cancelled")
-
     def step(self, context, threaded=True):
-        if self._thread is not None:
-            if self._thread.is_alive():
-                return RUNNING
-            self._thread = None
-            if self._error is not None:
-                raise self._error
+        if self._busy():
+            return RUNNING
         if self._next == len(self.STEPS):
             return FINISHED
-        if self._cancel:
-            raise Cancelled("daylight bake cancelled")
+        self._stop_if_cancelled()
         name = self.STEPS[self._next]
         if name == "corner_frames" and threaded and self._frame < len(self._lights_solved):
             self._corner_frame(context, 1)  # one frame a step: bpy meshes, main thread
             return RUNNING
         self._next += 1
         if threaded and name in self.THREADED:
-            self._thread = threading.Thread(target=self._worker, args=(name,), daemon=True,
-                                            name=f"radiosity daylight {name}")
-            self._thread.start()
+            # No context: a worker must not touch bpy.
+            self._start(lambda: getattr(self, "_" + name)(None), f"radiosity daylight {name}")
         else:
             getattr(self, "_" + name)(context)
         return FINISHED if self._next == len(self.STEPS) else RUNNING
@@ -339,12 +326,6 @@ class DaylightBake:
         while self.step(context, threaded=False) != FINISHED:
             pass
         return self.report
-
-    def _worker(self, name):
-        try:
-            getattr(self, "_" + name)(None)  # no context: a worker must not touch bpy
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
-            self._error = exc
 
     # -- steps -----------------------------------------------------------------------
     def _form_factors(self, context):

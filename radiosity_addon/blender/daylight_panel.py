@@ -24,7 +24,8 @@ from ..core import falsecolour
 from ..core import sky as skymodels
 from ..core import sun_position
 from . import daylight, display, handlers
-from .bake import FINISHED, RUNNING, BakeError, BakeJob
+from .bake import BakeError, BakeJob
+from .stepping import FINISHED, RUNNING
 from .operators.running import JobOperator, running_job, store_report
 from .scene_read import SceneReadError
 from .panel import _Sidebar

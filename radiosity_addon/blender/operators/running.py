@@ -22,7 +22,8 @@ from ...core.history import max_unshot_power
 from ...core.solvers.base import Cancelled
 from .. import preview
 from ...core.pipeline import thin_history
-from ..bake import FINISHED, BakeError, BakeJob
+from ..bake import BakeError, BakeJob
+from ..stepping import FINISHED
 from ..scene_read import SceneReadError, taking_part
 
 # Seconds between two polls of a running job.
