@@ -13,8 +13,9 @@ cylinder, area and point lamps, coloured walls):
   add-on has that setting.
 
 Every run is scored as ``compare_cycles.evaluate`` does; the headline error is the
-area-weighted RMS relative error over every vertex off the concave seams
-(``tools.lab.scoring``). For each add-on run: the seconds Cycles needs for the same
+field error sqrt(sum w |ours - ref|^2 / sum w |ref|^2) (RGB vectors, w the vertex's
+share of the faces' area) over every vertex off the concave seams
+(``tools.lab.scoring``), the emitting faces on their reflected part. For each add-on run: the seconds Cycles needs for the same
 error (log-log along its runs; below its last run, extrapolated as error ~ 1 /
 sqrt(seconds) and marked so) and the ratio. Targets checked: the default bake within
 5% at least 10x sooner than Cycles; some run within 3% in at most 1/10 of Cycles' time.
@@ -81,6 +82,7 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print):
     if not settings["keep_specular"]:
         cc.lambertian_principled(materials)
     weight, emits, boundary, owner = cc.vertex_weights(objects)
+    emitted = cc.vertex_emission(objects)
     seam, enclosed = cc.seam_vertices(objects)
     runs, values = [], []
     default_rays = BakeSettings().rays_per_patch
@@ -102,8 +104,8 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print):
         saved_meta["cycles_timed_here"] = True
     meta = {"objects": [ob.name for ob in objects], **saved_meta, "addon": runs,
             "settings": settings}
-    arrays = {"weight": weight, "emits": emits, "boundary": boundary, "owner": owner,
-              "seam": seam, "enclosed": enclosed, **saved_arrays,
+    arrays = {"weight": weight, "emits": emits, "emitted": emitted, "boundary": boundary,
+              "owner": owner, "seam": seam, "enclosed": enclosed, **saved_arrays,
               "addon_values": np.array(values)}
     result = cc.evaluate(meta, arrays)
     result.pop("arrays")
@@ -143,7 +145,7 @@ def plot(result, path):
         if r["settings"]:
             series.append((f"add-on, {r['variant']}", [r["seconds"]], [r[cc.HEADLINE]]))
     save_line_plot(path, series, title=f"{result['scene']} vs converged Cycles",
-                   xlabel="seconds", ylabel="RMS relative error (off concave seams)",
+                   xlabel="seconds", ylabel="field error (off concave seams)",
                    logx=True, logy=True)
 
 
@@ -151,20 +153,22 @@ def summary(result):
     ref = result["reference"]
     rows = [f"## {result['scene']}",
             f"reference {ref['runs']} x {ref['samples']} samples, noise (off seams) "
-            f"{ref['noise_rms'].get('off_seam', 0):.4f}",
-            "| run | seconds | patches | error | every | seams | interior | Cycles same error "
-            "| ratio |",
-            "|---|---|---|---|---|---|---|---|---|"]
+            f"{ref['noise'].get('off_seam', 0):.4f}",
+            "| run | seconds | patches | error | every | seams | interior | per-vertex "
+            "relative (earlier headline) | Cycles same error | ratio |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def cells(r):
+        return " | ".join("-" if r.get(k) is None else f"{r[k]:.4f}" for k in (
+            cc.HEADLINE, "err_every", "err_seam", "err_interior", cc.EARLIER_HEADLINE))
+
     for r in result["cycles"]:
-        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {r[cc.HEADLINE]:.4f} | "
-                    f"{r['rms_every']:.4f} | {r.get('rms_seam') or 0:.4f} | "
-                    f"{r['rms_interior']:.4f} | - | - |")
+        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {cells(r)} | - | - |")
     for r in result["addon"]:
         mark = " (extrapolated)" if r["cycles_extrapolated"] else ""
         rows.append(f"| add-on {r['variant']} | {r['seconds']:.2f} | {r['patches']} | "
-                    f"{r[cc.HEADLINE]:.4f} | {r['rms_every']:.4f} | "
-                    f"{r.get('rms_seam') or 0:.4f} | {r['rms_interior']:.4f} | "
-                    f"{r['cycles_seconds_same_error']:.1f}{mark} | {r['speedup']:.1f}x |")
+                    f"{cells(r)} | {r['cycles_seconds_same_error']:.1f}{mark} | "
+                    f"{r['speedup']:.1f}x |")
     return "\n".join(rows)
 
 

@@ -15,24 +15,24 @@ or a .blend file (its visible meshes). The same meshes are baked
   bakes at ``--reference-samples`` (other seeds) is the converged reference.
 
 Both sides then hold the outgoing radiance of a Lambertian surface, albedo x
-irradiance / pi (``docs/units.md``). Cycles' DIFFUSE pass leaves emission out, so the
-vertices of emitting faces are left out of the error measures; Cycles' mesh emitters
-shine from both faces while the add-on's shine from the front only, so emitters are
-made one-sided in Cycles (a Backfacing mask on the emission strength, in memory only).
-Principled materials get Specular IOR Level 0 unless ``--keep-specular``: the add-on
-models Lambertian surfaces, and the specular layer takes energy from the diffuse one.
-Enclosed vertices (nearly every ray from them hits a back face: the floor under a box
-standing on it) are left out too (``tools.lab.scoring``).
+irradiance / pi (``docs/units.md``). Cycles' DIFFUSE pass leaves emission out, so on
+emitting faces the add-on is scored on its reflected part: its value minus the emission
+it writes there (``vertex_emission``). Cycles' mesh emitters shine from both faces while
+the add-on's shine from the front only, so emitters are made one-sided in Cycles (a
+Backfacing mask on the emission strength, in memory only). Principled materials get
+Specular IOR Level 0 unless ``--keep-specular``: the add-on models Lambertian surfaces,
+and the specular layer takes energy from the diffuse one.
 
-Per run: seconds (wall clock of the bake call), the area-weighted RMS and the max of
-the per-vertex relative error |ours - ref| / |ref| (RGB vectors). The headline error
-is over every vertex off the concave seams (a vertex through which another surface
-passes in front of its face: Cycles' vertex bake starts its rays on that surface and
-leaks dark there; found from the geometry, ``tools.lab.scoring``); the same measures
-over every vertex, over the seams alone, and the earlier sets "all" (without vertices
-darker than 1% of the mean) and "interior" (also without mesh-boundary vertices) are
-secondary. Also the same RMS net of the reference's own noise, and the mean bias
-``sum w (ours - ref) / sum w ref``. Writes DIR/<label>.json, DIR/<label>.npz
+Per run: seconds (wall clock of the bake call) and the *field error* (``tools.lab.scoring``:
+sqrt(sum w |ours - ref|^2 / sum w |ref|^2) over the RGB vectors, w the vertex's share of
+the faces' area). The headline is the field error over every vertex off the concave
+seams (a vertex through which another surface passes in front of its face: Cycles'
+vertex bake starts its rays on that surface and leaks dark there; found from the
+geometry); the same over every vertex, over the seams alone and over the interior (off
+seams and mesh boundaries) are secondary, with the per-vertex relative RMS (the earlier
+headline: |ours - ref| / |ref| per vertex, area-weighted, without emitting and enclosed
+vertices), its max, the bias ``sum w (ours - ref) / sum w ref`` and the field error net
+of the reference's own noise. Writes DIR/<label>.json, DIR/<label>.npz
 (every baked value, to re-score) and DIR/<label>.png (error against seconds, one curve
 for Cycles and one for the add-on) and prints a Markdown table. ``--vertex-light`` adds
 the add-on with the light averaged over the patches (its vertex settings off) as a
@@ -67,7 +67,7 @@ SIDES = ("cycles", "addon", "addon_per_patch")
 # with their defaults, "addon_per_patch" with all of them off.
 VERTEX_SETTINGS = ("direct_at_vertices", "indirect_at_vertices")
 ADDON_ATTR = "Radiosity"
-# Relative errors are taken against max(|ref|, this fraction of the mean |ref|).
+# Per-vertex relative errors are taken against max(|ref|, this fraction of the mean |ref|).
 REL_FLOOR = 0.01
 # The built-in Cornell box's patch size when none is given (metres).
 CORNELL_PATCH_SIZE = 0.05
@@ -258,6 +258,33 @@ def vertex_weights(objects):
             np.concatenate(owner))
 
 
+def vertex_emission(objects):
+    """Per vertex (objects concatenated): the emission (3,) the add-on writes there, the
+    area-weighted mean over the vertex's faces of their emission colour x strength (as
+    ``blender.attributes.per_domain`` spreads a face's value over its vertices)."""
+    from radiosity_addon.blender.materials import read_material
+    from radiosity_addon.blender.scene_read import read_array
+
+    out = []
+    for ob in objects:
+        mesh = ob.data
+        nv = len(mesh.vertices)
+        area = read_array(mesh.polygons, "area", np.float64)
+        total = read_array(mesh.polygons, "loop_total")
+        mat_index = read_array(mesh.polygons, "material_index")
+        loop_vert = read_array(mesh.loops, "vertex_index")
+        slots = [s.material for s in ob.material_slots] or [None]
+        emission = np.array([read_material(m)[1] for m in slots], dtype=np.float64)
+        face = emission[np.clip(mat_index, 0, len(slots) - 1)]
+        loop_poly = np.repeat(np.arange(len(area)), total)
+        w = area[loop_poly]
+        sums = np.stack([np.bincount(loop_vert, w * face[loop_poly, c], minlength=nv)
+                         for c in range(3)], axis=1)
+        wsum = np.bincount(loop_vert, w, minlength=nv)
+        out.append(sums / np.where(wsum > 0, wsum, 1.0)[:, None])
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
 def seam_vertices(objects):
     """Per vertex (objects concatenated): whether it lies on a concave seam, another
     surface passing through it in front of its face, and whether it is enclosed (its
@@ -278,23 +305,24 @@ def seam_vertices(objects):
     return concave_seams(meshes), enclosed_vertices(meshes)
 
 
-def error_measures(values, ref, weight):
-    """Area-weighted RMS and max relative error per vertex, and the bias.
+def error_measures(values, ref, weight, relative=None):
+    """The field error ("err"), the bias ``sum w (ours - ref) / sum w ref`` over all
+    channels, and over the vertices ``relative`` (a mask, default all) the earlier
+    per-vertex relative error: its area-weighted RMS ("rel_rms") and max ("max")."""
+    from tools.lab.scoring import field_error, relative_errors
 
-    A vertex's relative error is |ours - ref| / |ref| of its RGB vectors (the
-    denominator at least ``REL_FLOOR`` of the mean |ref|); the bias is
-    ``sum w (ours - ref) / sum w ref`` over all channels.
-    """
-    norm = np.linalg.norm(ref, axis=1)
-    floor = REL_FLOOR * (weight * norm).sum() / weight.sum()
-    rel = np.linalg.norm(values - ref, axis=1) / np.maximum(norm, floor)
-    return {"rms": float(np.sqrt((weight * rel ** 2).sum() / weight.sum())),
-            "max": float(rel.max()),
-            "bias": float((weight[:, None] * (values - ref)).sum()
-                          / (weight[:, None] * ref).sum())}
+    out = {"err": field_error(values, ref, weight),
+           "bias": float((weight[:, None] * (values - ref)).sum()
+                         / (weight[:, None] * ref).sum())}
+    m = np.ones(len(weight), dtype=bool) if relative is None else relative
+    if m.any():
+        rel = relative_errors(values[m], ref[m], weight[m], REL_FLOOR)
+        out.update(rel_rms=float(np.sqrt((weight[m] * rel ** 2).sum() / weight[m].sum())),
+                   max=float(rel.max()))
+    return out
 
 
-def time_to_reach(runs, target, key="rms"):
+def time_to_reach(runs, target, key):
     """Seconds a side needs to reach error ``target``: log-log interpolation along its
     runs (in increasing time), None if none of them gets that low."""
     a = sorted(runs, key=lambda r: r["seconds"])
@@ -309,7 +337,7 @@ def time_to_reach(runs, target, key="rms"):
     return float(np.exp(np.log(ts[k - 1]) + f * np.log(ts[k] / ts[k - 1])))
 
 
-def speedups(cycles_runs, addon_runs, key="rms"):
+def speedups(cycles_runs, addon_runs, key):
     """Cycles' seconds over the add-on's at the same error, from both sides' runs.
 
     For each run of one side: its error, its seconds, the seconds the other side needs
@@ -469,6 +497,7 @@ def compare(context, objects, *, cycles_samples=(), reference_samples=None,
     if not keep_specular:
         lambertian_principled(materials)
     weight, emits, boundary, owner = vertex_weights(objects)
+    emitted = vertex_emission(objects)
     seam, enclosed = seam_vertices(objects)
     addon_meta, addon_arrays = addon_side(context, objects, rays, vertex_light=vertex_light,
                                           overrides=overrides, repeat=repeat,
@@ -483,8 +512,9 @@ def compare(context, objects, *, cycles_samples=(), reference_samples=None,
     meta = {"objects": [ob.name for ob in objects], **cycles_meta, **addon_meta,
             "settings": {"bounces": bounces, "keep_specular": keep_specular,
                          "rel_floor": REL_FLOOR}}
-    arrays = {"weight": weight, "emits": emits, "boundary": boundary, "owner": owner,
-              "seam": seam, "enclosed": enclosed, **cycles_arrays, **addon_arrays}
+    arrays = {"weight": weight, "emits": emits, "emitted": emitted, "boundary": boundary,
+              "owner": owner, "seam": seam, "enclosed": enclosed, **cycles_arrays,
+              **addon_arrays}
     return evaluate(meta, arrays)
 
 
@@ -506,85 +536,92 @@ def code_version():
             "modified": [line[3:] for line in status.splitlines()]}
 
 
-# Vertex sets scored, key suffix (none for "all"): the headline "off_seam" is every
-# vertex off the concave seams ("off_seam_lit": of those, the ones not darker than
-# REL_FLOOR of the mean); "every" is every vertex; "seam" the seams alone; "all"
-# and "interior" leave out the hidden vertices too, "interior" the mesh boundaries too.
-VERTEX_SETS = ("off_seam", "off_seam_lit", "every", "seam", "all", "interior")
-HEADLINE = "rms_off_seam"
-
-
-def _key(measure, set_name):
-    return measure if set_name == "all" else f"{measure}_{set_name}"
+# Vertex sets scored (the key suffix): the headline "off_seam" is every vertex off the
+# concave seams; "every" is every vertex, "seam" the seams alone, "interior" the
+# headline's vertices off the mesh boundaries too.
+VERTEX_SETS = ("off_seam", "every", "seam", "interior")
+# The field error off the seams; the earlier headline, the per-vertex relative RMS over
+# the same set without emitting and enclosed vertices, is "rel_rms_off_seam".
+HEADLINE = "err_off_seam"
+EARLIER_HEADLINE = "rel_rms_off_seam"
 
 
 def evaluate(meta, arrays):
     """Error measures of every run in ``meta`` from the raw ``arrays`` of ``compare``.
 
-    Vertices of emitting faces (Cycles' DIFFUSE pass has no emission) and enclosed ones
-    (``seam_vertices``: nearly all their rays hit back faces, under a box standing on
-    the floor; nobody sees them) are never scored.
-    The headline set, "off_seam", is every other vertex except those on concave seams
-    (``seam_vertices``: there Cycles' vertex bake starts its rays on the other surface
-    and leaks dark); "every" and "seam" are the secondary sets with and only with them.
-    "all" is the earlier rule: every non-emitting vertex (enclosed ones included) except
-    hidden ones, darker than ``REL_FLOOR`` of the mean in the reference; "interior" also
-    leaves out mesh-boundary vertices (the headline sets before the seam rule, kept as
-    they were to compare with earlier runs). A set without vertices is not scored.
+    Every vertex is scored in the field error ("err_<set>"): the add-on's values on
+    emitting faces less the emission it writes there (``arrays["emitted"]``: Cycles'
+    DIFFUSE pass has no emission), enclosed vertices (nearly all their rays hit back
+    faces: under a box standing on the floor) with what little light they hold. The
+    headline set, "off_seam", leaves out only the concave seams (``seam_vertices``:
+    there Cycles' vertex bake starts its rays on the other surface and leaks dark);
+    ``VERTEX_SETS`` lists the others. The per-vertex relative error ("rel_rms_<set>",
+    "max_<set>") leaves out emitting and enclosed vertices too, as it always did (a
+    ratio to no light means nothing). A set without light in the reference is not scored.
     """
     result = json.loads(json.dumps(meta))
     weight, refs = arrays["weight"], arrays["reference_runs"]
     ref = refs.mean(axis=0)
-    norm = np.linalg.norm(ref, axis=1)
-    scored = ~arrays["emits"] & ~arrays["enclosed"]
-    # The earlier sets' rule, unchanged: no enclosed test, hidden from the mean of the
-    # non-emitting vertices.
-    lit = ~arrays["emits"]
-    hidden = lit & (norm < REL_FLOOR * (weight * norm)[lit].sum() / weight[lit].sum())
-    seam = arrays["seam"]
-    keep = lit & ~hidden
-    sets = {"off_seam": scored & ~seam, "off_seam_lit": scored & keep & ~seam, "every": scored,
-            "seam": scored & seam, "all": keep, "interior": keep & ~arrays["boundary"]}
-    sets = {name: m for name, m in sets.items() if m.any()}
+    seam, boundary = arrays["seam"], arrays["boundary"]
+    every = np.ones(len(weight), dtype=bool)
+    sets = {"off_seam": ~seam, "every": every, "seam": seam, "interior": ~seam & ~boundary}
+    sets = {name: m for name, m in sets.items() if (ref[m] ** 2).sum() > 0}
+    relative = ~arrays["emits"] & ~arrays["enclosed"]
+
+    def measures(values, m):
+        return error_measures(values[m], ref[m], weight[m], relative[m])
+
     noise = {}
     if len(refs) > 1:
         # Spread of one run about the mean, scaled to the mean of all runs.
         for name, m in sets.items():
-            spread = [error_measures(v[m], ref[m], weight[m])["rms"] for v in refs]
+            spread = [measures(v, m)["err"] for v in refs]
             noise[name] = float(np.mean(spread) / np.sqrt(len(refs) - 1))
-    result["reference"]["noise_rms"] = noise
+    result["reference"]["noise"] = noise
+    result["reference"].pop("noise_rms", None)
     sides = [side for side in SIDES if f"{side}_values" in arrays and side in result]
+    emitted = arrays["emitted"]
+    reflected = {side: arrays[f"{side}_values"] - (0 if side == "cycles" else emitted)
+                 for side in sides}
     for side in sides:
-        for run, v in zip(result[side], arrays[f"{side}_values"]):
+        for run, v in zip(result[side], reflected[side]):
             for name, m in sets.items():
-                e = error_measures(v[m], ref[m], weight[m])
+                e = measures(v, m)
                 # Reference noise is independent of the run's error: remove it in quadrature.
-                e["rms_net"] = float(np.sqrt(max(e["rms"] ** 2 - noise.get(name, 0) ** 2, 0)))
-                run.update({_key(k, name): x for k, x in e.items()})
-    # Where the error is: per object, the last (largest) run of each side.
-    per_object = {}
-    for set_name in ("off_seam", "interior"):
-        per_object[set_name] = {}
-        for k, name in enumerate(result["objects"]):
-            m = sets.get(set_name, np.zeros_like(scored)) & (arrays["owner"] == k)
-            if m.any():
-                per_object[set_name][name] = {"vertices": int(m.sum()), **{
-                    side: error_measures(arrays[f"{side}_values"][-1][m], ref[m], weight[m])
-                    for side in sides if len(arrays[f"{side}_values"])}}
+                e["err_net"] = float(np.sqrt(max(e["err"] ** 2 - noise.get(name, 0) ** 2, 0)))
+                run.update({f"{k}_{name}": x for k, x in e.items()})
+    # Where the error is, off the seams: per object, the last (largest) run of each
+    # side, and its share of the squared error.
+    per_object, m0 = {}, sets.get("off_seam", np.zeros_like(seam))
+    for side in sides:
+        if len(reflected[side]):
+            d = reflected[side][-1] - ref
+            per_object.setdefault("_total", {})[side] = float(
+                (weight[m0] * (d[m0] ** 2).sum(axis=1)).sum())
+    for k, name in enumerate(result["objects"]):
+        m = m0 & (arrays["owner"] == k)
+        if not m.any() or not (ref[m] ** 2).sum() > 0:
+            continue
+        o = {"vertices": int(m.sum())}
+        for side in sides:
+            if len(reflected[side]):
+                v = reflected[side][-1]
+                share = (weight[m] * ((v[m] - ref[m]) ** 2).sum(axis=1)).sum()
+                o[side] = {**measures(v, m), "share_of_squared_error": float(
+                    share / per_object["_total"][side]) if per_object["_total"][side] else 0.0}
+        per_object[name] = o
+    per_object.pop("_total", None)
     counts = {f"vertices_{name}": int(sets[name].sum()) if name in sets else 0
               for name in VERTEX_SETS}
-    keys = [k for k in (HEADLINE, "rms_interior") if k.rpartition("rms_")[2] in sets]
+    keys = [k for k in (HEADLINE, EARLIER_HEADLINE)
+            if "off_seam" in sets and all(k in r for r in result["cycles"] + result["addon"])]
     speed = {f"speedup_{k}": speedups(result["cycles"], result["addon"], k) for k in keys}
     if "addon_per_patch" in sides:
         speed.update({f"speedup_{k}_per_patch": speedups(
             result["cycles"], result["addon_per_patch"], k) for k in keys})
-    result.update(vertices=int(keep.sum()), **counts,
-                  per_object_off_seam=per_object["off_seam"],
-                  per_object_interior=per_object["interior"],
-                  vertices_left_out_emitting=int(arrays["emits"].sum()),
-                  vertices_left_out_enclosed=int((arrays["enclosed"] & ~arrays["emits"]).sum()),
-                  vertices_left_out_hidden=int(hidden.sum()),
-                  speedup_rms=speedups(result["cycles"], result["addon"], "rms"),
+    result.update(vertices=len(weight), **counts, per_object_off_seam=per_object,
+                  vertices_emitting=int(arrays["emits"].sum()),
+                  vertices_enclosed=int(arrays["enclosed"].sum()),
                   **speed, arrays=arrays)
     return result
 
@@ -592,7 +629,7 @@ def evaluate(meta, arrays):
 def save(result, out_dir, label):
     """Write ``label``.json, ``label``.npz (raw values) and ``label``.png into ``out_dir``.
 
-    The plot has the headline error (RMS relative error off the concave seams) against
+    The plot has the headline error (the field error off the concave seams) against
     seconds, one curve for Cycles (samples) and one for the add-on (rays per patch).
     """
     from radiosity_addon.core.plot import save_line_plot
@@ -609,7 +646,7 @@ def save(result, out_dir, label):
                [r[HEADLINE] for r in result[key]]) for key in SIDES if key in result]
     save_line_plot(os.path.join(out_dir, f"{label}.png"), series,
                    title=f"{label} vs converged Cycles",
-                   xlabel="seconds", ylabel="RMS relative error (off concave seams)",
+                   xlabel="seconds", ylabel="field error (off concave seams)",
                    logy=True, logx=True)
 
 
@@ -619,12 +656,13 @@ def _cell(run, key, fmt):
 
 def markdown(result):
     """The runs of ``result`` as Markdown tables (for docs/accuracy.md): the runs, the
-    speed-ups at equal headline error, and the headline error and bias per object."""
-    cols = [("error", HEADLINE, ".4f"), ("net", "rms_net_off_seam", ".4f"),
-            ("max", "max_off_seam", ".3f"), ("bias", "bias_off_seam", "+.4f"),
-            ("not dark", "rms_off_seam_lit", ".4f"), ("every vertex", "rms_every", ".4f"),
-            ("seams only", "rms_seam", ".4f"),
-            ("interior", "rms_interior", ".4f"), ("all (not hidden)", "rms", ".4f")]
+    speed-ups at equal headline error, and the headline error per object with its
+    share of the squared error."""
+    cols = [("error", HEADLINE, ".4f"), ("net", "err_net_off_seam", ".4f"),
+            ("bias", "bias_off_seam", "+.4f"), ("every vertex", "err_every", ".4f"),
+            ("seams only", "err_seam", ".4f"), ("interior", "err_interior", ".4f"),
+            ("per-vertex relative RMS (earlier headline)", EARLIER_HEADLINE, ".4f"),
+            ("its max", "max_off_seam", ".3f")]
     rows = ["| run | seconds | " + " | ".join(c[0] for c in cols) + " |",
             "|---|---|" + "---|" * len(cols)]
     for side, key, unit in (("Cycles", "cycles", "samples"), ("add-on", "addon", "rays"),
@@ -645,11 +683,14 @@ def markdown(result):
     heads = {"cycles": f"Cycles {result['cycles'][-1]['samples']}" if result["cycles"]
              else "", "addon": "add-on", "addon_per_patch": "per patch"}
     rows += ["", "| object | vertices off seams | " + " | ".join(heads[s] for s in sides)
-             + " | add-on bias |", "|---|---|" + "---|" * (len(sides) + 1)]
+             + " | add-on: share of the squared error | add-on bias |",
+             "|---|---|" + "---|" * (len(sides) + 2)]
     for name, o in result.get("per_object_off_seam", {}).items():
-        cells = [f"{o[s]['rms']:.4f}" for s in sides]
-        bias = f"{o['addon']['bias']:+.4f}" if "addon" in o else "-"
-        rows.append(f"| {name} | {o['vertices']} | " + " | ".join(cells) + f" | {bias} |")
+        cells = [f"{o[s]['err']:.4f}" for s in sides if s in o]
+        a = o.get("addon")
+        rows.append(f"| {name} | {o['vertices']} | " + " | ".join(cells)
+                    + (f" | {a['share_of_squared_error']:.1%} | {a['bias']:+.4f} |" if a
+                       else " | - | - |"))
     return "\n".join(rows)
 
 
@@ -688,6 +729,7 @@ def rescore(objects, out_dir, label):
     arrays.setdefault("owner", vertex_weights(objects)[3])
     # From the geometry: the rules may have changed since the run was saved.
     arrays["seam"], arrays["enclosed"] = seam_vertices(objects)
+    arrays["emitted"] = vertex_emission(objects)
     keep = ("objects", "reference", "settings", "scene", "patch_size", "command",
             "cycles_from", "addon_settings", "addon_repeat", "code", *SIDES)
     result = evaluate({k: meta[k] for k in keep if k in meta}, arrays)
@@ -782,7 +824,7 @@ def main(argv=None):
     print(markdown(result))
     for row in result[f"speedup_{HEADLINE}"]:
         ratio = "not reached" if row["ratio"] is None else f"{row['ratio']:.1f}x"
-        print(f"{label}: {row['run']}: rms {row['error']:.4f} in {row['seconds']:.2f} s; "
+        print(f"{label}: {row['run']}: error {row['error']:.4f} in {row['seconds']:.2f} s; "
               f"the other side: {row['other_seconds']}; Cycles / add-on: {ratio}")
     return 0
 

@@ -46,8 +46,8 @@ def test_cycles_from_takes_the_saved_cycles_side(saved):
     for key in ("reference_runs", "cycles_values"):
         np.testing.assert_array_equal(arrays[key], first_arrays[key])
     assert second["reference"] == first["reference"]
-    assert [(r["samples"], r["seconds"], r["rms_interior"]) for r in second["cycles"]] == [
-        (r["samples"], r["seconds"], r["rms_interior"]) for r in first["cycles"]]
+    assert [(r["samples"], r["seconds"], r["err_interior"]) for r in second["cycles"]] == [
+        (r["samples"], r["seconds"], r["err_interior"]) for r in first["cycles"]]
     assert [r["rays"] for r in second["addon"]] == [16, 32]
     assert second["cycles_from"] == {"label": "first", "command": first["command"]}
     assert "--cycles-samples 4,16 --reference-samples 16" in first["command"]

@@ -1,11 +1,19 @@
-"""Which vertices the Cycles comparison scores: concave seams, from the geometry alone.
+"""How the Cycles comparison scores: the field error, and concave seams from the geometry.
+
+The headline error of ``blender_scripts/compare_cycles.py`` is the *field error*
+
+    e = sqrt( sum_v w_v |ours_v - ref_v|^2 / sum_v w_v |ref_v|^2 )
+
+over the RGB vectors of the vertices, w_v the vertex's share of the faces' area: the
+RMS error of the baked field relative to the field's RMS. A dark vertex weighs by its
+area like any other, so the error under a table counts as much light as it misses,
+not as a ratio to the little light there.
 
 A vertex lies on a *concave seam* when another surface passes through it in front of
 its face: a wall's foot on the floor, the floor's edge under a wall, a box side's
 bottom vertices on the floor it stands on, a leg through a slab. There a Cycles vertex
 bake's rays start on that other surface (and partly behind it), so its reference leaks
-dark; the add-on evaluates each corner a little inside its face. The headline error of
-``blender_scripts/compare_cycles.py`` is taken over every other vertex.
+dark; the add-on evaluates each corner a little inside its face. The headline error is taken over every other vertex.
 
 "Passes through" is a distance below ``tol`` from the vertex to a triangle that is not
 one of the vertex's own faces; "in front" is that the triangle reaches more than
@@ -16,8 +24,9 @@ top meets its side, which lies behind the top) is no seam.
 
 A vertex is *enclosed* when nearly every ray it sends over its hemisphere hits the back
 of a surface (the floor under a box that stands on it): nobody can see it, and both
-bakes are near zero there, where a relative error means nothing. Enclosed vertices are
-left out of every score; vertices that are merely dark are scored.
+bakes are near zero there, where a per-vertex relative error means nothing: they are
+left out of the per-vertex relative error (``relative_errors``) and kept in the field
+error, where they weigh what little light they hold.
 """
 
 from __future__ import annotations
@@ -31,6 +40,24 @@ SEAM_REACH = 1e-3
 # Hemisphere probes per vertex, and the share of them that must hit a back face.
 ENCLOSED_RAYS = 32
 ENCLOSED_SHARE = 0.9
+
+
+def field_error(values, ref, weight):
+    """The field error (module docstring) of ``values`` (n, 3) against ``ref`` (n, 3) with
+    weights ``weight`` (n,). Raises ValueError when ``ref`` is black there."""
+    den = float((weight * np.einsum("ij,ij->i", ref, ref)).sum())
+    if not den > 0:
+        raise ValueError("the reference is black on these vertices: no field error")
+    d = values - ref
+    return float(np.sqrt((weight * np.einsum("ij,ij->i", d, d)).sum() / den))
+
+
+def relative_errors(values, ref, weight, floor=0.01):
+    """Per vertex |ours - ref| / |ref| of the RGB vectors, the denominator at least
+    ``floor`` of the area-weighted mean |ref|: the earlier headline's measure."""
+    norm = np.linalg.norm(ref, axis=1)
+    least = floor * (weight * norm).sum() / weight.sum()
+    return np.linalg.norm(values - ref, axis=1) / np.maximum(norm, least)
 
 
 def triangulate(faces):
