@@ -6,8 +6,9 @@
 
 ``--scene`` is ``cornell`` (the built-in box), a key of ``example_scenes.SCENES``
 (``sun_room``, ``many_objects``, ``floor_<lamp>``) or of ``accuracy_scenes.SCENES``
-(``acc_window_table``, ``acc_lamps``, ``acc_sun_and_lamp``: the accuracy benchmark's)
-or a .blend file (its visible meshes). The same meshes are baked
+(``acc_window_table``, ``acc_lamps``, ``acc_sun_and_lamp``: the accuracy benchmark's),
+of ``contact_scenes.SCENES`` (``contact_sun``: for tuning the near-contact rule) or a
+.blend file (its visible meshes). The same meshes are baked
 
 - by the add-on, at each of ``--rays`` rays per patch, into a POINT colour attribute;
 - by Cycles: DIFFUSE bake with pass_filter {DIRECT, INDIRECT, COLOR} into a POINT
@@ -375,10 +376,12 @@ def build_scene(context, which, patch_size=None):
         from tools.lab.blender_scenes import build_cornell_box
 
         return build_cornell_box(bpy.context, patch_size or CORNELL_PATCH_SIZE)
-    from tools.lab import accuracy_scenes, example_scenes
+    from tools.lab import accuracy_scenes, contact_scenes, example_scenes
 
     if which in accuracy_scenes.SCENES:
         return accuracy_scenes.SCENES[which](bpy.context, patch_size)
+    if which in contact_scenes.SCENES:
+        return contact_scenes.SCENES[which](bpy.context, patch_size)
     return example_scenes.build(bpy.context, which, patch_size)
 
 

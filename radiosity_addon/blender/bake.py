@@ -256,8 +256,7 @@ class BakeJob:
             self.progress("gather at vertices", 0.0)
         self.vertex_light = pipeline.vertex_gather(
             self.patches, self.vertex_light, self.geometry, self.light, self.solution,
-            self.settings, self._reporter("gather at vertices"))  # the near-contact rule
-        # needs the emission per frame: adaptive bakes only, until daylight frames have it
+            self.settings, self._reporter("gather at vertices"))
         self.colours = pipeline.colours(self.patches, self.scene.objects, self.geometry,
                                         self.system, self.emission, self.solution,
                                         self.vertex_light, self.settings)

@@ -17,9 +17,8 @@ are stratified over its hemisphere while points stay independent.
 Near contact a patch's mean is wrong for the point a ray hits: under a box standing
 1 cm above a sunlit floor, the floor patch seen is half in the sun, and its mean leaks
 light under the box. With ``near`` (a ``NearContact``) a ray that hits a front closer
-than ``near.reach`` times the square root of that patch's area takes the radiance
-``near.radiance_at`` evaluates at the hit point itself (the direct light by shadow
-rays there), as a final gather with direct light recomputed at short hits does.
+than ``near.reach`` times the square root of that patch's area (``ShortHits``) takes the
+radiance ``near.radiance_at`` evaluates at the hit point itself (``core.contact``).
 """
 
 from __future__ import annotations
@@ -38,13 +37,48 @@ _BATCH_RAYS = 1 << 18
 
 @dataclass(frozen=True)
 class NearContact:
-    """The near-contact rule of a gather: ``radiance_at(points, normals, patch)`` gives
-    (m, 3) radiance at hit points on ``patch`` (m,), used for hits closer than
+    """The near-contact rule of a gather: ``radiance_at(points, normals, patch, rays)``
+    gives (m, 3) radiance at hit points on ``patch`` (m,), ``rays`` (m,) the gather's ray
+    index of each (point * K + ray, in increasing order), used for hits closer than
     ``reach`` times ``size`` (n,) of the patch hit."""
 
     radiance_at: Callable
     size: np.ndarray
-    reach: float = 0.25
+    reach: float
+
+
+class ShortHits:
+    """Finds a gather's short front hits: closer than ``reach`` times ``size`` (n,) of
+    the patch hit. The distance comes from the hit triangle's plane, which is cheaper
+    than Embree's full answer."""
+
+    def __init__(self, patches, caster, size, reach):
+        v = patches.vertices[patches.triangles]
+        nt = len(v)
+        # Per triangle, for one ``np.take`` per ray: its plane (twice-area normal c and
+        # c . v0, recentred) and the distance below which a hit is short. The last row,
+        # which a miss's index -1 picks, is never short.
+        table = np.zeros((nt + 1, 5), np.float32)
+        table[:nt, :3] = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        table[:nt, 3] = np.einsum("ij,ij->i", table[:nt, :3], v[:, 0] - caster.shift)
+        table[:nt, 4] = reach * np.asarray(size, dtype=np.float64)[patches.tri_patch]
+        table[nt, 4] = -np.inf
+        self.table, self.shift, self.n = table, caster.shift, patches.n
+
+    def find(self, prim, row, origins, dirs):
+        """(index of the ray in this batch, hit point in world coordinates (float64),
+        patch) of the short hits among rays from ``origins`` along ``dirs`` (caster
+        coordinates) that hit triangles ``prim`` and see rows ``row``."""
+        tab = np.take(self.table, prim, axis=0)
+        o, d = origins, dirs
+        num = tab[:, 3] - (tab[:, 0] * o[:, 0] + tab[:, 1] * o[:, 1] + tab[:, 2] * o[:, 2])
+        den = tab[:, 0] * d[:, 0] + tab[:, 1] * d[:, 1] + tab[:, 2] * d[:, 2]
+        # t = num / den < limit, with den < 0 on a front hit (the ray meets the normal).
+        with np.errstate(invalid="ignore"):
+            k = np.flatnonzero((num > tab[:, 4] * den) & (row < self.n))
+        t = num[k] / den[k]
+        x = (o[k] + t[:, None] * d[k]).astype(np.float64) + self.shift
+        return k, x, row[k]
 
 
 def gather_rays(patches, points, normals, caster, rays, seed):
@@ -108,7 +142,6 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         return H
     elevation, cos_sin, shift, frames, hits, lifted = gather_rays(patches, points, normals,
                                                                   caster, K, seed)
-    v = patches.vertices[patches.triangles]
     # Radiance by row: the patches', then a back side's (black), then the world's.
     table = np.vstack([radiance, np.zeros(3), world]).astype(np.float32)
     n = patches.n
@@ -121,17 +154,9 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         prim = caster.trace_local(origins, dirs)
         row = _row_seen(prim, dirs, hits, n)
         close = None
-        if near is not None:
-            # Short front hits: (ray, hit point in world coordinates, patch). The hit
-            # distance from the triangle's plane is cheaper than Embree's full answer.
-            front = np.flatnonzero(row < n)
-            tri = prim[front]
-            o, d = origins[front], dirs[front]
-            t = (plane[tri] - np.einsum("ij,ij->i", cross[tri], o)) / \
-                np.einsum("ij,ij->i", cross[tri], d)
-            k = np.flatnonzero(t < near.reach * size[row[front]])
-            close = (p0 * K + front[k], o[k] + t[k, None] * d[k] + caster.shift,
-                     row[front[k]])
+        if short is not None:
+            k, x, patch = short.find(prim, row, origins, dirs)
+            close = (p0 * K + k, x, patch)
         seen = table[row].reshape(p1 - p0, K, 3)
         # Summed by a (1 x K) by (K x 3) product per point (a sum over the middle axis
         # is several times slower).
@@ -140,21 +165,18 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     ones = np.ones((1, K), np.float32)
     # At least two batches per thread, or a small gather runs on one core.
     step = max(1, min(_BATCH_RAYS // K, -(-m // (2 * caster.threads))))
-    if near is not None:
-        size = np.asarray(near.size, dtype=np.float32)
-        cross = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]).astype(np.float32)
-        plane = np.einsum("ij,ij->i", cross, (v[:, 0] - caster.shift).astype(np.float32))
-    short = []
+    short = None if near is None else ShortHits(patches, caster, near.size, near.reach)
+    found = []
     for p0, p1, total, close in caster.map(batch, range(0, m, step)):
         H[p0:p1] = total.astype(np.float64) * (np.pi / K)
         if close is not None and len(close[0]):
-            short.append(close)
+            found.append(close)
         if progress is not None:
             progress(p1 / m)
-    if short:
-        # Evaluated here, not in the batches: its shadow rays use the caster's threads.
-        ray, x, patch = (np.concatenate(a) for a in zip(*short))
-        L = near.radiance_at(x.astype(np.float64), patches.normal[patch], patch)
+    if found:
+        # Evaluated here, not in the batches: its rays use the caster's threads.
+        ray, x, patch = (np.concatenate(a) for a in zip(*found))
+        L = near.radiance_at(x, patches.normal[patch], patch, ray)
         np.add.at(H, ray // K, (L - table[patch]) * (np.pi / K))
     return H
 

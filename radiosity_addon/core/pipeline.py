@@ -26,9 +26,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import formfactors, probes
+from .contact import FrameLight, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
-from .gather import NearContact, gather_irradiance
+from .gather import gather_irradiance
 from .history import max_unshot_power
 from .lamps import direct_irradiance, irradiance_at
 from .raycast import RayCaster
@@ -425,46 +426,29 @@ def vertex_direct(patches, objects, geometry, light, settings, *, samples=None, 
 
 
 def vertex_gather(patches, vertex_light, geometry, light, solution, settings, progress=None,
-                  *, emission_=None, rays=None, seed=None):
+                  *, rays=None, seed=None, near=True):
     """``vertex_light`` with the light of the other surfaces and a uniform world gathered
     at its corners (``indirect_at_vertices``).
 
     A ray takes the reflected part B1 of the patch whose front it hits (the emitters'
     own light is in the direct term, by shadow rays), nothing from a back side, the
-    world's radiance when it leaves the scene. With ``emission_`` (the ``Emission``
-    solved with) a ray hitting a patch nearer than half its size takes the direct light
-    of lamps and emitters at the hit point instead of the patch's mean (``near_contact``).
-    ``rays`` and ``seed`` default to the settings'.
+    world's radiance when it leaves the scene; with ``near`` a ray hitting a patch
+    nearer than its size (the square root of its area) takes the light at the hit point
+    instead of the patch's mean (``core.contact``: no leaks at near contact). ``rays`` and ``seed``
+    default to the settings'.
     """
     if vertex_light is None or not settings.indirect_at_vertices:
         return vertex_light
     K = rays or settings.gather_rays
     seed = settings.seed if seed is None else seed
     world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
-    # One shadow sample per lamp at each short hit: the gather averages its many rays.
-    near = None if emission_ is None else near_contact(patches, geometry, light, emission_,
-                                                       solution, samples=1, seed=seed)
+    reflected = np.maximum(solution.reflected, 0.0)
+    rule = (near_contact(patches, geometry.caster, light.lamps, reflected, world, rays=K,
+                         seed=seed) if near else None)
     H = gather_irradiance(vertex_light.points, vertex_light.normals, patches, geometry.caster,
-                          np.maximum(solution.reflected, 0.0), world, rays=K,
-                          seed=seed, progress=progress, near=near)
+                          reflected, world, rays=K, seed=seed, progress=progress, near=rule)
     return replace(vertex_light, indirect=H,
                    sources={**vertex_light.sources, "vertex_gather_rays": K})
-
-
-def near_contact(patches, geometry, light, emission_, solution, *, samples, seed=0):
-    """The gather's ``NearContact``: at a short hit on patch j the radiance
-    B1_j - rho_j H_j / pi + rho_j H(x) / pi, with H the shadow-rayed direct irradiance
-    (lamps and emitters) of the patch's mean and at the hit point x."""
-    rho, caster = patches.rho, geometry.caster
-    own = solution.reflected - rho * emission_.shadow_rayed / np.pi
-
-    def radiance_at(points, normals, patch):
-        H = (irradiance_at(points, normals, caster, light.lamps, samples=samples, seed=seed + 1)
-             + emitter_irradiance_at(points, normals, patches, caster, samples=samples,
-                                     seed=seed + 1))
-        return np.maximum(own[patch] + rho[patch] * H / np.pi, 0.0)
-
-    return NearContact(radiance_at, np.sqrt(patches.area))
 
 
 # -- colours -----------------------------------------------------------------------
@@ -579,8 +563,7 @@ def _level(patches, objects, light, settings, geometry, boost, progress):
     for seed in (settings.seed, settings.seed + 1):
         vl = vertex_direct(patches, objects, geometry, light, settings, samples=N, seed=seed)
         vl = vertex_gather(patches, vl, geometry, light, sol, settings,
-                           lambda f: say("gather at vertices", f), emission_=em, rays=K,
-                           seed=seed)
+                           lambda f: say("gather at vertices", f), rays=K, seed=seed)
         halves.append(vl)
     vl = halves[0]
     if vl is not None:
@@ -745,7 +728,9 @@ class GatherMatrix:
     """The final gather of ``m`` corners as a sparse matrix by rows (pi / K a ray,
     duplicates summed): corner i takes ``weight[t]`` times the radiance of column
     ``column[t]`` for t in ``indptr[i]:indptr[i + 1]``; columns below ``n`` are
-    patches (their front was hit), column ``n + k`` sky bin k (the ray escaped)."""
+    patches (their front was hit), column ``n + k`` sky bin k (the ray escaped).
+    ``short``: the rays' short hits (ray index, hit point, patch), when asked for
+    (``gather_matrix``)."""
 
     m: int
     n: int
@@ -753,6 +738,7 @@ class GatherMatrix:
     column: np.ndarray
     weight: np.ndarray
     rays: int
+    short: tuple = None
 
     def irradiance(self, reflected, sky=None) -> np.ndarray:
         """(m, 3) irradiance from the patches' ``reflected`` radiance B1 (n, 3; the
@@ -777,9 +763,11 @@ class GatherMatrix:
         return H * full[:, None]
 
 
-def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=None):
+def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=None,
+                  short=None):
     """``GatherMatrix`` of the final gather at ``points``: the rays of
-    ``gather.gather_irradiance`` (same lattice, shifts and seed), their hits kept."""
+    ``gather.gather_irradiance`` (same lattice, shifts and seed), their hits kept, and
+    the short hits that ``short`` (a ``gather.ShortHits``) finds."""
     from .gather import _BATCH_RAYS, _directions, _row_seen, gather_rays
     from .skydirs import bin_index
 
@@ -793,28 +781,38 @@ def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=No
     def batch(p0):
         p1 = min(m, p0 + step)
         dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
-        prim = caster.trace_local(np.repeat(lifted[p0:p1], K, axis=0), dirs)
+        origins = np.repeat(lifted[p0:p1], K, axis=0)
+        prim = caster.trace_local(origins, dirs)
         col = _row_seen(prim, dirs, hits, n).astype(np.int64)
+        close = None
+        if short is not None:
+            k, x, patch = short.find(prim, col, origins, dirs)
+            close = (p0 * K + k, x, patch)
         escaped = col == n + 1
         col[escaped] = n + bin_index(dirs[escaped])
         keep = col != n  # a back side: black
         key = np.repeat(np.arange(p0, p1, dtype=np.int64), K)[keep] * width + col[keep]
         key, count = np.unique(key, return_counts=True)
-        return p1, key, count
+        return p1, key, count, close
 
     step = max(1, min(_BATCH_RAYS // K, -(-m // (2 * caster.threads)))) if m else 1
-    keys, counts = [], []
-    for p1, key, count in caster.map(batch, range(0, m, step)):
+    keys, counts, found = [], [], []
+    for p1, key, count, close in caster.map(batch, range(0, m, step)):
         keys.append(key)
         counts.append(count)
+        found.append(close)
         if progress is not None:
             progress(p1 / m)
     key = np.concatenate(keys) if keys else np.zeros(0, np.int64)
     count = np.concatenate(counts) if counts else np.zeros(0, np.int64)
     row, col = np.divmod(key, width)  # sorted by row: batches in order, keys sorted
     indptr = np.searchsorted(row, np.arange(m + 1))
+    hit = None
+    if short is not None:
+        hit = (tuple(np.concatenate(a) for a in zip(*found)) if found else
+               (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64)))
     return GatherMatrix(m, n, indptr, col.astype(np.int32),
-                        (count * (np.pi / K)).astype(np.float32), K)
+                        (count * (np.pi / K)).astype(np.float32), K, hit)
 
 
 class FrameCorners:
@@ -831,12 +829,16 @@ class FrameCorners:
         self.objects = [o for o in objects if o.writable]
         self.mappings = {o.name: corner_mapping(patches, o, geometry) for o in self.objects}
         self.vertex_light = vertex_direct(patches, self.objects, geometry, Light(), settings)
-        self.gather = None
+        self.gather = self.contact = None
         if self.vertex_light is not None and settings.indirect_at_vertices:
+            caster = geometry.caster
             self.gather = gather_matrix(patches, self.vertex_light.points,
-                                        self.vertex_light.normals, geometry.caster,
+                                        self.vertex_light.normals, caster,
                                         rays=settings.gather_rays, seed=settings.seed,
-                                        progress=progress)
+                                        progress=progress,
+                                        short=short_hits(patches, caster))
+            self.contact = FrameLight(patches, caster, self.gather.m, self.gather.short,
+                                      rays=self.gather.rays, seed=settings.seed)
 
     def light(self, light, reflected, samples=None) -> VertexLight:
         """``VertexLight`` of one frame: ``light`` (a ``Light``) and its solved B1;
@@ -853,8 +855,10 @@ class FrameCorners:
             direct = lamps if direct is None else direct + lamps
         if direct is None:
             direct = np.zeros((len(vl.points), 3))
-        indirect = (None if self.gather is None
-                    else self.gather.irradiance(reflected, light.sky))
+        indirect = None
+        if self.gather is not None:
+            indirect = (self.gather.irradiance(reflected, light.sky)
+                        + self.contact.irradiance(light.lamps, reflected, light.sky))
         return VertexLight(vl.frames, direct, indirect, vl.sources)
 
     def colours(self, emission_, reflected, irradiance, vertex_light):

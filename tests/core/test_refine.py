@@ -69,7 +69,8 @@ def test_gather_near_contact_keeps_the_box_bottom_dark():
     vl = pipeline.vertex_direct(coarse, meshes, g, light, SETTINGS)
     leaky = pipeline.written_corners(pipeline.colours(
         coarse, meshes, g, sys_, em, sol,
-        pipeline.vertex_gather(coarse, vl, g, light, sol, SETTINGS), SETTINGS))[0]
+        pipeline.vertex_gather(coarse, vl, g, light, sol, SETTINGS, near=False),
+        SETTINGS))[0]
     bottom = slice(4 * meshes[0].patches, 4 * meshes[0].patches + 4)  # its four corners
     ours = refine.corner_error(C[bottom], R[bottom], w[bottom])
     leak = refine.corner_error(leaky[bottom], R[bottom], w[bottom])

@@ -1,0 +1,178 @@
+"""Near contact without leaks: the light at a gather's short hits, from the hit point.
+
+A final-gather ray from under a table standing 1 cm above a sunlit floor hits the
+floor a few centimetres away. The floor patch's mean radiance there is half in the
+sun and holds the light bounced onto the open floor, so taking it leaks light under
+the table. A ray that hits a front closer than ``REACH`` times the square root of the
+hit patch's area (``gather.ShortHits``) takes instead the radiance at the hit point x
+itself, as a final gather with direct light recomputed at short hits does:
+
+    L(x) = rho / pi * ( E_direct(x) + pi * mean over s of L_s ),
+
+E_direct the lamps' and emitters' light at x by shadow rays (one sample each: the
+gather averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
+cosine-distributed rays from x (one is enough for the same reason): the mean B1 of the patch hit, the sky for a ray that
+escapes, black on a back side, and for a secondary hit that is itself short only
+rho / pi * E_direct at that point (the light arriving there after more than one bounce
+inside the gap is left out). Both the table's bottom and the floor under it then see
+the gap, not the open room.
+
+Everything after the rays is linear in the patches' B1, the sky and the direct light at
+the points: ``ContactPoints`` keeps the rays' outcomes, so a daylight frame traces only
+the lamps' shadow rays at the points and takes the same light a still bake would.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .emitters import emitter_irradiance_at
+from .gather import _BATCH_RAYS, NearContact, ShortHits, _directions, _row_seen, gather_rays
+from .lamps import irradiance_at
+from .skydirs import NBINS, bin_index
+
+# A hit closer than this times the square root of the hit patch's area is short.
+REACH = 1.0
+# Secondary rays per short hit.
+SECONDARY_RAYS = 1
+
+
+@dataclass(frozen=True)
+class ContactPoints:
+    """The short hits of a gather of ``rays`` rays per point: gather ray index ``ray``
+    (s,), hit ``points`` (s, 3) on ``patch`` (s,); the outcome ``column`` (s S,) of the
+    ``secondary`` rays of each (a patch j < n, n + a sky bin, n + NBINS + q the q-th
+    secondary short hit, -1 black) and those hits' ``inner_points`` (q, 3) on
+    ``inner_patch`` (q,)."""
+
+    rays: int
+    ray: np.ndarray
+    points: np.ndarray
+    patch: np.ndarray
+    secondary: int
+    column: np.ndarray
+    inner_points: np.ndarray
+    inner_patch: np.ndarray
+
+    def lit(self, patches):
+        """Where the direct light is needed: (points (s + q, 3), their normals)."""
+        patch = np.concatenate([self.patch, self.inner_patch])
+        return np.concatenate([self.points, self.inner_points]), patches.normal[patch]
+
+
+def short_hits(patches, caster, reach=REACH):
+    """The gather's ``ShortHits`` finder of this rule."""
+    return ShortHits(patches, caster, np.sqrt(patches.area), reach)
+
+
+def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECONDARY_RAYS,
+                   seed=0, reach=REACH) -> ContactPoints:
+    """Trace the ``secondary`` rays of the short hits (``ray``, in increasing order,
+    ``points``, ``patch``) of a gather of ``rays`` rays per point and keep their outcomes."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    s, S, n = len(ray), max(1, int(secondary)), patches.n
+    if s == 0:
+        return ContactPoints(rays, ray, points, patch, S, np.zeros(0, np.int64),
+                             np.zeros((0, 3)), np.zeros(0, np.int64))
+    elevation, cos_sin, shift, frames, hits, lifted = gather_rays(
+        patches, points, patches.normal[patch], caster, S, seed)
+    short = ShortHits(patches, caster, np.sqrt(patches.area), reach)
+
+    def batch(p0):
+        p1 = min(s, p0 + step)
+        dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
+        origins = np.repeat(lifted[p0:p1], S, axis=0)
+        prim = caster.trace_local(origins, dirs)
+        col = _row_seen(prim, dirs, hits, n).astype(np.int64)
+        k, x, inner = short.find(prim, col, origins, dirs)
+        escaped = col == n + 1
+        col[escaped] = n + bin_index(dirs[escaped])
+        col[col == n] = -1  # a back side: black
+        return p0, col, k, x, inner
+
+    step = max(1, min(_BATCH_RAYS // S, -(-s // (2 * caster.threads))))
+    cols, xs, inners = [], [], []
+    count = 0
+    for p0, col, k, x, inner in caster.map(batch, range(0, s, step)):
+        col[k] = n + NBINS + count + np.arange(len(k))
+        count += len(k)
+        cols.append(col)
+        xs.append(x)
+        inners.append(inner)
+    return ContactPoints(rays, ray, points, patch, S, np.concatenate(cols),
+                         np.concatenate(xs).reshape(-1, 3), np.concatenate(inners))
+
+
+def lamp_light(cp, patches, caster, lamps, *, samples=1, seed=0):
+    """(s + q, 3) direct irradiance of ``lamps`` at the points of ``cp`` (``lit``)."""
+    x, normal = cp.lit(patches)
+    return irradiance_at(x, normal, caster, lamps, samples=samples, seed=seed)
+
+
+def emitter_light(cp, patches, caster, *, samples=1, seed=0):
+    """(s + q, 3) direct irradiance of the emissive patches at the points of ``cp``."""
+    x, normal = cp.lit(patches)
+    if not patches.emission.any():
+        return np.zeros((len(x), 3))
+    return emitter_irradiance_at(x, normal, patches, caster, samples=samples, seed=seed)
+
+
+def radiance(cp, patches, reflected, sky, direct):
+    """(s, 3) radiance at the short hits of ``cp`` (module docstring) from the patches'
+    ``reflected`` B1 (n, 3), a ``sky`` (None, uniform (3,) or per bin (NBINS, 3)) and
+    the ``direct`` irradiance (s + q, 3) at the points (``lamp_light`` +
+    ``emitter_light``)."""
+    rho, s = patches.rho, len(cp.patch)
+    sky = np.zeros(3) if sky is None else np.asarray(sky, dtype=np.float64)
+    inner = rho[cp.inner_patch] * direct[s:] / np.pi
+    # By column: the patches' B1, the sky bins, the secondary short hits, black last.
+    table = np.vstack([np.maximum(reflected, 0.0), np.broadcast_to(sky, (NBINS, 3)),
+                       inner, np.zeros((1, 3))])
+    seen = table[cp.column].reshape(s, cp.secondary, 3).mean(axis=1)
+    return np.maximum(rho[cp.patch] * (direct[:s] / np.pi + seen), 0.0)
+
+
+def irradiance(cp, m, patches, reflected, sky, direct):
+    """(m, 3) what the rule changes in a gather of ``m`` points whose rays took the
+    patch means B1 at the short hits of ``cp``: (pi / K) (L(x) - B1) per short hit."""
+    L = radiance(cp, patches, reflected, sky, direct)
+    change = (L - np.maximum(reflected, 0.0)[cp.patch]) * (np.pi / cp.rays)
+    point = cp.ray // cp.rays
+    return np.stack([np.bincount(point, change[:, c], minlength=m) for c in range(3)], axis=1)
+
+
+def near_contact(patches, caster, lamps, reflected, sky, *, rays, seed=0, reach=REACH):
+    """The still gather's ``NearContact`` (``gather.gather_irradiance(near=...)``) for
+    ``rays`` rays per point: the light of ``lamps``, the emissive patches, the patches'
+    ``reflected`` B1 and ``sky`` at the short hits, with the same rays and shadow rays
+    as a daylight frame's (``FrameLight``)."""
+
+    def radiance_at(points, normals, patch, ray):
+        cp = contact_points(patches, caster, ray, rays, points, patch, seed=seed + 3,
+                            reach=reach)
+        direct = (emitter_light(cp, patches, caster, seed=seed + 1)
+                  + lamp_light(cp, patches, caster, lamps, seed=seed + 1))
+        return radiance(cp, patches, reflected, sky, direct)
+
+    return NearContact(radiance_at, np.sqrt(patches.area), reach)
+
+
+class FrameLight:
+    """The rule for daylight frames: the short hits of a ``GatherMatrix``'s rays traced
+    once (``contact_points``, the emitters' light at them), then per frame the lamps'
+    shadow rays and one linear step (``irradiance``)."""
+
+    def __init__(self, patches, caster, m, short, *, rays, seed=0, reach=REACH):
+        self.patches, self.caster, self.m, self.seed = patches, caster, m, seed
+        ray, points, patch = short
+        self.points = contact_points(patches, caster, ray, rays, points, patch,
+                                     seed=seed + 3, reach=reach)
+        self.emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
+
+    def irradiance(self, lamps, reflected, sky):
+        """(m, 3) the rule's change to the frame's gathered light (``irradiance``)."""
+        direct = self.emitters + lamp_light(self.points, self.patches, self.caster, lamps,
+                                            seed=self.seed + 1)
+        return irradiance(self.points, self.m, self.patches, reflected, sky, direct)
