@@ -5,9 +5,10 @@ For each scene of ``tools/lab/accuracy_scenes.py`` (objects 1 cm above the floor
 cylinder, area and point lamps, coloured walls):
 
 - the converged Cycles reference (DIFFUSE bake, Direct + Indirect + Color, the mean of
-  two seeds; its noise from their spread) and Cycles' runs at increasing samples come
-  from the saved comparison ``--refs``/<scene> (made by ``compare_cycles.py``, the
-  command is recorded there); ``--cycles-samples`` re-bakes Cycles' runs in this run;
+  two seeds; its noise from their spread) comes from the saved comparison
+  ``--refs``/<scene> (made by ``compare_cycles.py``, the command is recorded there);
+  Cycles' runs at ``--cycles-samples`` (default 16, 64, 256, 1024) are baked and timed
+  in this run, beside the add-on's (``--saved-cycles`` takes the saved ones instead);
 - the add-on bakes each variant: its default settings, other rays per patch, faces
   subdivided into smaller patches, and ``error_target`` 0.05 / 0.03 / 0.02 when the
   add-on has that setting.
@@ -24,7 +25,8 @@ Writes ``accuracy.json`` and ``accuracy_<scene>.png`` (headline error against se
 Cycles and the add-on) to ``--out``.
 
 Run: ``make bench-accuracy`` or
-``python benchmarks/bench_accuracy.py --out out/bench [--scenes a,b] [--cycles-samples 16,64]``.
+``python benchmarks/bench_accuracy.py --out out/bench [--scenes a,b] [--cycles-samples 16,64]
+[--saved-cycles]``.
 """
 
 from __future__ import annotations
@@ -178,9 +180,14 @@ def main(argv=None):
     parser.add_argument("--refs", default=DEFAULT_REFS,
                         help="directory of the saved Cycles sides (<scene>.json + .npz)")
     parser.add_argument("--scenes", default=",".join(SCENES))
-    parser.add_argument("--cycles-samples", type=cc._ints, default=None,
-                        help="re-bake Cycles' runs at these samples in this run")
+    parser.add_argument("--cycles-samples", type=cc._ints, default=[16, 64, 256, 1024],
+                        help="Cycles' runs, baked and timed in this run (default "
+                             "16,64,256,1024)")
+    parser.add_argument("--saved-cycles", action="store_true",
+                        help="take Cycles' runs from the saved comparisons instead")
     args = parser.parse_args(argv)
+    if args.saved_cycles:
+        args.cycles_samples = None
     scenes = [s for s in args.scenes.split(",") if s]
     unknown = [s for s in scenes if s not in SCENES]
     if unknown:

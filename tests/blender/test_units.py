@@ -27,7 +27,7 @@ def _bias(context, objects, rays, samples):
     result = compare_cycles.compare(context, objects, cycles_samples=[],
                                     reference_samples=samples, rays=(rays,),
                                     progress=lambda *a: None)
-    return result["addon"][0]["bias"]
+    return result["addon"][0]["bias_every"]
 
 
 @pytest.mark.parametrize("lamp", sorted(example_scenes.FLOOR_LAMPS))
