@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import formfactors, probes
-from .contact import FrameLight, near_contact, short_hits
+from .contact import FrameLight, cap_share, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
 from .gather import gather_irradiance
@@ -426,7 +426,7 @@ def vertex_direct(patches, objects, geometry, light, settings, *, samples=None, 
 
 
 def vertex_gather(patches, vertex_light, geometry, light, solution, settings, progress=None,
-                  *, rays=None, seed=None, near=True):
+                  *, rays=None, seed=None, near=True, share=None):
     """``vertex_light`` with the light of the other surfaces and a uniform world gathered
     at its corners (``indirect_at_vertices``).
 
@@ -434,8 +434,9 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
     own light is in the direct term, by shadow rays), nothing from a back side, the
     world's radiance when it leaves the scene; with ``near`` a ray hitting a patch
     nearer than its size (the square root of its area) takes the light at the hit point
-    instead of the patch's mean (``core.contact``: no leaks at near contact). ``rays`` and ``seed``
-    default to the settings'.
+    instead of the patch's mean (``core.contact``: no leaks at near contact), for at
+    most ``share`` of a corner's rays (default ``contact.cap_share``; 1 evaluates every
+    short hit, as a reference should). ``rays`` and ``seed`` default to the settings'.
     """
     if vertex_light is None or not settings.indirect_at_vertices:
         return vertex_light
@@ -444,7 +445,7 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
     world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
     reflected = np.maximum(solution.reflected, 0.0)
     rule = (near_contact(patches, geometry.caster, light.lamps, reflected, world, rays=K,
-                         seed=seed) if near else None)
+                         seed=seed, share=share or cap_share(settings)) if near else None)
     H = gather_irradiance(vertex_light.points, vertex_light.normals, patches, geometry.caster,
                           reflected, world, rays=K, seed=seed, progress=progress, near=rule)
     return replace(vertex_light, indirect=H,
@@ -838,7 +839,8 @@ class FrameCorners:
                                         progress=progress,
                                         short=short_hits(patches, caster))
             self.contact = FrameLight(patches, caster, self.gather.m, self.gather.short,
-                                      rays=self.gather.rays, seed=settings.seed)
+                                      rays=self.gather.rays, seed=settings.seed,
+                                      share=cap_share(settings))
 
     def light(self, light, reflected, samples=None) -> VertexLight:
         """``VertexLight`` of one frame: ``light`` (a ``Light``) and its solved B1;
