@@ -11,11 +11,13 @@ itself, as a final gather with direct light recomputed at short hits does:
 
 E_direct the lamps' and emitters' light at x by shadow rays (one sample each: the
 gather averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
-cosine-distributed rays from x (one is enough for the same reason): the mean B1 of the patch hit, the sky for a ray that
-escapes, black on a back side, and for a secondary hit that is itself short only
-rho / pi * E_direct at that point (the light arriving there after more than one bounce
-inside the gap is left out). Both the table's bottom and the floor under it then see
-the gap, not the open room.
+cosine-distributed rays from x (one is enough for the same reason): the mean B1 of
+the patch hit, the sky for a ray that escapes, black on a back side, and at a hit y
+that is itself short L(y), by the same rule, ``BOUNCES`` levels deep; at the last
+level a short hit takes only rho / pi * E_direct. Under a table both its bottom and
+the floor under it then see the gap, not the open room, while in a concave corner
+(where a wall meets the ceiling) the second level's rays leave the corner and bring
+back the light bounced into it.
 
 Everything after the rays is linear in the patches' B1, the sky and the direct light at
 the points: ``ContactPoints`` keeps the rays' outcomes, so a daylight frame traces only
@@ -37,6 +39,9 @@ from .skydirs import NBINS, bin_index
 REACH = 1.0
 # Secondary rays per short hit.
 SECONDARY_RAYS = 1
+# Levels of short hits that trace secondary rays; below them a short hit takes only
+# its direct light.
+BOUNCES = 2
 # Short hits per gather point whose light is evaluated in a bake without refinement,
 # at most, as a share of its rays: each stands for the point's others alike
 # (``thinned``), which bounds the rule's cost where most rays are short (a seam, under
@@ -45,30 +50,49 @@ CAP_SHARE = 1 / 16
 
 
 @dataclass(frozen=True)
+class Bounce:
+    """Short hits at one level: ``points`` (p, 3) on ``patch`` (p,); the outcome
+    ``column`` (p S,) of their ``secondary`` rays (a patch j < n, n + a sky bin,
+    n + NBINS + q the q-th short hit of ``next``, -1 black) and ``next``, the
+    ``Bounce`` of those short hits; at the last level ``column`` and ``next`` are None
+    (only the direct light is taken)."""
+
+    points: np.ndarray
+    patch: np.ndarray
+    column: np.ndarray = None
+    next: "Bounce" = None
+
+    def levels(self):
+        b = self
+        while b is not None:
+            yield b
+            b = b.next
+
+
+@dataclass(frozen=True)
 class ContactPoints:
     """The short hits of a gather of ``rays`` rays per point whose light is evaluated:
     their index ``kept`` (s,) among the gather's short hits, gather ray index ``ray``
-    (s,), ``weight`` (s,) (how many of the point's short hits each stands for), hit
-    ``points`` (s, 3) on ``patch`` (s,); the outcome ``column`` (s S,) of the
-    ``secondary`` rays of each (a patch j < n, n + a sky bin, n + NBINS + q the q-th
-    secondary short hit, -1 black) and those hits' ``inner_points`` (q, 3) on
-    ``inner_patch`` (q,)."""
+    (s,), ``weight`` (s,) (how many of the point's short hits each stands for), and
+    ``first``, the ``Bounce`` of their points, ``secondary`` rays each."""
 
     rays: int
     kept: np.ndarray
     ray: np.ndarray
     weight: np.ndarray
-    points: np.ndarray
-    patch: np.ndarray
     secondary: int
-    column: np.ndarray
-    inner_points: np.ndarray
-    inner_patch: np.ndarray
+    first: Bounce
+
+    @property
+    def patch(self):
+        return self.first.patch
 
     def lit(self, patches):
-        """Where the direct light is needed: (points (s + q, 3), their normals)."""
-        patch = np.concatenate([self.patch, self.inner_patch])
-        return np.concatenate([self.points, self.inner_points]), patches.normal[patch]
+        """Where the direct light is needed, every level's points in turn: (points,
+        their normals)."""
+        levels = list(self.first.levels())
+        patch = np.concatenate([b.patch for b in levels])
+        return np.concatenate([b.points for b in levels]), patches.normal[patch]
 
 
 def short_hits(patches, caster, reach=REACH):
@@ -99,20 +123,36 @@ def thinned(ray, rays, cap):
 
 
 def contact_points(patches, caster, ray, rays, points, patch, *, share=1.0,
-                   secondary=SECONDARY_RAYS, seed=0, reach=REACH) -> ContactPoints:
+                   secondary=SECONDARY_RAYS, bounces=BOUNCES, seed=0,
+                   reach=REACH) -> ContactPoints:
     """Trace the ``secondary`` rays of the short hits (``ray``, in increasing order,
     ``points``, ``patch``) of a gather of ``rays`` rays per point, ``thinned`` to
-    ``share`` of the rays a point, and keep their outcomes."""
+    ``share`` of the rays a point, ``bounces`` levels deep, and keep their outcomes."""
     kept, weight = thinned(np.asarray(ray), rays, max(1, int(np.ceil(share * rays))))
     ray, patch = np.asarray(ray)[kept], np.asarray(patch)[kept]
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)[kept]
-    s, S, n = len(ray), max(1, int(secondary)), patches.n
+    S = max(1, int(secondary))
+    short = short_hits(patches, caster, reach)
+    levels = [(points, patch)]
+    columns = []
+    for level in range(bounces):
+        column, inner = _secondary(patches, caster, *levels[-1], S, seed + level, short)
+        columns.append(column)
+        levels.append(inner)
+    first = Bounce(*levels[-1])
+    for (p, j), column in zip(levels[-2::-1], columns[::-1]):
+        first = Bounce(p, j, column, first)
+    return ContactPoints(rays, kept, ray, weight, S, first)
+
+
+def _secondary(patches, caster, points, patch, S, seed, short):
+    """The outcome column (p S,) of ``S`` rays from each of ``points`` on ``patch``
+    (``Bounce``), and their short hits (points (q, 3), patch (q,))."""
+    s, n = len(patch), patches.n
     if s == 0:
-        return ContactPoints(rays, kept, ray, weight, points, patch, S,
-                             np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64))
+        return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
     elevation, cos_sin, shift, frames, hits, lifted = gather_rays(
         patches, points, patches.normal[patch], caster, S, seed)
-    short = ShortHits(patches, caster, np.sqrt(patches.area), reach)
 
     def batch(p0):
         p1 = min(s, p0 + step)
@@ -124,19 +164,18 @@ def contact_points(patches, caster, ray, rays, points, patch, *, share=1.0,
         escaped = col == n + 1
         col[escaped] = n + bin_index(dirs[escaped])
         col[col == n] = -1  # a back side: black
-        return p0, col, k, x, inner
+        return col, k, x, inner
 
     step = max(1, min(_BATCH_RAYS // S, -(-s // (2 * caster.threads))))
     cols, xs, inners = [], [], []
     count = 0
-    for p0, col, k, x, inner in caster.map(batch, range(0, s, step)):
+    for col, k, x, inner in caster.map(batch, range(0, s, step)):
         col[k] = n + NBINS + count + np.arange(len(k))
         count += len(k)
         cols.append(col)
         xs.append(x)
         inners.append(inner)
-    return ContactPoints(rays, kept, ray, weight, points, patch, S, np.concatenate(cols),
-                         np.concatenate(xs).reshape(-1, 3), np.concatenate(inners))
+    return np.concatenate(cols), (np.concatenate(xs).reshape(-1, 3), np.concatenate(inners))
 
 
 def lamp_light(cp, patches, caster, lamps, *, samples=1, seed=0):
@@ -156,16 +195,26 @@ def emitter_light(cp, patches, caster, *, samples=1, seed=0):
 def radiance(cp, patches, reflected, sky, direct):
     """(s, 3) radiance at the short hits of ``cp`` (module docstring) from the patches'
     ``reflected`` B1 (n, 3), a ``sky`` (None, uniform (3,) or per bin (NBINS, 3)) and
-    the ``direct`` irradiance (s + q, 3) at the points (``lamp_light`` +
-    ``emitter_light``)."""
-    rho, s = patches.rho, len(cp.patch)
-    sky = np.zeros(3) if sky is None else np.asarray(sky, dtype=np.float64)
-    inner = rho[cp.inner_patch] * direct[s:] / np.pi
-    # By column: the patches' B1, the sky bins, the secondary short hits, black last.
-    table = np.vstack([np.maximum(reflected, 0.0), np.broadcast_to(sky, (NBINS, 3)),
-                       inner, np.zeros((1, 3))])
-    seen = table[cp.column].reshape(s, cp.secondary, 3).mean(axis=1)
-    return np.maximum(rho[cp.patch] * (direct[:s] / np.pi + seen), 0.0)
+    the ``direct`` irradiance at every level's points (``lamp_light`` +
+    ``emitter_light``, in ``ContactPoints.lit`` order)."""
+    rho = patches.rho
+    sky = np.broadcast_to(np.zeros(3) if sky is None else np.asarray(sky, np.float64),
+                          (NBINS, 3))
+    B1 = np.maximum(reflected, 0.0)
+    levels = list(cp.first.levels())
+    ends = np.cumsum([len(b.patch) for b in levels])
+    # From the last level up: each level's radiance is a table row of the one above.
+    L = None
+    for b, end in zip(levels[::-1], ends[::-1]):
+        E = direct[end - len(b.patch):end]
+        if b.column is None:
+            L = rho[b.patch] * E / np.pi
+            continue
+        # By column: the patches' B1, the sky bins, the next level's hits, black last.
+        table = np.vstack([B1, sky, L, np.zeros((1, 3))])
+        seen = table[b.column].reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
+        L = np.maximum(rho[b.patch] * (E / np.pi + seen), 0.0)
+    return L
 
 
 def irradiance(cp, m, patches, reflected, sky, direct):
