@@ -42,11 +42,6 @@ SECONDARY_RAYS = 1
 # Levels of short hits that trace secondary rays; below them a short hit takes only
 # its direct light.
 BOUNCES = 2
-# Short hits per gather point whose light is evaluated in a bake without refinement,
-# at most, as a share of its rays: each stands for the point's others alike
-# (``thinned``), which bounds the rule's cost where most rays are short (a seam, under
-# a table). Refining bakes evaluate every short hit.
-CAP_SHARE = 1 / 16
 
 
 @dataclass(frozen=True)
@@ -71,15 +66,11 @@ class Bounce:
 
 @dataclass(frozen=True)
 class ContactPoints:
-    """The short hits of a gather of ``rays`` rays per point whose light is evaluated:
-    their index ``kept`` (s,) among the gather's short hits, gather ray index ``ray``
-    (s,), ``weight`` (s,) (how many of the point's short hits each stands for), and
-    ``first``, the ``Bounce`` of their points, ``secondary`` rays each."""
+    """The short hits of a gather of ``rays`` rays per point: their gather ray index
+    ``ray`` (s,) and ``first``, the ``Bounce`` of their points, ``secondary`` rays each."""
 
     rays: int
-    kept: np.ndarray
     ray: np.ndarray
-    weight: np.ndarray
     secondary: int
     first: Bounce
 
@@ -100,37 +91,13 @@ def short_hits(patches, caster, reach=REACH):
     return ShortHits(patches, caster, np.sqrt(patches.area), reach)
 
 
-def cap_share(settings):
-    """The share of a point's rays whose short hits are evaluated (``CAP_SHARE``) in a
-    bake with ``settings``: all of them when it refines."""
-    return 1.0 if settings.refines else CAP_SHARE
-
-
-def thinned(ray, rays, cap):
-    """(index, weight) of the short hits kept of those of gather rays ``ray`` (in
-    increasing order, ``rays`` per point): at most ``cap`` per point, every q-th in ray
-    order (the lattice's order: stratified), each weighing count / kept of its point."""
-    if not len(ray):
-        return np.zeros(0, np.int64), np.zeros(0)
-    point = ray // rays
-    start = np.flatnonzero(np.r_[True, point[1:] != point[:-1]])
-    count = np.diff(np.r_[start, len(ray)])
-    stride = -(-count // cap)
-    weight = count / -(-count // stride)
-    rank = np.arange(len(ray)) - np.repeat(start, count)
-    keep = np.flatnonzero(rank % np.repeat(stride, count) == 0)
-    return keep, np.repeat(weight, count)[keep]
-
-
-def contact_points(patches, caster, ray, rays, points, patch, *, share=1.0,
-                   secondary=SECONDARY_RAYS, bounces=BOUNCES, seed=0,
-                   reach=REACH) -> ContactPoints:
+def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECONDARY_RAYS,
+                   bounces=BOUNCES, seed=0, reach=REACH) -> ContactPoints:
     """Trace the ``secondary`` rays of the short hits (``ray``, in increasing order,
-    ``points``, ``patch``) of a gather of ``rays`` rays per point, ``thinned`` to
-    ``share`` of the rays a point, ``bounces`` levels deep, and keep their outcomes."""
-    kept, weight = thinned(np.asarray(ray), rays, max(1, int(np.ceil(share * rays))))
-    ray, patch = np.asarray(ray)[kept], np.asarray(patch)[kept]
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)[kept]
+    ``points``, ``patch``) of a gather of ``rays`` rays per point, ``bounces`` levels
+    deep, and keep their outcomes."""
+    ray, patch = np.asarray(ray), np.asarray(patch)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     S = max(1, int(secondary))
     short = short_hits(patches, caster, reach)
     levels = [(points, patch)]
@@ -142,7 +109,7 @@ def contact_points(patches, caster, ray, rays, points, patch, *, share=1.0,
     first = Bounce(*levels[-1])
     for (p, j), column in zip(levels[-2::-1], columns[::-1]):
         first = Bounce(p, j, column, first)
-    return ContactPoints(rays, kept, ray, weight, S, first)
+    return ContactPoints(rays, ray, S, first)
 
 
 def _secondary(patches, caster, points, patch, S, seed, short):
@@ -151,8 +118,10 @@ def _secondary(patches, caster, points, patch, S, seed, short):
     s, n = len(patch), patches.n
     if s == 0:
         return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
+    normals = patches.normal[patch]
     elevation, cos_sin, shift, frames, hits, lifted = gather_rays(
-        patches, points, patches.normal[patch], caster, S, seed)
+        patches, points, normals, caster, S, seed)
+    world = points + caster.offsets(points)[:, None] * normals
 
     def batch(p0):
         p1 = min(s, p0 + step)
@@ -160,7 +129,7 @@ def _secondary(patches, caster, points, patch, S, seed, short):
         origins = np.repeat(lifted[p0:p1], S, axis=0)
         prim = caster.trace_local(origins, dirs)
         col = _row_seen(prim, dirs, hits, n).astype(np.int64)
-        k, x, inner = short.find(prim, col, origins, dirs)
+        k, x, inner = short.find(prim, col, origins, dirs, world[p0:p1], S)
         escaped = col == n + 1
         col[escaped] = n + bin_index(dirs[escaped])
         col[col == n] = -1  # a back side: black
@@ -221,28 +190,23 @@ def irradiance(cp, m, patches, reflected, sky, direct):
     """(m, 3) what the rule changes in a gather of ``m`` points whose rays took the
     patch means B1 at the short hits of ``cp``: (pi / K) (L(x) - B1) per short hit."""
     L = radiance(cp, patches, reflected, sky, direct)
-    change = cp.weight[:, None] * (L - np.maximum(reflected, 0.0)[cp.patch]) * (np.pi / cp.rays)
+    change = (L - np.maximum(reflected, 0.0)[cp.patch]) * (np.pi / cp.rays)
     point = cp.ray // cp.rays
     return np.stack([np.bincount(point, change[:, c], minlength=m) for c in range(3)], axis=1)
 
 
-def near_contact(patches, caster, lamps, reflected, sky, *, rays, seed=0, share=1.0,
-                 reach=REACH):
+def near_contact(patches, caster, lamps, reflected, sky, *, rays, seed=0, reach=REACH):
     """The still gather's ``NearContact`` (``gather.gather_irradiance(near=...)``) for
     ``rays`` rays per point: the light of ``lamps``, the emissive patches, the patches'
-    ``reflected`` B1 and ``sky`` at the short hits (``share``: see ``contact_points``),
-    with the same rays and shadow rays as a daylight frame's (``FrameLight``)."""
+    ``reflected`` B1 and ``sky`` at the short hits, with the same rays and shadow rays
+    as a daylight frame's (``FrameLight``)."""
 
     def radiance_at(points, normals, patch, ray):
-        cp = contact_points(patches, caster, ray, rays, points, patch, share=share,
-                            seed=seed + 3, reach=reach)
+        cp = contact_points(patches, caster, ray, rays, points, patch, seed=seed + 3,
+                            reach=reach)
         direct = (emitter_light(cp, patches, caster, seed=seed + 1)
                   + lamp_light(cp, patches, caster, lamps, seed=seed + 1))
-        # A hit left out keeps its patch's mean; a kept one stands for its point's others.
-        L = np.maximum(reflected, 0.0)[patch]
-        L[cp.kept] += cp.weight[:, None] * (radiance(cp, patches, reflected, sky, direct)
-                                            - L[cp.kept])
-        return L
+        return radiance(cp, patches, reflected, sky, direct)
 
     return NearContact(radiance_at, np.sqrt(patches.area), reach)
 
@@ -252,10 +216,10 @@ class FrameLight:
     once (``contact_points``, the emitters' light at them), then per frame the lamps'
     shadow rays and one linear step (``irradiance``)."""
 
-    def __init__(self, patches, caster, m, short, *, rays, seed=0, share=1.0, reach=REACH):
+    def __init__(self, patches, caster, m, short, *, rays, seed=0, reach=REACH):
         self.patches, self.caster, self.m, self.seed = patches, caster, m, seed
         ray, points, patch = short
-        self.points = contact_points(patches, caster, ray, rays, points, patch, share=share,
+        self.points = contact_points(patches, caster, ray, rays, points, patch,
                                      seed=seed + 3, reach=reach)
         self.emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
 

@@ -63,12 +63,17 @@ class ShortHits:
         table[:nt, 3] = np.einsum("ij,ij->i", table[:nt, :3], v[:, 0] - caster.shift)
         table[:nt, 4] = reach * np.asarray(size, dtype=np.float64)[patches.tri_patch]
         table[nt, 4] = -np.inf
-        self.table, self.shift, self.n = table, caster.shift, patches.n
+        self.table, self.n = table, patches.n
+        # The same planes in world coordinates and float64, for the hit points: far from
+        # the caster's centre a float32 origin is centimetres off.
+        self.normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        self.offset = np.einsum("ij,ij->i", self.normal, v[:, 0])
 
-    def find(self, prim, row, origins, dirs):
+    def find(self, prim, row, origins, dirs, world, per):
         """(index of the ray in this batch, hit point in world coordinates (float64),
         patch) of the short hits among rays from ``origins`` along ``dirs`` (caster
-        coordinates) that hit triangles ``prim`` and see rows ``row``."""
+        coordinates) that hit triangles ``prim`` and see rows ``row``; ``world`` (P, 3)
+        are the batch's origins in world coordinates (float64), ``per`` rays each."""
         tab = np.take(self.table, prim, axis=0)
         o, d = origins, dirs
         num = tab[:, 3] - (tab[:, 0] * o[:, 0] + tab[:, 1] * o[:, 1] + tab[:, 2] * o[:, 2])
@@ -76,9 +81,10 @@ class ShortHits:
         # t = num / den < limit, with den < 0 on a front hit (the ray meets the normal).
         with np.errstate(invalid="ignore"):
             k = np.flatnonzero((num > tab[:, 4] * den) & (row < self.n))
-        t = num[k] / den[k]
-        x = (o[k] + t[:, None] * d[k]).astype(np.float64) + self.shift
-        return k, x, row[k]
+        tri, o64, d64 = prim[k], world[k // per], d[k].astype(np.float64)
+        c = self.normal[tri]
+        t = (self.offset[tri] - np.einsum("ij,ij->i", c, o64)) / np.einsum("ij,ij->i", c, d64)
+        return k, o64 + t[:, None] * d64, row[k]
 
 
 def gather_rays(patches, points, normals, caster, rays, seed):
@@ -142,6 +148,7 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         return H
     elevation, cos_sin, shift, frames, hits, lifted = gather_rays(patches, points, normals,
                                                                   caster, K, seed)
+    world_origins = points + caster.offsets(points)[:, None] * normals
     # Radiance by row: the patches', then a back side's (black), then the world's.
     table = np.vstack([radiance, np.zeros(3), world]).astype(np.float32)
     n = patches.n
@@ -155,7 +162,7 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         row = _row_seen(prim, dirs, hits, n)
         close = None
         if short is not None:
-            k, x, patch = short.find(prim, row, origins, dirs)
+            k, x, patch = short.find(prim, row, origins, dirs, world_origins[p0:p1], K)
             close = (p0 * K + k, x, patch)
         seen = table[row].reshape(p1 - p0, K, 3)
         # Summed by a (1 x K) by (K x 3) product per point (a sum over the middle axis
@@ -178,6 +185,8 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         ray, x, patch = (np.concatenate(a) for a in zip(*found))
         L = near.radiance_at(x, patches.normal[patch], patch, ray)
         np.add.at(H, ray // K, (L - table[patch]) * (np.pi / K))
+        # The change never takes more than the rays brought; rounding might.
+        np.maximum(H, 0.0, out=H)
     return H
 
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import formfactors, probes
-from .contact import FrameLight, cap_share, near_contact, short_hits
+from .contact import FrameLight, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
 from .gather import gather_irradiance
@@ -426,7 +426,7 @@ def vertex_direct(patches, objects, geometry, light, settings, *, samples=None, 
 
 
 def vertex_gather(patches, vertex_light, geometry, light, solution, settings, progress=None,
-                  *, rays=None, seed=None, near=True, share=None):
+                  *, rays=None, seed=None, near=True):
     """``vertex_light`` with the light of the other surfaces and a uniform world gathered
     at its corners (``indirect_at_vertices``).
 
@@ -434,9 +434,8 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
     own light is in the direct term, by shadow rays), nothing from a back side, the
     world's radiance when it leaves the scene; with ``near`` a ray hitting a patch
     nearer than its size (the square root of its area) takes the light at the hit point
-    instead of the patch's mean (``core.contact``: no leaks at near contact), for at
-    most ``share`` of a corner's rays (default ``contact.cap_share``; 1 evaluates every
-    short hit, as a reference should). ``rays`` and ``seed`` default to the settings'.
+    instead of the patch's mean (``core.contact``: no leaks at near contact). ``rays``
+    and ``seed`` default to the settings'.
     """
     if vertex_light is None or not settings.indirect_at_vertices:
         return vertex_light
@@ -445,7 +444,7 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
     world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
     reflected = np.maximum(solution.reflected, 0.0)
     rule = (near_contact(patches, geometry.caster, light.lamps, reflected, world, rays=K,
-                         seed=seed, share=share or cap_share(settings)) if near else None)
+                         seed=seed) if near else None)
     H = gather_irradiance(vertex_light.points, vertex_light.normals, patches, geometry.caster,
                           reflected, world, rays=K, seed=seed, progress=progress, near=rule)
     return replace(vertex_light, indirect=H,
@@ -777,6 +776,7 @@ def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=No
     m, K, n = len(points), max(1, int(rays)), patches.n
     elevation, cos_sin, shift, frames, hits, lifted = gather_rays(patches, points, normals,
                                                                   caster, K, seed)
+    world = points + caster.offsets(points)[:, None] * normals
     width = n + 512
 
     def batch(p0):
@@ -787,7 +787,7 @@ def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=No
         col = _row_seen(prim, dirs, hits, n).astype(np.int64)
         close = None
         if short is not None:
-            k, x, patch = short.find(prim, col, origins, dirs)
+            k, x, patch = short.find(prim, col, origins, dirs, world[p0:p1], K)
             close = (p0 * K + k, x, patch)
         escaped = col == n + 1
         col[escaped] = n + bin_index(dirs[escaped])
@@ -839,8 +839,7 @@ class FrameCorners:
                                         progress=progress,
                                         short=short_hits(patches, caster))
             self.contact = FrameLight(patches, caster, self.gather.m, self.gather.short,
-                                      rays=self.gather.rays, seed=settings.seed,
-                                      share=cap_share(settings))
+                                      rays=self.gather.rays, seed=settings.seed)
 
     def light(self, light, reflected, samples=None) -> VertexLight:
         """``VertexLight`` of one frame: ``light`` (a ``Light``) and its solved B1;
@@ -859,8 +858,9 @@ class FrameCorners:
             direct = np.zeros((len(vl.points), 3))
         indirect = None
         if self.gather is not None:
-            indirect = (self.gather.irradiance(reflected, light.sky)
-                        + self.contact.irradiance(light.lamps, reflected, light.sky))
+            indirect = np.maximum(self.gather.irradiance(reflected, light.sky)
+                                  + self.contact.irradiance(light.lamps, reflected, light.sky),
+                                  0.0)
         return VertexLight(vl.frames, direct, indirect, vl.sources)
 
     def colours(self, emission_, reflected, irradiance, vertex_light):

@@ -40,30 +40,19 @@ def test_the_box_bottom_sees_the_gap_not_the_lit_floor(solved):
     assert ours.sum() < 0.2 * leaky.sum()
 
 
-@pytest.mark.parametrize("share", [1.0, contact.CAP_SHARE])
-def test_frames_take_the_still_gathers_light(solved, share):
-    """``GatherMatrix`` + ``FrameLight``: the still gather with the rule, to rounding,
-    with every short hit evaluated or the default bake's share."""
+def test_frames_take_the_still_gathers_light(solved):
+    """``GatherMatrix`` + ``FrameLight``: the still gather with the rule, to rounding."""
     patches, _, g, reflected, vl = solved
     K, sky = 64, np.array([0.2, 0.3, 0.5])
-    near = contact.near_contact(patches, g.caster, [LAMP], reflected, sky, rays=K, seed=5,
-                                share=share)
+    near = contact.near_contact(patches, g.caster, [LAMP], reflected, sky, rays=K, seed=5)
     still = gather_irradiance(vl.points, vl.normals, patches, g.caster, reflected, sky,
                               rays=K, seed=5, near=near)
     gm = pipeline.gather_matrix(patches, vl.points, vl.normals, g.caster, rays=K, seed=5,
                                 short=contact.short_hits(patches, g.caster))
     assert len(gm.short[0]) > 0
-    frame = contact.FrameLight(patches, g.caster, gm.m, gm.short, rays=K, seed=5,
-                               share=share)
+    frame = contact.FrameLight(patches, g.caster, gm.m, gm.short, rays=K, seed=5)
     H = gm.irradiance(reflected, sky) + frame.irradiance([LAMP], reflected, sky)
     np.testing.assert_allclose(H, still, rtol=1e-4, atol=1e-5 * np.abs(still).max())
-
-
-def test_thinned_keeps_at_most_the_cap_and_its_weight():
-    ray = np.array([0, 1, 2, 3, 4, 10, 20, 21])  # 5 short hits of point 0, 1 and 2 of others
-    keep, weight = contact.thinned(ray, 10, 2)
-    np.testing.assert_array_equal(ray[keep], [0, 3, 10, 20, 21])  # every third of point 0
-    np.testing.assert_allclose(weight, [2.5, 2.5, 1, 1, 1])
 
 
 def test_no_short_hits_change_nothing(solved):

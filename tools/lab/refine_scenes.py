@@ -76,6 +76,6 @@ def bake(patches, meshes, light, settings):
     sys_ = pipeline.system(patches, g.form_factors, em)
     sol = pipeline.solve(sys_, em.Le, settings)
     vl = pipeline.vertex_direct(patches, meshes, g, light, settings)
-    vl = pipeline.vertex_gather(patches, vl, g, light, sol, settings, share=1.0)
+    vl = pipeline.vertex_gather(patches, vl, g, light, sol, settings)
     return pipeline.written_corners(
         pipeline.colours(patches, meshes, g, sys_, em, sol, vl, settings))
