@@ -5,16 +5,18 @@ For each scene of ``tools/lab/accuracy_scenes.py`` (objects 1 cm above the floor
 cylinder, area and point lamps, coloured walls):
 
 - the converged Cycles reference (DIFFUSE bake, Direct + Indirect + Color, the mean of
-  two seeds; its noise from their spread) and Cycles' runs at increasing samples come
-  from the saved comparison ``--refs``/<scene> (made by ``compare_cycles.py``, the
-  command is recorded there); ``--cycles-samples`` re-bakes Cycles' runs in this run;
+  two seeds; its noise from their spread) comes from the saved comparison
+  ``--refs``/<scene> (made by ``compare_cycles.py``, the command is recorded there);
+  Cycles' runs at ``--cycles-samples`` (default 16, 64, 256, 1024) are baked and timed
+  in this run, beside the add-on's (``--saved-cycles`` takes the saved ones instead);
 - the add-on bakes each variant: its default settings, other rays per patch, faces
   subdivided into smaller patches, and ``error_target`` 0.05 / 0.03 / 0.02 when the
   add-on has that setting.
 
 Every run is scored as ``compare_cycles.evaluate`` does; the headline error is the
-area-weighted RMS relative error over every vertex off the concave seams
-(``tools.lab.scoring``). For each add-on run: the seconds Cycles needs for the same
+field error sqrt(sum w |ours - ref|^2 / sum w |ref|^2) (RGB vectors, w the vertex's
+share of the faces' area) over every vertex off the concave seams
+(``tools.lab.scoring``), the emitting faces on their reflected part. For each add-on run: the seconds Cycles needs for the same
 error (log-log along its runs; below its last run, extrapolated as error ~ 1 /
 sqrt(seconds) and marked so) and the ratio. Targets checked: the default bake within
 5% at least 10x sooner than Cycles; some run within 3% in at most 1/10 of Cycles' time.
@@ -23,7 +25,8 @@ Writes ``accuracy.json`` and ``accuracy_<scene>.png`` (headline error against se
 Cycles and the add-on) to ``--out``.
 
 Run: ``make bench-accuracy`` or
-``python benchmarks/bench_accuracy.py --out out/bench [--scenes a,b] [--cycles-samples 16,64]``.
+``python benchmarks/bench_accuracy.py --out out/bench [--scenes a,b] [--cycles-samples 16,64]
+[--saved-cycles]``.
 """
 
 from __future__ import annotations
@@ -81,6 +84,7 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print):
     if not settings["keep_specular"]:
         cc.lambertian_principled(materials)
     weight, emits, boundary, owner = cc.vertex_weights(objects)
+    emitted = cc.vertex_emission(objects)
     seam, enclosed = cc.seam_vertices(objects)
     runs, values = [], []
     default_rays = BakeSettings().rays_per_patch
@@ -102,8 +106,8 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print):
         saved_meta["cycles_timed_here"] = True
     meta = {"objects": [ob.name for ob in objects], **saved_meta, "addon": runs,
             "settings": settings}
-    arrays = {"weight": weight, "emits": emits, "boundary": boundary, "owner": owner,
-              "seam": seam, "enclosed": enclosed, **saved_arrays,
+    arrays = {"weight": weight, "emits": emits, "emitted": emitted, "boundary": boundary,
+              "owner": owner, "seam": seam, "enclosed": enclosed, **saved_arrays,
               "addon_values": np.array(values)}
     result = cc.evaluate(meta, arrays)
     result.pop("arrays")
@@ -143,7 +147,7 @@ def plot(result, path):
         if r["settings"]:
             series.append((f"add-on, {r['variant']}", [r["seconds"]], [r[cc.HEADLINE]]))
     save_line_plot(path, series, title=f"{result['scene']} vs converged Cycles",
-                   xlabel="seconds", ylabel="RMS relative error (off concave seams)",
+                   xlabel="seconds", ylabel="field error (off concave seams)",
                    logx=True, logy=True)
 
 
@@ -151,20 +155,22 @@ def summary(result):
     ref = result["reference"]
     rows = [f"## {result['scene']}",
             f"reference {ref['runs']} x {ref['samples']} samples, noise (off seams) "
-            f"{ref['noise_rms'].get('off_seam', 0):.4f}",
-            "| run | seconds | patches | error | every | seams | interior | Cycles same error "
-            "| ratio |",
-            "|---|---|---|---|---|---|---|---|---|"]
+            f"{ref['noise'].get('off_seam', 0):.4f}",
+            "| run | seconds | patches | error | every | seams | interior | per-vertex "
+            "relative (earlier headline) | Cycles same error | ratio |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def cells(r):
+        return " | ".join("-" if r.get(k) is None else f"{r[k]:.4f}" for k in (
+            cc.HEADLINE, "err_every", "err_seam", "err_interior", cc.EARLIER_HEADLINE))
+
     for r in result["cycles"]:
-        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {r[cc.HEADLINE]:.4f} | "
-                    f"{r['rms_every']:.4f} | {r.get('rms_seam') or 0:.4f} | "
-                    f"{r['rms_interior']:.4f} | - | - |")
+        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {cells(r)} | - | - |")
     for r in result["addon"]:
         mark = " (extrapolated)" if r["cycles_extrapolated"] else ""
         rows.append(f"| add-on {r['variant']} | {r['seconds']:.2f} | {r['patches']} | "
-                    f"{r[cc.HEADLINE]:.4f} | {r['rms_every']:.4f} | "
-                    f"{r.get('rms_seam') or 0:.4f} | {r['rms_interior']:.4f} | "
-                    f"{r['cycles_seconds_same_error']:.1f}{mark} | {r['speedup']:.1f}x |")
+                    f"{cells(r)} | {r['cycles_seconds_same_error']:.1f}{mark} | "
+                    f"{r['speedup']:.1f}x |")
     return "\n".join(rows)
 
 
@@ -174,9 +180,14 @@ def main(argv=None):
     parser.add_argument("--refs", default=DEFAULT_REFS,
                         help="directory of the saved Cycles sides (<scene>.json + .npz)")
     parser.add_argument("--scenes", default=",".join(SCENES))
-    parser.add_argument("--cycles-samples", type=cc._ints, default=None,
-                        help="re-bake Cycles' runs at these samples in this run")
+    parser.add_argument("--cycles-samples", type=cc._ints, default=[16, 64, 256, 1024],
+                        help="Cycles' runs, baked and timed in this run (default "
+                             "16,64,256,1024)")
+    parser.add_argument("--saved-cycles", action="store_true",
+                        help="take Cycles' runs from the saved comparisons instead")
     args = parser.parse_args(argv)
+    if args.saved_cycles:
+        args.cycles_samples = None
     scenes = [s for s in args.scenes.split(",") if s]
     unknown = [s for s in scenes if s not in SCENES]
     if unknown:

@@ -100,7 +100,7 @@ def device_light(thick, settings, *, patch_size=0.25, both_sides=True):
     sys_ = pipeline.system(g.patches, g.form_factors, em)
     sol = pipeline.solve(sys_, em.Le, settings)
     vl = pipeline.vertex_direct(g.patches, meshes, g, lt, settings)
-    vl = pipeline.vertex_gather(g.patches, vl, g, lt, sol, settings, emission_=em)
+    vl = pipeline.vertex_gather(g.patches, vl, g, lt, sol, settings)
     out = {}
     for c in pipeline.colours(g.patches, meshes, g, sys_, em, sol, vl, settings):
         C, w = pipeline.written_corners([c])

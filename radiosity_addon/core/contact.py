@@ -1,0 +1,230 @@
+"""Near contact without leaks: the light at a gather's short hits, from the hit point.
+
+A final-gather ray from under a table standing 1 cm above a sunlit floor hits the
+floor a few centimetres away. The floor patch's mean radiance there is half in the
+sun and holds the light bounced onto the open floor, so taking it leaks light under
+the table. A ray that hits a front closer than ``REACH`` times the square root of the
+hit patch's area (``gather.ShortHits``) takes instead the radiance at the hit point x
+itself, as a final gather with direct light recomputed at short hits does:
+
+    L(x) = rho / pi * ( E_direct(x) + pi * mean over s of L_s ),
+
+E_direct the lamps' and emitters' light at x by shadow rays (one sample each: the
+gather averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
+cosine-distributed rays from x (one is enough for the same reason): the mean B1 of
+the patch hit, the sky for a ray that escapes, black on a back side, and at a hit y
+that is itself short L(y), by the same rule, ``BOUNCES`` levels deep; at the last
+level a short hit takes only rho / pi * E_direct. Under a table both its bottom and
+the floor under it then see the gap, not the open room, while in a concave corner
+(where a wall meets the ceiling) the second level's rays leave the corner and bring
+back the light bounced into it.
+
+Everything after the rays is linear in the patches' B1, the sky and the direct light at
+the points: ``ContactPoints`` keeps the rays' outcomes, so a daylight frame traces only
+the lamps' shadow rays at the points and takes the same light a still bake would.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .emitters import emitter_irradiance_at
+from .gather import _BATCH_RAYS, NearContact, ShortHits, _directions, _row_seen, gather_rays
+from .lamps import irradiance_at
+from .skydirs import NBINS, bin_index
+
+# A hit closer than this times the square root of the hit patch's area is short.
+REACH = 1.0
+# Secondary rays per short hit.
+SECONDARY_RAYS = 1
+# Levels of short hits that trace secondary rays; below them a short hit takes only
+# its direct light.
+BOUNCES = 2
+
+
+@dataclass(frozen=True)
+class Bounce:
+    """Short hits at one level: ``points`` (p, 3) on ``patch`` (p,); the outcome
+    ``column`` (p S,) of their ``secondary`` rays (a patch j < n, n + a sky bin,
+    n + NBINS + q the q-th short hit of ``next``, -1 black) and ``next``, the
+    ``Bounce`` of those short hits; at the last level ``column`` and ``next`` are None
+    (only the direct light is taken)."""
+
+    points: np.ndarray
+    patch: np.ndarray
+    column: np.ndarray = None
+    next: "Bounce" = None
+
+    def levels(self):
+        b = self
+        while b is not None:
+            yield b
+            b = b.next
+
+
+@dataclass(frozen=True)
+class ContactPoints:
+    """The short hits of a gather of ``rays`` rays per point: their gather ray index
+    ``ray`` (s,) and ``first``, the ``Bounce`` of their points, ``secondary`` rays each."""
+
+    rays: int
+    ray: np.ndarray
+    secondary: int
+    first: Bounce
+
+    @property
+    def patch(self):
+        return self.first.patch
+
+    def lit(self, patches):
+        """Where the direct light is needed, every level's points in turn: (points,
+        their normals)."""
+        levels = list(self.first.levels())
+        patch = np.concatenate([b.patch for b in levels])
+        return np.concatenate([b.points for b in levels]), patches.normal[patch]
+
+
+def short_hits(patches, caster, reach=REACH):
+    """The gather's ``ShortHits`` finder of this rule."""
+    return ShortHits(patches, caster, np.sqrt(patches.area), reach)
+
+
+def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECONDARY_RAYS,
+                   bounces=BOUNCES, seed=0, reach=REACH) -> ContactPoints:
+    """Trace the ``secondary`` rays of the short hits (``ray``, in increasing order,
+    ``points``, ``patch``) of a gather of ``rays`` rays per point, ``bounces`` levels
+    deep, and keep their outcomes."""
+    ray, patch = np.asarray(ray), np.asarray(patch)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    S = max(1, int(secondary))
+    short = short_hits(patches, caster, reach)
+    levels = [(points, patch)]
+    columns = []
+    for level in range(bounces):
+        column, inner = _secondary(patches, caster, *levels[-1], S, seed + level, short)
+        columns.append(column)
+        levels.append(inner)
+    first = Bounce(*levels[-1])
+    for (p, j), column in zip(levels[-2::-1], columns[::-1]):
+        first = Bounce(p, j, column, first)
+    return ContactPoints(rays, ray, S, first)
+
+
+def _secondary(patches, caster, points, patch, S, seed, short):
+    """The outcome column (p S,) of ``S`` rays from each of ``points`` on ``patch``
+    (``Bounce``), and their short hits (points (q, 3), patch (q,))."""
+    s, n = len(patch), patches.n
+    if s == 0:
+        return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
+    normals = patches.normal[patch]
+    elevation, cos_sin, shift, frames, hits, lifted = gather_rays(
+        patches, points, normals, caster, S, seed)
+    world = points + caster.offsets(points)[:, None] * normals
+
+    def batch(p0):
+        p1 = min(s, p0 + step)
+        dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
+        origins = np.repeat(lifted[p0:p1], S, axis=0)
+        prim = caster.trace_local(origins, dirs)
+        col = _row_seen(prim, dirs, hits).astype(np.int64)
+        k, x, inner = short.find(prim, col, origins, dirs, world[p0:p1], S)
+        escaped = col == n + 1
+        col[escaped] = n + bin_index(dirs[escaped])
+        col[col == n] = -1  # a back side: black
+        return col, k, x, inner
+
+    step = max(1, min(_BATCH_RAYS // S, -(-s // (2 * caster.threads))))
+    cols, xs, inners = [], [], []
+    count = 0
+    for col, k, x, inner in caster.map(batch, range(0, s, step)):
+        col[k] = n + NBINS + count + np.arange(len(k))
+        count += len(k)
+        cols.append(col)
+        xs.append(x)
+        inners.append(inner)
+    return np.concatenate(cols), (np.concatenate(xs).reshape(-1, 3), np.concatenate(inners))
+
+
+def lamp_light(cp, patches, caster, lamps, *, samples=1, seed=0):
+    """(s + q, 3) direct irradiance of ``lamps`` at the points of ``cp`` (``lit``)."""
+    x, normal = cp.lit(patches)
+    return irradiance_at(x, normal, caster, lamps, samples=samples, seed=seed)
+
+
+def emitter_light(cp, patches, caster, *, samples=1, seed=0):
+    """(s + q, 3) direct irradiance of the emissive patches at the points of ``cp``."""
+    x, normal = cp.lit(patches)
+    if not patches.emission.any():
+        return np.zeros((len(x), 3))
+    return emitter_irradiance_at(x, normal, patches, caster, samples=samples, seed=seed)
+
+
+def radiance(cp, patches, reflected, sky, direct):
+    """(s, 3) radiance at the short hits of ``cp`` (module docstring) from the patches'
+    ``reflected`` B1 (n, 3), a ``sky`` (None, uniform (3,) or per bin (NBINS, 3)) and
+    the ``direct`` irradiance at every level's points (``lamp_light`` +
+    ``emitter_light``, in ``ContactPoints.lit`` order)."""
+    rho = patches.rho
+    sky = np.broadcast_to(np.zeros(3) if sky is None else np.asarray(sky, np.float64),
+                          (NBINS, 3))
+    B1 = np.maximum(reflected, 0.0)
+    levels = list(cp.first.levels())
+    ends = np.cumsum([len(b.patch) for b in levels])
+    # From the last level up: each level's radiance is a table row of the one above.
+    L = None
+    for b, end in zip(levels[::-1], ends[::-1]):
+        E = direct[end - len(b.patch):end]
+        if b.column is None:
+            L = rho[b.patch] * E / np.pi
+            continue
+        # By column: the patches' B1, the sky bins, the next level's hits, black last.
+        table = np.vstack([B1, sky, L, np.zeros((1, 3))])
+        seen = table[b.column].reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
+        L = np.maximum(rho[b.patch] * (E / np.pi + seen), 0.0)
+    return L
+
+
+def irradiance(cp, m, patches, reflected, sky, direct):
+    """(m, 3) what the rule changes in a gather of ``m`` points whose rays took the
+    patch means B1 at the short hits of ``cp``: (pi / K) (L(x) - B1) per short hit."""
+    L = radiance(cp, patches, reflected, sky, direct)
+    change = (L - np.maximum(reflected, 0.0)[cp.patch]) * (np.pi / cp.rays)
+    point = cp.ray // cp.rays
+    return np.stack([np.bincount(point, change[:, c], minlength=m) for c in range(3)], axis=1)
+
+
+def near_contact(patches, caster, lamps, reflected, sky, *, rays, seed=0, reach=REACH):
+    """The still gather's ``NearContact`` (``gather.gather_irradiance(near=...)``) for
+    ``rays`` rays per point: the light of ``lamps``, the emissive patches, the patches'
+    ``reflected`` B1 and ``sky`` at the short hits, with the same rays and shadow rays
+    as a daylight frame's (``FrameLight``)."""
+
+    def radiance_at(points, normals, patch, ray):
+        cp = contact_points(patches, caster, ray, rays, points, patch, seed=seed + 3,
+                            reach=reach)
+        direct = (emitter_light(cp, patches, caster, seed=seed + 1)
+                  + lamp_light(cp, patches, caster, lamps, seed=seed + 1))
+        return radiance(cp, patches, reflected, sky, direct)
+
+    return NearContact(radiance_at, np.sqrt(patches.area), reach)
+
+
+class FrameLight:
+    """The rule for daylight frames: the short hits of a ``GatherMatrix``'s rays traced
+    once (``contact_points``, the emitters' light at them), then per frame the lamps'
+    shadow rays and one linear step (``irradiance``)."""
+
+    def __init__(self, patches, caster, m, short, *, rays, seed=0, reach=REACH):
+        self.patches, self.caster, self.m, self.seed = patches, caster, m, seed
+        ray, points, patch = short
+        self.points = contact_points(patches, caster, ray, rays, points, patch,
+                                     seed=seed + 3, reach=reach)
+        self.emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
+
+    def irradiance(self, lamps, reflected, sky):
+        """(m, 3) the rule's change to the frame's gathered light (``irradiance``)."""
+        direct = self.emitters + lamp_light(self.points, self.patches, self.caster, lamps,
+                                            seed=self.seed + 1)
+        return irradiance(self.points, self.m, self.patches, reflected, sky, direct)
