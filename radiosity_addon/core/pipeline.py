@@ -549,8 +549,9 @@ MAX_LEVELS = 6
 _MAX_BOOST = 4
 # The oracle's tolerance when only a time budget is set.
 _BUDGET_TARGET = 0.01
-# Growth of a level's seconds with its patches, until two levels have measured it.
-_COST_EXPONENT = 1.3
+# A level makes at most this many times the patches of the one before (a runaway guard:
+# the oracle's worst patches are split first).
+MAX_GROWTH = 4
 
 
 @dataclass(frozen=True)
@@ -639,7 +640,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     budget = settings.time_budget
     say = progress or (lambda phase, f: None)
     boost, level, prev, records, stopped = 1, 0, None, [], None
-    costs = []
+    costs, predicted = [], None
     while True:
         t = time.perf_counter()
         say(f"level {level}", 0.0)
@@ -663,36 +664,52 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             disc = change * q / (1.0 - q)
         total = float(np.hypot(noise, disc or 0.0))
         est = {"total": total, "noise": noise, "discretisation": disc}
-        records.append(level_record(level, time.perf_counter() - start, patches.n, est))
+        records.append(level_record(level, time.perf_counter() - start, patches.n, est,
+                                    level_seconds=costs[-1][1], predicted_seconds=predicted))
         # What the next level would be.
         parent_B = None if prev is None else prev["reflected"][prev["parent"]]
         front = sol.reflected[:patches.n]  # the back patches follow the fronts
         ind, contact = refine.indicators(patches, geometry.caster, light.lamps, front,
                                          parent_reflected=parent_B, seed=settings.seed + level)
         chosen = refine.choose(patches, ind, contact, target, min_size=0.0)
-        tris = np.bincount(patches.tri_patch, minlength=patches.n)[chosen]
-        n_next = int(patches.n + (4 * tris - 1).sum())
-        exponent = _COST_EXPONENT
-        if len(costs) > 1 and costs[-1][0] > costs[-2][0]:
-            exponent = float(np.clip(np.log(costs[-1][1] / max(costs[-2][1], 1e-9))
-                                     / np.log(costs[-1][0] / costs[-2][0]), 1.0, 3.0))
-        next_seconds = costs[-1][1] * (n_next / patches.n) ** exponent
-        noisy = noise > 0.5 * target and noise >= (disc or 0.0)
+        # A level's seconds, extrapolated along the line through the last two levels (a
+        # fixed part and a part per patch), proportional to the patches before that.
+        (n1, t1), (n0, t0) = costs[-1], costs[-2] if len(costs) > 1 else (0, 0.0)
+        slope = max((t1 - t0) / (n1 - n0), 0.0) if n1 > n0 else t1 / n1
+        slope = max(slope, 1e-12)
+
+        def cost(n_):
+            return t1 + slope * (n_ - n1)
+
         elapsed = time.perf_counter() - start
+        # The runaway guard: at most MAX_GROWTH times the patches, at most MAX_PATCHES,
+        # and with a budget no more patches than the time left would pay for.
+        most = min(MAX_GROWTH * patches.n, refine.MAX_PATCHES)
+        if budget:
+            most = min(most, int(n1 + (budget - elapsed - t1) / slope))
+        wanted = refine.grown(patches, chosen)
+        chosen = refine.limit(patches, chosen, ind, contact, max(most, patches.n))
+        n_next = refine.grown(patches, chosen)
+        next_seconds = cost(n_next)
+        noisy = noise > 0.5 * target and noise >= (disc or 0.0)
         if settings.error_target and disc is not None and total <= target:
             stopped = "error target met"
-        elif not len(chosen) and not (noisy and boost < _MAX_BOOST):
+        elif wanted == patches.n and not (noisy and boost < _MAX_BOOST):
             stopped = "nothing left to refine"
         elif level >= MAX_LEVELS:
             stopped = f"{MAX_LEVELS} levels of refinement (the most)"
-        elif n_next > refine.MAX_PATCHES:
-            stopped = f"the next level would have {n_next} patches (at most {refine.MAX_PATCHES})"
+        elif n_next == patches.n < wanted and not (noisy and boost < _MAX_BOOST):
+            stopped = ("the time budget leaves no time for another level" if budget and
+                       most <= patches.n else
+                       f"the next level would have more than {refine.MAX_PATCHES} patches")
         elif budget and elapsed + next_seconds > budget:
             stopped = "the time budget would be exceeded by the next level"
         if stopped:
+            n_next, next_seconds = wanted, cost(wanted)
             break
         if noisy and boost < _MAX_BOOST:
             boost *= 2
+        predicted = next_seconds
         prev = {"corners": C, "noise": noise, "reflected": front, "change": change}
         if len(chosen):
             patches, objects, prev["parent"] = refine.split(patches, objects, chosen)

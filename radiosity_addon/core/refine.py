@@ -203,6 +203,24 @@ def choose(patches, indicator, contact, target, *, min_size):
     return np.flatnonzero(big & ((indicator > target) | contact))
 
 
+def grown(patches, chosen):
+    """The patch count after splitting ``chosen`` (one patch per quarter triangle)."""
+    tris = np.bincount(patches.tri_patch, minlength=patches.n)[chosen]
+    return int(patches.n + (4 * tris - 1).sum())
+
+
+def limit(patches, chosen, indicator, contact, most):
+    """The first of ``chosen`` (near contact first, then by falling indicator) whose
+    split leaves at most ``most`` patches: a level's growth bounded, the worst kept."""
+    chosen = np.asarray(chosen)
+    if grown(patches, chosen) <= most:
+        return chosen
+    rank = chosen[np.lexsort((-indicator[chosen], ~contact[chosen]))]
+    tris = np.bincount(patches.tri_patch, minlength=patches.n)[rank]
+    keep = np.searchsorted(patches.n + np.cumsum(4 * tris - 1), most, side="right")
+    return np.sort(rank[:keep])
+
+
 # -- the error at the corners ----------------------------------------------------------
 def corner_error(a, b, weights, reference=None):
     """Area-weighted RMS of ``|a - b|`` (m, 3) relative to ``reference`` (default

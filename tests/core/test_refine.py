@@ -102,3 +102,30 @@ def test_settings_refuse_a_target_out_of_range():
     with pytest.raises(SettingsError, match="Time Budget"):
         BakeSettings(time_budget=-1.0)
     assert not BakeSettings().refines and BakeSettings(error_target=0.03).refines
+
+
+def test_limit_keeps_contact_first_then_the_worst_within_the_patch_count():
+    patches, _ = scene(cornell.cornell_box(0.14))
+    ind = np.linspace(0.0, 1.0, patches.n)
+    contact = np.zeros(patches.n, dtype=bool)
+    contact[3] = True
+    chosen = np.arange(patches.n)
+    most = patches.n + 4 * 7  # a quad of two triangles splits into 8 patches
+    kept = refine.limit(patches, chosen, ind, contact, most)
+    assert refine.grown(patches, kept) <= most and 3 in kept and len(kept) == 4
+    assert set(kept) - {3} == set(range(patches.n - len(kept) + 1, patches.n))
+
+
+def test_a_level_grows_at_most_fourfold_and_records_its_predicted_seconds():
+    patches, meshes = scene(cornell.cornell_box(0.14))
+    out = pipeline.adaptive(patches, meshes, pipeline.Light(),
+                            replace(SETTINGS, error_target=0.02, time_budget=3.0))
+    hist = out.estimate["history"]
+    counts = [h["patches"] for h in hist]
+    assert all(b <= pipeline.MAX_GROWTH * a for a, b in zip(counts, counts[1:]))
+    assert hist[0]["predicted_seconds"] is None
+    assert all(h["predicted_seconds"] > 0 and h["level_seconds"] > 0 for h in hist[1:])
+    # The budget is kept to within the last level's misprediction.
+    last = hist[-1]
+    assert out.estimate["seconds"] <= 3.0 + max(0.0, last["level_seconds"]
+                                                - (last["predicted_seconds"] or 0.0)) + 0.5
