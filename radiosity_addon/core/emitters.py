@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sampling import RaySampler, tangent_frames
+from .sampling import RaySampler, row_spans, tangent_frames
 
 _BATCH_RAYS = 1_000_000
 # Kronecker steps for 3-D points (triangle choice and the point on it).
@@ -31,7 +31,7 @@ def _luminance(rgb):
     return rgb @ np.array([0.2126, 0.7152, 0.0722])
 
 
-def emitter_irradiance(patches, caster, *, samples=64, seed=0):
+def emitter_irradiance(patches, caster, *, samples=64, seed=0, rows=None):
     """Irradiance (n, 3) on every patch straight from the emissive patches, with shadows.
 
     Parameters
@@ -43,6 +43,9 @@ def emitter_irradiance(patches, caster, *, samples=64, seed=0):
     samples : int
         Shadow rays per receiving patch (stratified over its area and over the emitters).
     seed : int
+    rows : (n,) bool, optional
+        At least these patches (a refined bake's new ones): others between them may be
+        computed too, the rest are zero.
     """
     n, N = patches.n, max(1, int(samples))
     H = np.zeros((n, 3))
@@ -55,8 +58,7 @@ def emitter_irradiance(patches, caster, *, samples=64, seed=0):
     light_shift = rng.random((n, 3))
     normals = tangent_frames(patches.normal)[:, 2]
     step = max(1, _BATCH_RAYS // N)
-    for p0 in range(0, n, step):
-        p1 = min(n, p0 + step)
+    for p0, p1 in row_spans(n, step, rows):
         o, _ = sampler.rays(p0, p1, shifts[p0:p1])
         x = o.astype(np.float64) + caster.shift
         H[p0:p1] = lights.gather(x, np.repeat(normals[p0:p1], N, axis=0),

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .sampling import RaySampler, tangent_frames
+from .sampling import RaySampler, row_spans, tangent_frames
 
 KINDS = ("POINT", "SPOT", "AREA", "SUN")
 SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
@@ -138,7 +138,7 @@ class Lamp:
         return self.color * self.power * inv_area * scale
 
 
-def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
+def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0, rows=None):
     """Irradiance (W/m^2) straight from ``lamps`` on each patch, shadows included.
 
     Parameters
@@ -151,6 +151,9 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
         Points per patch (stratified over its area), one light sample and one shadow
         ray per point and lamp.
     seed : int
+    rows : (n,) bool, optional
+        At least these patches (a refined bake's new ones): others between them may be
+        computed too, the rest are zero.
 
     Returns
     -------
@@ -167,7 +170,7 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0):
     pos_shift = rng.random((n, 4))
     light_shift = rng.random((len(lamps), n, 2))
     step = max(1, _BATCH_RAYS // N)
-    spans = [(p0, min(n, p0 + step)) for p0 in range(0, n, step)]
+    spans = row_spans(n, step, rows)
 
     def batch(span):
         # On a worker thread: the sampling is NumPy, the tracing Embree (both release

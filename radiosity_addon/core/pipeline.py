@@ -212,11 +212,13 @@ def emitter_light(patches, ff, caster, *, samples, seed=0) -> np.ndarray:
     return ff.open_mean(emitter_irradiance(patches, caster, samples=samples, seed=seed))
 
 
-def emission(patches, ff, caster, light, *, samples, seed=0, emitters=None) -> Emission:
+def emission(patches, ff, caster, light, *, samples, seed=0, emitters=None,
+             lamp_light=None) -> Emission:
     """The direct light of ``light`` (a ``Light``) and of the emissive patches.
 
     ``samples`` shadow-ray points per patch for the lamps (and the emitters unless
-    ``emitters``, their ``emitter_light``, is given: it is the same for every frame).
+    ``emitters``, their ``emitter_light``, is given: it is the same for every frame;
+    ``lamp_light``, the lamps' irradiance over the open parts, may be given likewise).
     """
     n = patches.n
     sources = {"emissive_patches": int((patches.emission > 0).any(axis=1).sum())}
@@ -225,8 +227,8 @@ def emission(patches, ff, caster, light, *, samples, seed=0, emitters=None) -> E
         sources["emitter_samples"] = samples if patches.emission.any() else 0
     H_lamps = np.zeros((n, 3))
     if light.lamps:
-        H_lamps = ff.open_mean(direct_irradiance(patches, caster, light.lamps, samples=samples,
-                                                 seed=seed))
+        H_lamps = lamp_light if lamp_light is not None else ff.open_mean(
+            direct_irradiance(patches, caster, light.lamps, samples=samples, seed=seed))
         sources.update(lamps=len(light.lamps), lamp_samples=samples,
                        lamp_kinds=sorted({lp.kind for lp in light.lamps}),
                        lamp_irradiance_max=float(H_lamps.max()))
@@ -263,8 +265,9 @@ class Solution:
         return self.emitted + self.reflected
 
 
-def solve(system_, emitted, settings, *, method=None, progress=None, strict=True):
-    """Solve ``system_`` with ``method`` (default the settings'; "auto" chooses).
+def solve(system_, emitted, settings, *, method=None, progress=None, strict=True, x0=None):
+    """Solve ``system_`` with ``method`` (default the settings'; "auto" chooses), from
+    ``x0`` (B1, (n, 3)) if given.
 
     ``progress(fraction)``, how far the residual has come down in decades towards the
     target, may raise ``Cancelled``. A NaN, or with ``strict`` a breakdown or
@@ -286,7 +289,7 @@ def solve(system_, emitted, settings, *, method=None, progress=None, strict=True
             progress(float(np.clip(done, 0.0, 1.0)))
 
     try:
-        result = solve_system(system_, method, tol=settings.tolerance,
+        result = solve_system(system_, method, tol=settings.tolerance, x0=x0,
                               maxiter=settings.max_iterations or None, callback=on_record)
     except SolveError as exc:
         raise BakeError(str(exc)) from exc
@@ -584,22 +587,106 @@ def written_corners(colour_list):
     return np.concatenate(vals), np.concatenate(wts)
 
 
-def _level(patches, objects, light, settings, geometry, boost, progress):
+@dataclass(frozen=True)
+class _Kept:
+    """What a level leaves for the next one to reuse (``_level``): per patch of its
+    ``Geometry`` the direct irradiance of lamps and emitters over the whole patch, its
+    B1, and the two half-budget vertex lights with their samples. ``parent`` (the old
+    patch of each new front patch) and ``fresh`` (the new ones made by the split) are
+    set when the next level's patches are made."""
+
+    lamps: np.ndarray
+    emitters: np.ndarray
+    reflected: np.ndarray
+    halves: tuple
+    samples: int
+    parent: np.ndarray = None
+    fresh: np.ndarray = None
+
+
+def _carried(old, parent, fresh, n, compute):
+    """(n, 3) per geometry patch: ``old`` of each front patch's parent where not
+    ``fresh``, ``compute(rows)`` at the fresh ones and the back patches after the
+    fronts."""
+    rows = np.ones(n, dtype=bool)
+    rows[:len(fresh)] = fresh
+    out = compute(rows)
+    keep = np.flatnonzero(~rows)
+    out[keep] = old[parent[keep]]
+    return out
+
+
+def _vertex_direct(patches, objects, geometry, light, settings, N, seed, before):
+    """``vertex_direct`` at ``N`` samples, taking the values of ``before`` (the same
+    half of the level before, at ``N`` samples too) at the corners whose evaluation
+    point and normal did not move (their patches were not split)."""
+    if before is None or before.direct is None:
+        return vertex_direct(patches, objects, geometry, light, settings, samples=N, seed=seed)
+    frames = tuple(corner_frame(patches, o) for o in objects
+                   if o.writable and o.corner_points is not None)
+    if len(frames) != len(before.frames) or not all(
+            a.name == b.name and np.array_equal(a.index, b.index)
+            for a, b in zip(frames, before.frames)):
+        return vertex_direct(patches, objects, geometry, light, settings, samples=N, seed=seed)
+    vl = VertexLight(frames)
+    pts, nrms = vl.points, vl.normals
+    moved = np.flatnonzero((pts != before.points).any(axis=1)
+                           | (nrms != before.normals).any(axis=1))
+    H = before.direct.copy()
+    if len(moved):
+        x, nx, caster = pts[moved], nrms[moved], geometry.caster
+        H[moved] = (irradiance_at(x, nx, caster, light.lamps, samples=N, seed=seed)
+                    + emitter_irradiance_at(x, nx, patches, caster, samples=N, seed=seed))
+    return VertexLight(frames, H, None, {"vertex_light_samples": N})
+
+
+def _level(patches, objects, light, settings, geometry, boost, progress, kept=None):
     """One level: form factors (unless given), emission, solve, vertex light as two
-    independent halves (their mean kept) and the colours of each."""
+    independent halves (their mean kept) and the colours of each.
+
+    With ``kept`` (the level before's ``_Kept``, its ``parent`` and ``fresh`` set) the
+    direct light of the patches not split, their B1 as the solver's start and the
+    vertex direct light at corners whose patches were not split are taken from it.
+    Returns the level's results and its own ``_Kept``.
+    """
     say = progress or (lambda phase, f: None)
     if geometry is None:
         geometry = form_factors(patches, settings, progress=lambda f: say("form factors", f))
     patches, ff = geometry.patches, geometry.form_factors  # back sides included
-    em = emission(patches, ff, geometry.caster, light, samples=settings.lamp_samples(
-        ff.rays_per_patch), seed=settings.seed)
+    caster, samples, seed = geometry.caster, settings.lamp_samples(ff.rays_per_patch), settings.seed
+
+    def lamps_at(rows=None):
+        if not light.lamps:
+            return np.zeros((patches.n, 3))
+        return direct_irradiance(patches, caster, light.lamps, samples=samples, seed=seed,
+                                 rows=rows)
+
+    def emitters_at(rows=None):
+        if not patches.emission.any():
+            return np.zeros((patches.n, 3))
+        return emitter_irradiance(patches, caster, samples=samples, seed=seed, rows=rows)
+
+    if kept is None:
+        raw_lamps, raw_em = lamps_at(), emitters_at()
+    else:
+        raw_lamps = _carried(kept.lamps, kept.parent, kept.fresh, patches.n, lamps_at)
+        raw_em = _carried(kept.emitters, kept.parent, kept.fresh, patches.n, emitters_at)
+    em = emission(patches, ff, caster, light, samples=samples, seed=seed,
+                  emitters=ff.open_mean(raw_em), lamp_light=ff.open_mean(raw_lamps))
+    em = replace(em, sources={**em.sources, "emitter_samples":
+                              samples if patches.emission.any() else 0})
     sys_ = system(patches, ff, em)
-    sol = solve(sys_, em.Le, settings, progress=lambda f: say("solve", f))
+    x0 = None
+    if kept is not None:  # the level before's B1 as the start
+        x0 = np.array(sys_.E, dtype=np.float64)
+        x0[:len(kept.fresh)] = kept.reflected[kept.parent]
+    sol = solve(sys_, em.Le, settings, progress=lambda f: say("solve", f), x0=x0)
     N = max(4, settings.vertex_samples(ff.rays_per_patch) * boost // 2)
     K = max(16, settings.gather_rays * boost // 2)
     halves = []
-    for seed in (settings.seed, settings.seed + 1):
-        vl = vertex_direct(patches, objects, geometry, light, settings, samples=N, seed=seed)
+    for k, seed in enumerate((settings.seed, settings.seed + 1)):
+        before = kept.halves[k] if kept is not None and kept.samples == N else None
+        vl = _vertex_direct(patches, objects, geometry, light, settings, N, seed, before)
         vl = vertex_gather(patches, vl, geometry, light, sol, settings,
                            lambda f: say("gather at vertices", f), emission_=em, rays=K,
                            seed=seed)
@@ -614,10 +701,12 @@ def _level(patches, objects, light, settings, geometry, boost, progress):
                               "vertex_gather_rays": 2 * K})
     out = [colours(patches, objects, geometry, sys_, em, sol, v, settings)
            for v in (vl, *halves)]
-    return geometry, em, sys_, sol, vl, out
+    return (geometry, em, sys_, sol, vl, out), _Kept(raw_lamps, raw_em, sol.reflected,
+                                                      tuple(halves), N)
 
 
-def adaptive(patches, objects, light, settings, *, geometry=None, progress=None, spent=0.0):
+def adaptive(patches, objects, light, settings, *, geometry=None, progress=None, spent=0.0,
+             reuse=True):
     """Bake level by level, splitting only where the light is not resolved
     (``core.refine``), to ``settings.error_target`` or ``settings.time_budget``.
 
@@ -627,6 +716,12 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     from the previous level measures the discretisation error (the error roughly halves
     with each split, so what remains is about the last change). When the noise is the
     larger part the next level doubles the vertex samples instead of only splitting.
+
+    A refined level reuses what the split did not change (``reuse``; False recomputes
+    everything, to measure what that saves): the direct light of the patches not split
+    and their oracle's direct-light variation, the previous B1 as the solver's start, the
+    vertex direct light at corners whose patches were not split. The form factors are
+    shot anew for every patch.
 
     ``geometry`` is the first level's form factors if already computed; ``spent`` the
     seconds the bake spent before (counted against the time budget); ``progress(phase,
@@ -640,12 +735,12 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     budget = settings.time_budget
     say = progress or (lambda phase, f: None)
     boost, level, prev, records, stopped = 1, 0, None, [], None
-    costs, predicted = [], None
+    costs, predicted, kept, carried = [], None, None, None
     while True:
         t = time.perf_counter()
         say(f"level {level}", 0.0)
-        geometry, em, sys_, sol, vl, (cols, ca, cb) = _level(
-            patches, objects, light, settings, geometry, boost, progress)
+        (geometry, em, sys_, sol, vl, (cols, ca, cb)), leaves = _level(
+            patches, objects, light, settings, geometry, boost, progress, kept)
         costs.append((patches.n, time.perf_counter() - t))
         C, w = written_corners(cols)
         noise = 0.5 * refine.corner_error(written_corners(ca)[0], written_corners(cb)[0], w, C)
@@ -669,8 +764,15 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         # What the next level would be.
         parent_B = None if prev is None else prev["reflected"][prev["parent"]]
         front = sol.reflected[:patches.n]  # the back patches follow the fronts
+        # The oracle's direct-light variation: a patch not split keeps its own.
+        variation = refine.direct_variation(patches, geometry.caster, light.lamps,
+                                            seed=settings.seed + level,
+                                            rows=None if carried is None else carried[1])
+        if carried is not None:
+            variation[~carried[1]] = carried[0][~carried[1]]
         ind, contact = refine.indicators(patches, geometry.caster, light.lamps, front,
-                                         parent_reflected=parent_B, seed=settings.seed + level)
+                                         parent_reflected=parent_B, seed=settings.seed + level,
+                                         variation=variation)
         chosen = refine.choose(patches, ind, contact, target, min_size=0.0)
         # A level's seconds, extrapolated along the line through the last two levels (a
         # fixed part and a part per patch), proportional to the patches before that.
@@ -714,8 +816,13 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         if len(chosen):
             patches, objects, prev["parent"] = refine.split(patches, objects, chosen)
             geometry = None
+            fresh = np.isin(prev["parent"], chosen)
         else:  # only the samples grow: the patches and form factors stay
             prev["parent"] = np.arange(patches.n)
+            fresh = np.zeros(patches.n, dtype=bool)
+        if reuse:
+            kept = replace(leaves, parent=prev["parent"], fresh=fresh)
+            carried = (variation[prev["parent"]], fresh)
         level += 1
     estimate = {**est, "target": settings.error_target, "time_budget": budget,
                 "met": bool(settings.error_target and total <= settings.error_target),

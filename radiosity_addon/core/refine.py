@@ -122,19 +122,23 @@ def _carry(o, new, start):
 
 
 # -- where to refine -----------------------------------------------------------------
-def _sub_points(patches):
-    """Points inside each patch (3 per triangle), their patch and the patch's normal."""
-    v = patches.vertices[patches.triangles]
+def _sub_points(patches, rows=None):
+    """Points inside each patch (3 per triangle; only the patches ``rows``, bool (n,), if
+    given), their patch and the patch's normal."""
+    tris = np.arange(len(patches.triangles)) if rows is None else \
+        np.flatnonzero(rows[patches.tri_patch])
+    v = patches.vertices[patches.triangles[tris]]
     c = v.mean(axis=1, keepdims=True)
     pts = (v + _POINT_PULL * (c - v)).reshape(-1, 3)
-    owner = np.repeat(patches.tri_patch, 3)
+    owner = np.repeat(patches.tri_patch[tris], 3)
     return pts, owner, patches.normal[owner]
 
 
-def direct_variation(patches, caster, lamps, *, seed=0):
+def direct_variation(patches, caster, lamps, *, seed=0, rows=None):
     """(n,) largest deviation of the direct irradiance (lamps and emitters, RGB norm) at
-    points inside each patch from the mean over those points."""
-    pts, owner, nrm = _sub_points(patches)
+    points inside each patch from the mean over those points (only at the patches
+    ``rows``, bool (n,), if given: zero at the others)."""
+    pts, owner, nrm = _sub_points(patches, rows)
     H = np.zeros((len(pts), 3))
     if lamps:
         H += irradiance_at(pts, nrm, caster, lamps, samples=_POINT_SAMPLES, seed=seed + 101)
@@ -143,7 +147,7 @@ def direct_variation(patches, caster, lamps, *, seed=0):
                                    seed=seed + 103)
     count = np.bincount(owner, minlength=patches.n)
     mean = np.stack([np.bincount(owner, H[:, c], minlength=patches.n) for c in range(3)], 1)
-    mean /= count[:, None]
+    mean /= np.maximum(count, 1)[:, None]
     dev = np.linalg.norm(H - mean[owner], axis=1)
     out = np.zeros(patches.n)
     np.maximum.at(out, owner, dev)
@@ -178,19 +182,23 @@ def near_contact(patches, caster, *, seed=0, reach=CONTACT_REACH):
     return out
 
 
-def indicators(patches, caster, lamps, reflected, *, parent_reflected=None, seed=0):
+def indicators(patches, caster, lamps, reflected, *, parent_reflected=None, seed=0,
+               variation=None):
     """(n,) relative indicator of unresolved light per patch, and (n,) near contact.
 
     The indicator is the direct-light deviation inside the patch, reflected (rho / pi),
     and, for patches of the last split, the change of their reflected light from their
     parent's (``parent_reflected``: the parent's B1 per new patch), both relative to the
     patch's reflected light (floored at 2% of the scene's mean, so dark corners do not
-    dominate).
+    dominate). ``variation`` is ``direct_variation`` if already known (a refined level
+    computes it for its new patches only: a patch not split keeps its value).
     """
     B = np.linalg.norm(reflected, axis=1)
     floor = 0.02 * float(np.average(B, weights=patches.area)) + 1e-30
     rho = patches.rho.mean(axis=1)
-    ind = rho * direct_variation(patches, caster, lamps, seed=seed) / np.pi
+    if variation is None:
+        variation = direct_variation(patches, caster, lamps, seed=seed)
+    ind = rho * variation / np.pi
     if parent_reflected is not None:
         ind = np.maximum(ind, np.linalg.norm(reflected - parent_reflected, axis=1))
     return ind / np.maximum(B, floor), near_contact(patches, caster, seed=seed)

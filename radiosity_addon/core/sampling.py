@@ -47,6 +47,27 @@ def padded_points(count):
     return np.concatenate([pos, lattice[np.random.default_rng(12345).permutation(count)]], axis=1)
 
 
+# Runs of rows apart by at most this many patches are batched as one (a batch costs
+# about as much as this many patches: a few patches too many cost less than a batch).
+_ROW_GAP = 16
+
+
+def row_spans(n, step, rows=None):
+    """(p0, p1) runs of at most ``step`` consecutive patches covering ``rows`` (bool
+    (n,) or None: every patch), in order; short gaps between rows are covered too."""
+    if rows is None:
+        return [(p0, min(n, p0 + step)) for p0 in range(0, n, step)]
+    idx = np.flatnonzero(rows)
+    if not len(idx):
+        return []
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(idx) > _ROW_GAP + 1) + 1])
+    ends = np.append(starts[1:], len(idx))
+    out = []
+    for a, b in zip(idx[starts].tolist(), (idx[ends - 1] + 1).tolist()):
+        out += [(p0, min(b, p0 + step)) for p0 in range(a, b, step)]
+    return out
+
+
 def tangent_frames(normals):
     """(n, 3, 3) orthonormal frames whose third row is the normal."""
     n = np.asarray(normals, dtype=np.float64)

@@ -129,3 +129,36 @@ def test_a_level_grows_at_most_fourfold_and_records_its_predicted_seconds():
     last = hist[-1]
     assert out.estimate["seconds"] <= 3.0 + max(0.0, last["level_seconds"]
                                                 - (last["predicted_seconds"] or 0.0)) + 0.5
+
+
+def test_a_refined_level_computes_the_direct_light_of_its_new_patches_only():
+    from radiosity_addon.core import backsides
+    from radiosity_addon.core.lamps import direct_irradiance
+    from radiosity_addon.core.sampling import row_spans
+
+    patches, _ = scene(floor_and_box())
+    caster = backsides.ray_caster(patches)
+    rows = np.zeros(patches.n, dtype=bool)
+    rows[[1, 2, 3, 30, 40]] = True
+    full = direct_irradiance(patches, caster, [LAMP], samples=16)
+    part = direct_irradiance(patches, caster, [LAMP], samples=16, rows=rows)
+    assert np.array_equal(part[rows], full[rows]) and full[rows].max() > 0
+    covered = np.zeros(patches.n, dtype=bool)
+    for p0, p1 in row_spans(patches.n, 4, rows):
+        assert p1 - p0 <= 4
+        covered[p0:p1] = True
+    assert covered[rows].all() and not covered[41:].any()
+    assert not part[~covered].any()
+
+
+def test_reuse_between_levels_keeps_the_estimate_and_the_error():
+    objects, light = floor_and_box(), pipeline.Light([LAMP])
+    patches, meshes = scene(objects)
+    settings = replace(SETTINGS, error_target=0.05)
+    a = pipeline.adaptive(patches, meshes, light, settings, reuse=False)
+    b = pipeline.adaptive(patches, meshes, light, settings, reuse=True)
+    Ca, w = pipeline.written_corners(a.colours)
+    Cb, _ = pipeline.written_corners(b.colours)
+    assert a.estimate["levels"] == b.estimate["levels"]
+    assert abs(a.patches.n - b.patches.n) < 0.05 * a.patches.n
+    assert refine.corner_error(Cb, Ca, w) < 0.05
