@@ -794,7 +794,10 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         n_next = refine.grown(patches, chosen)
         next_seconds = cost(n_next)
         noisy = noise > 0.5 * target and noise >= (disc or 0.0)
-        if settings.error_target and disc is not None and total <= target:
+        # The target counts as met once two changes are known: a single change between
+        # two levels can fall below the noise by chance while the error is still large.
+        if settings.error_target and prev is not None and prev.get("change") is not None \
+                and total <= target:
             stopped = "error target met"
         elif wanted == patches.n and not (noisy and boost < _MAX_BOOST):
             stopped = "nothing left to refine"
