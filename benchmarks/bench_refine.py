@@ -4,11 +4,17 @@ Two scenes built here: the Cornell box at 0.14 m faces (its emissive light only)
 3 x 3 m floor of 0.5 m faces with a 0.6 m box standing 1 cm above it under a soft point
 lamp (``tools/lab/refine_scenes.py``). Each is scored per mesh corner (area-weighted
 relative RMS, ``core.refine.corner_error``) against a reference on every patch split
-three times (1024 rays). The uniform side splits every patch 0, 1, 2 times; the
-adaptive side runs ``pipeline.adaptive`` at several error targets. Writes
-``refine.json`` to ``--out`` and prints the table of docs/refinement.md.
+three times (1024 rays), the mean of ``REFERENCE_SEEDS`` bakes: its own noise (the
+spread of those bakes over the square root of their number) is printed, and each error
+is also given with that noise taken out in quadrature. The uniform side splits every
+patch 0, 1, 2 times; the adaptive side runs ``pipeline.adaptive`` at several error
+targets. Then, at the last target, per scene: the adaptive bake with and without reuse
+between levels (best of ``--ab-runs`` each, alternating), the noise half of the estimate
+against the spread of the same last level baked with another seed, and the
+discretisation half against the change to every final patch split once more. Writes
+``refine.json`` to ``--out`` and prints the tables of docs/refinement.md.
 
-Run: ``python benchmarks/bench_refine.py --out out/bench``.
+Run: ``nice python benchmarks/bench_refine.py --out out/bench``.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ import os
 import sys
 import time
 from dataclasses import replace
+
+import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
@@ -34,46 +42,113 @@ SCENES = {"cornell": lambda: (cornell.cornell_box(0.14), pipeline.Light()),
 SETTINGS = BakeSettings(rays_per_patch=256, estimator="shooting")
 
 
-def run(name, targets):
+REFERENCE_SEEDS = (0, 5, 10, 15)
+
+
+def reference(patches, meshes, light):
+    """(corners, 3) mean of the reference bakes, their weights and the mean's noise."""
+    p, m = uniform(patches, meshes, 3)
+    bakes = [bake(p, m, light, replace(SETTINGS, rays_per_patch=1024, seed=s))
+             for s in REFERENCE_SEEDS]
+    R, w = np.mean([c for c, _ in bakes], axis=0), bakes[0][1]
+    k = len(bakes)
+    spread = np.sqrt(np.mean([refine.corner_error(c, R, w) ** 2 for c, _ in bakes]) * k / (k - 1))
+    return R, w, float(spread / np.sqrt(k))
+
+
+def scored(C, R, w, ref_noise):
+    e = refine.corner_error(C, R, w)
+    return {"error": e, "error_less_reference_noise": float(np.sqrt(max(e * e - ref_noise ** 2,
+                                                                          0.0)))}
+
+
+def run(name, targets, ab_runs):
     objects, light = SCENES[name]()
     patches, meshes = scene(objects)
-    R, w = bake(*uniform(patches, meshes, 3), light, replace(SETTINGS, rays_per_patch=1024))
+    R, w, ref_noise = reference(patches, meshes, light)
+    print(f"{name}: reference noise {100 * ref_noise:.1f}%", file=sys.stderr, flush=True)
     rows = []
     for levels in (0, 1, 2):
         p, m = uniform(patches, meshes, levels)
         t = time.perf_counter()
         C, _ = bake(p, m, light, SETTINGS)
         rows.append({"bake": f"uniform, split {levels}x", "patches": p.n,
-                     "seconds": time.perf_counter() - t, "error": refine.corner_error(C, R, w),
+                     "seconds": time.perf_counter() - t, **scored(C, R, w, ref_noise),
                      "estimated": None})
     for target in targets:
+        settings = replace(SETTINGS, error_target=target)
         t = time.perf_counter()
-        out = pipeline.adaptive(patches, meshes, light, replace(SETTINGS, error_target=target))
+        out = pipeline.adaptive(patches, meshes, light, settings)
         seconds = time.perf_counter() - t
         C, _ = pipeline.written_corners(out.colours)
+        print(f"{name}: target {target:g}, {out.patches.n} patches, {seconds:.1f} s",
+              file=sys.stderr, flush=True)
         rows.append({"bake": f"adaptive, target {target:g}", "patches": out.patches.n,
-                     "seconds": seconds, "error": refine.corner_error(C, R, w),
-                     "estimated": out.estimate["total"], "levels": out.estimate["levels"]})
-    return rows
+                     "seconds": seconds, **scored(C, R, w, ref_noise),
+                     "estimated": out.estimate["total"], "levels": out.estimate["levels"],
+                     "stopped": out.estimate["stopped"], "history": out.estimate["history"]})
+    # What reuse between levels saves: the same bake with and without, alternating.
+    times = {True: [], False: []}
+    for _ in range(ab_runs):
+        for reuse in (False, True):
+            t = time.perf_counter()
+            pipeline.adaptive(patches, meshes, light, settings, reuse=reuse)
+            times[reuse].append(time.perf_counter() - t)
+    # The two halves of the estimate, checked at the last target's final patches.
+    p, m = out.patches, out.objects
+    other, _ = pipeline._level(p, m, light, replace(settings, seed=settings.seed + 7), None,
+                               1, None)
+    spread = refine.corner_error(C, pipeline.written_corners(other[5][0])[0], w, R) / np.sqrt(2)
+    pf, mf = uniform(p, m, 1)
+    finer, _ = bake(pf, mf, light, SETTINGS)
+    checks = {"target": targets[-1], "reference_noise": ref_noise,
+              "reuse_seconds": min(times[True]), "recompute_seconds": min(times[False]),
+              "noise": out.estimate["noise"], "seed_spread": float(spread),
+              "discretisation": out.estimate["discretisation"],
+              "change_to_finer": refine.corner_error(C, finer, w, R), "finer_patches": pf.n}
+    return {"rows": rows, "checks": checks}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/bench")
-    ap.add_argument("--targets", default="0.1,0.05,0.03,0.02")
+    ap.add_argument("--targets", default="0.1,0.05,0.03")
+    ap.add_argument("--ab-runs", type=int, default=3)
     args = ap.parse_args(argv)
     targets = [float(t) for t in args.targets.split(",")]
-    result = {name: run(name, targets) for name in SCENES}
+    result = {name: run(name, targets, args.ab_runs) for name in SCENES}
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "refine.json"), "w") as f:
         json.dump(result, f, indent=1)
-    print("| scene | bake | patches | seconds | error vs reference | estimated |")
-    print("|---|---|---|---|---|---|")
-    for name, rows in result.items():
-        for r in rows:
-            est = "-" if r["estimated"] is None else f"{100 * r['estimated']:.1f}%"
+
+    def pc(x):
+        return "-" if x is None else f"{100 * x:.1f}%"
+
+    print("| scene | bake | patches | seconds | error | error less the reference's noise | "
+          "estimated | stopped |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, res in result.items():
+        for r in res["rows"]:
             print(f"| {name} | {r['bake']} | {r['patches']} | {r['seconds']:.2f} | "
-                  f"{100 * r['error']:.1f}% | {est} |")
+                  f"{pc(r['error'])} | {pc(r['error_less_reference_noise'])} | "
+                  f"{pc(r['estimated'])} | {r.get('stopped', '-')} |")
+    print("\n| scene | target | level | patches | level seconds | predicted |")
+    print("|---|---|---|---|---|---|")
+    for name, res in result.items():
+        for r in res["rows"]:
+            for h in r.get("history", []):
+                pred = "-" if h["predicted_seconds"] is None else f"{h['predicted_seconds']:.2f}"
+                print(f"| {name} | {r['bake'].split()[-1]} | {h['level']} | {h['patches']} | "
+                      f"{h['level_seconds']:.2f} | {pred} |")
+    print("\n| scene | target | reference noise | reuse s | recompute s | noise half | "
+          "seed spread | discretisation half | change to all split once more |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, res in result.items():
+        c = res["checks"]
+        print(f"| {name} | {c['target']:g} | {pc(c['reference_noise'])} | "
+              f"{c['reuse_seconds']:.2f} | {c['recompute_seconds']:.2f} | {pc(c['noise'])} | "
+              f"{pc(c['seed_spread'])} | {pc(c['discretisation'])} | "
+              f"{pc(c['change_to_finer'])} ({c['finer_patches']} patches) |")
 
 
 if __name__ == "__main__":
