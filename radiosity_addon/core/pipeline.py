@@ -653,25 +653,26 @@ def _level(patches, objects, light, settings, geometry, boost, progress, kept=No
     if geometry is None:
         geometry = form_factors(patches, settings, progress=lambda f: say("form factors", f))
     patches, ff = geometry.patches, geometry.form_factors  # back sides included
-    caster, samples, seed = geometry.caster, settings.lamp_samples(ff.rays_per_patch), settings.seed
+    caster, samples = geometry.caster, settings.lamp_samples(ff.rays_per_patch)
 
     def lamps_at(rows=None):
         if not light.lamps:
             return np.zeros((patches.n, 3))
-        return direct_irradiance(patches, caster, light.lamps, samples=samples, seed=seed,
-                                 rows=rows)
+        return direct_irradiance(patches, caster, light.lamps, samples=samples,
+                                 seed=settings.seed, rows=rows)
 
     def emitters_at(rows=None):
         if not patches.emission.any():
             return np.zeros((patches.n, 3))
-        return emitter_irradiance(patches, caster, samples=samples, seed=seed, rows=rows)
+        return emitter_irradiance(patches, caster, samples=samples, seed=settings.seed,
+                                  rows=rows)
 
     if kept is None:
         raw_lamps, raw_em = lamps_at(), emitters_at()
     else:
         raw_lamps = _carried(kept.lamps, kept.parent, kept.fresh, patches.n, lamps_at)
         raw_em = _carried(kept.emitters, kept.parent, kept.fresh, patches.n, emitters_at)
-    em = emission(patches, ff, caster, light, samples=samples, seed=seed,
+    em = emission(patches, ff, caster, light, samples=samples, seed=settings.seed,
                   emitters=ff.open_mean(raw_em), lamp_light=ff.open_mean(raw_lamps))
     em = replace(em, sources={**em.sources, "emitter_samples":
                               samples if patches.emission.any() else 0})

@@ -138,6 +138,8 @@ def direct_variation(patches, caster, lamps, *, seed=0, rows=None):
     """(n,) largest deviation of the direct irradiance (lamps and emitters, RGB norm) at
     points inside each patch from the mean over those points (only at the patches
     ``rows``, bool (n,), if given: zero at the others)."""
+    if rows is not None and not rows.any():
+        return np.zeros(patches.n)
     pts, owner, nrm = _sub_points(patches, rows)
     H = np.zeros((len(pts), 3))
     if lamps:

@@ -162,3 +162,17 @@ def test_reuse_between_levels_keeps_the_estimate_and_the_error():
     assert a.estimate["levels"] == b.estimate["levels"]
     assert abs(a.patches.n - b.patches.n) < 0.05 * a.patches.n
     assert refine.corner_error(Cb, Ca, w) < 0.05
+
+
+def test_direct_variation_of_some_patches_matches_the_whole_and_of_none_is_zero():
+    from radiosity_addon.core import backsides
+
+    patches, _ = scene(floor_and_box())
+    caster = backsides.ray_caster(patches)
+    rows = np.zeros(patches.n, dtype=bool)
+    assert not refine.direct_variation(patches, caster, [LAMP], rows=rows).any()
+    full = refine.direct_variation(patches, caster, [LAMP])
+    rows[:patches.n // 2] = True
+    part = refine.direct_variation(patches, caster, [LAMP], rows=rows)
+    assert not part[~rows].any() and part[rows].max() > 0
+    assert np.corrcoef(part[rows], full[rows])[0, 1] > 0.5  # the same test, other samples
