@@ -103,3 +103,77 @@ def test_settings_refuse_a_target_out_of_range():
     with pytest.raises(SettingsError, match="Time Budget"):
         BakeSettings(time_budget=-1.0)
     assert not BakeSettings().refines and BakeSettings(error_target=0.03).refines
+
+
+def test_limit_keeps_contact_first_then_the_worst_within_the_patch_count():
+    patches, _ = scene(cornell.cornell_box(0.14))
+    ind = np.linspace(0.0, 1.0, patches.n)
+    contact = np.zeros(patches.n, dtype=bool)
+    contact[3] = True
+    chosen = np.arange(patches.n)
+    most = patches.n + 4 * 7  # a quad of two triangles splits into 8 patches
+    kept = refine.limit(patches, chosen, ind, contact, most)
+    assert refine.grown(patches, kept) <= most and 3 in kept and len(kept) == 4
+    assert set(kept) - {3} == set(range(patches.n - len(kept) + 1, patches.n))
+
+
+def test_a_level_grows_at_most_fourfold_and_records_its_predicted_seconds():
+    patches, meshes = scene(cornell.cornell_box(0.14))
+    out = pipeline.adaptive(patches, meshes, pipeline.Light(),
+                            replace(SETTINGS, error_target=0.02, time_budget=3.0))
+    hist = out.estimate["history"]
+    counts = [h["patches"] for h in hist]
+    assert all(b <= pipeline.MAX_GROWTH * a for a, b in zip(counts, counts[1:]))
+    assert hist[0]["predicted_seconds"] is None
+    assert all(h["predicted_seconds"] > 0 and h["level_seconds"] > 0 for h in hist[1:])
+    # The budget is kept to within the last level's misprediction.
+    last = hist[-1]
+    assert out.estimate["seconds"] <= 3.0 + max(0.0, last["level_seconds"]
+                                                - (last["predicted_seconds"] or 0.0)) + 0.5
+
+
+def test_a_refined_level_computes_the_direct_light_of_its_new_patches_only():
+    from radiosity_addon.core import backsides
+    from radiosity_addon.core.lamps import direct_irradiance
+    from radiosity_addon.core.sampling import row_spans
+
+    patches, _ = scene(floor_and_box())
+    caster = backsides.ray_caster(patches)
+    rows = np.zeros(patches.n, dtype=bool)
+    rows[[1, 2, 3, 30, 40]] = True
+    full = direct_irradiance(patches, caster, [LAMP], samples=16)
+    part = direct_irradiance(patches, caster, [LAMP], samples=16, rows=rows)
+    assert np.array_equal(part[rows], full[rows]) and full[rows].max() > 0
+    covered = np.zeros(patches.n, dtype=bool)
+    for p0, p1 in row_spans(patches.n, 4, rows):
+        assert p1 - p0 <= 4
+        covered[p0:p1] = True
+    assert covered[rows].all() and not covered[41:].any()
+    assert not part[~covered].any()
+
+
+def test_reuse_between_levels_keeps_the_estimate_and_the_error():
+    objects, light = floor_and_box(), pipeline.Light([LAMP])
+    patches, meshes = scene(objects)
+    settings = replace(SETTINGS, error_target=0.05)
+    a = pipeline.adaptive(patches, meshes, light, settings, reuse=False)
+    b = pipeline.adaptive(patches, meshes, light, settings, reuse=True)
+    Ca, w = pipeline.written_corners(a.colours)
+    Cb, _ = pipeline.written_corners(b.colours)
+    assert a.estimate["levels"] == b.estimate["levels"]
+    assert abs(a.patches.n - b.patches.n) < 0.05 * a.patches.n
+    assert refine.corner_error(Cb, Ca, w) < 0.05
+
+
+def test_direct_variation_of_some_patches_matches_the_whole_and_of_none_is_zero():
+    from radiosity_addon.core import backsides
+
+    patches, _ = scene(floor_and_box())
+    caster = backsides.ray_caster(patches)
+    rows = np.zeros(patches.n, dtype=bool)
+    assert not refine.direct_variation(patches, caster, [LAMP], rows=rows).any()
+    full = refine.direct_variation(patches, caster, [LAMP])
+    rows[:patches.n // 2] = True
+    part = refine.direct_variation(patches, caster, [LAMP], rows=rows)
+    assert not part[~rows].any() and part[rows].max() > 0
+    assert np.corrcoef(part[rows], full[rows])[0, 1] > 0.5  # the same test, other samples
