@@ -109,11 +109,6 @@ class AnnualBake(Stepped):
         getattr(self, "_" + name)(context)
         return FINISHED if self._next == len(self.STEPS) else RUNNING
 
-    def run(self, context):
-        while self.step(context, threaded=False) != FINISHED:
-            pass
-        return self.report
-
     def _year(self, _):
         t = time.perf_counter()
         job = self.job

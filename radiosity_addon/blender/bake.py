@@ -124,12 +124,6 @@ class BakeJob(Stepped):
             self._timed(name, context)
         return RUNNING
 
-    def run(self, context):
-        """Run every phase on this thread; return the report."""
-        while self.step(context, threaded=False) == RUNNING:
-            pass
-        return self.report
-
     def _timed(self, name, context):
         t = time.perf_counter()
         self._current = name

@@ -322,11 +322,6 @@ class DaylightBake(Stepped):
             getattr(self, "_" + name)(context)
         return FINISHED if self._next == len(self.STEPS) else RUNNING
 
-    def run(self, context):
-        while self.step(context, threaded=False) != FINISHED:
-            pass
-        return self.report
-
     # -- steps -----------------------------------------------------------------------
     def _form_factors(self, context):
         if self.job is None:

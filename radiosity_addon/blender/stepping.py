@@ -18,7 +18,8 @@ RUNNING, FINISHED = "RUNNING", "FINISHED"
 class Stepped:
     """Mixin for a stepped job: a worker thread, cancel and progress.
 
-    The job sets ``_say`` (a ``progress(phase, fraction)`` callback) and
+    The job has ``step(context, threaded)`` (returning ``RUNNING`` or ``FINISHED``)
+    and ``report``, and sets ``_say`` (a ``progress(phase, fraction)`` callback) and
     ``cancelled_text`` (the message of its ``Cancelled``).
     """
 
@@ -26,6 +27,12 @@ class Stepped:
     _error = None
     _cancel = False
     cancelled_text = "cancelled"
+
+    def run(self, context):
+        """Run every step on this thread; return the report."""
+        while self.step(context, threaded=False) != FINISHED:
+            pass
+        return self.report
 
     def cancel(self):
         """Ask the job to stop at its next progress report; nothing will be written."""

@@ -10,8 +10,8 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import radiosity_addon  # noqa: E402
-from tools.lab.blender_scenes import (add_mesh, build_cornell_box, material,  # noqa: E402
-                                     square_grid)
+from tools.lab.blender_scenes import (add_mesh, build_cornell_box,  # noqa: E402
+                                     colour_values, material, square_grid)
 
 
 def _registered():
@@ -38,19 +38,11 @@ def cornell(empty_scene):
     return empty_scene, objects
 
 
-def colours(ob, name="Radiosity"):
-    """(n, 3) colours of attribute ``name`` of ``ob``."""
-    attr = ob.data.color_attributes[name]
-    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
-    attr.data.foreach_get("color", rgba)
-    return rgba.reshape(-1, 4)[:, :3]
-
-
 @pytest.fixture
 def build():
     """Scene-building helpers (``tools.lab.blender_scenes``) and ``colours``, for tests."""
     return SimpleNamespace(material=material, add_mesh=add_mesh, grid=square_grid,
-                           colours=colours)
+                           colours=colour_values)
 
 
 @pytest.fixture

@@ -14,18 +14,11 @@ from radiosity_addon.blender import annual, daylight_panel
 from radiosity_addon.blender.bake import BakeError
 from radiosity_addon.blender.scene_read import taking_part
 from radiosity_addon.core.solvers.base import Cancelled
-from tools.lab.blender_scenes import window_room_animation
+from tools.lab.blender_scenes import colour_values, window_room_animation
 from tools.lab.scripts import run_bake
 from tools.lab.weather import seville
 
 NAMES = [f"Radiosity{s}" for s in annual.SUFFIXES]
-
-
-def _colours(ob, name):
-    attr = ob.data.color_attributes[name]
-    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
-    attr.data.foreach_get("color", rgba)
-    return rgba.reshape(-1, 4)[:, :3].copy()
 
 
 @pytest.fixture
@@ -48,7 +41,7 @@ def test_annual_operator_writes_the_work_planes_metrics(room):
     assert report["hours"] == 3650 and report["work_plane"] == "Floor"
     assert 0.0 <= report["ase"] <= report["sda"] <= 1.0 and report["sda"] > 0
     floor = bpy.data.objects["Floor"]
-    da, hours = _colours(floor, "Radiosity_da"), _colours(floor, "Radiosity_sun_hours")
+    da, hours = colour_values(floor, "Radiosity_da"), colour_values(floor, "Radiosity_sun_hours")
     assert np.isfinite(da).all() and 0 <= da.min() and da.max() <= 100.0 and da.max() > 0
     assert hours.max() > 250 >= hours.min() >= 0  # sun near the window, none at the back
     for name in NAMES:  # only the work plane gets them

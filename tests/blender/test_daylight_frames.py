@@ -8,14 +8,7 @@ import pytest
 
 from radiosity_addon.blender import daylight
 from radiosity_addon.blender.bake import bake
-from tools.lab.blender_scenes import window_room_animation
-
-
-def _colours(ob, name="Radiosity"):
-    attr = ob.data.color_attributes[name]
-    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
-    attr.data.foreach_get("color", rgba)
-    return rgba.reshape(-1, 4)[:, :3].astype(np.float64)
+from tools.lab.blender_scenes import colour_values, window_room_animation
 
 
 @pytest.fixture
@@ -45,14 +38,14 @@ def test_frame_equals_the_still_bake_of_its_sun_and_sky(room, tmp_path, frame, s
     sun.data.angle = np.radians(sun_angle)
     scene.frame_set(frame)
     bake(bpy.context, objects, scene.radiosity)
-    still = {ob.name: _colours(ob) for ob in objects}
+    still = {ob.name: colour_values(ob) for ob in objects}
     ds = daylight.DaylightSettings(sky="WORLD", daylight_factor=False,
                                    results_path=str(tmp_path / "day.npz"))
     report = daylight.bake_daylight(bpy.context, objects, scene.radiosity, ds)
     assert report["solved_frames"] == [1, 2, 3]
     scene.frame_set(frame)  # the handler writes the stored frame
     for ob in objects:
-        got = _colours(ob)
+        got = colour_values(ob)
         # Same form factors, shadow-ray points and gather rays: only the solves differ
         # (a block of all frames against one still).
         assert _rms(got, still[ob.name]) < 1e-3, ob.name
@@ -65,11 +58,11 @@ def test_frames_carry_the_light_at_the_vertices(room, tmp_path):
     scene.frame_set(2)
     bake(bpy.context, objects, scene.radiosity)
     floor = next(ob for ob in objects if ob.name == "Floor")
-    still = _colours(floor)
+    still = colour_values(floor)
     scene.radiosity.direct_at_vertices = False
     ds = daylight.DaylightSettings(sky="WORLD", daylight_factor=False,
                                    results_path=str(tmp_path / "patches.npz"))
     daylight.bake_daylight(bpy.context, objects, scene.radiosity, ds)
     scene.frame_set(1)
     scene.frame_set(2)
-    assert _rms(_colours(floor), still) > 0.02
+    assert _rms(colour_values(floor), still) > 0.02

@@ -9,15 +9,8 @@ import pytest
 from radiosity_addon.blender import daylight, daylight_panel, handlers
 from radiosity_addon.blender.bake import BakeError
 from radiosity_addon.core import sky as skymodels
-from tools.lab.blender_scenes import window_room_animation
+from tools.lab.blender_scenes import colour_values, window_room_animation
 from tools.lab.weather import seville
-
-
-def _colours(ob, name="Radiosity"):
-    attr = ob.data.color_attributes[name]
-    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
-    attr.data.foreach_get("color", rgba)
-    return rgba.reshape(-1, 4)[:, :3].copy()
 
 
 @pytest.fixture
@@ -46,9 +39,9 @@ def test_bake_daylight_operator_stores_frames_without_touching_the_sun(room):
     assert any(line.endswith("% mean") for line in lines)
     floor = bpy.data.objects["Floor"]
     scene.frame_set(1)
-    morning = _colours(floor)
+    morning = colour_values(floor)
     scene.frame_set(2)
-    assert not np.allclose(morning, _colours(floor))
+    assert not np.allclose(morning, colour_values(floor))
     scene.radiosity_day.show = "LUX"
     assert daylight_panel.legend_scale(scene) == (10.0, 100000.0, True, "Illuminance (lx)")
     scene.radiosity_day.show = "DF"
@@ -59,11 +52,11 @@ def test_hour_change_relights_from_the_kept_solver(room):
     scene, objects, _ = room
     assert bpy.ops.radiosity.bake_daylight() == {"FINISHED"}
     floor = bpy.data.objects["Floor"]
-    before = _colours(floor)
+    before = colour_values(floor)
     p = scene.radiosity_day
     p.hour = 10.5  # the update re-solves
     assert p.relit_lux > 0
-    after = _colours(floor)
+    after = colour_values(floor)
     assert not np.allclose(before, after)
     assert daylight_panel.relight(scene) < 30.0
 
@@ -151,7 +144,7 @@ def _state(scene, path):
     for ob in scene.objects:
         if ob.type == "MESH":
             for attr in ob.data.color_attributes:
-                colours[ob.name, attr.name] = _colours(ob, attr.name)
+                colours[ob.name, attr.name] = colour_values(ob, attr.name)
     with open(path, "rb") as fh:
         stored = fh.read()
     return (colours, stored, scene.get(handlers.PROPERTY), scene.frame_current,

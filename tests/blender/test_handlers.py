@@ -6,18 +6,11 @@ import bpy
 import numpy as np
 
 from radiosity_addon.blender import daylight, handlers
-from tools.lab.blender_scenes import window_room_animation
+from tools.lab.blender_scenes import colour_values, window_room_animation
 
 
 def _ours():
     return [h for h in bpy.app.handlers.frame_change_post if handlers._ours(h)]
-
-
-def _colours(ob, name):
-    attr = ob.data.color_attributes[name]
-    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
-    attr.data.foreach_get("color", rgba)
-    return rgba.reshape(-1, 4)[:, :3]
 
 
 def _expected(res, name, frame, array="radiance"):
@@ -63,16 +56,16 @@ def test_playback_survives_save_and_reload(empty_scene, tmp_path):
     seen = {}
     for frame in (3, 1, 3):
         scene.frame_set(frame)
-        got = _colours(floor, "Radiosity")
+        got = colour_values(floor, "Radiosity")
         np.testing.assert_allclose(got, _expected(res, "Floor", frame), rtol=1e-5, atol=1e-6)
         seen.setdefault(frame, got)
         np.testing.assert_array_equal(got, seen[frame])
     assert not np.allclose(seen[1], seen[3])
-    np.testing.assert_allclose(_colours(floor, "Radiosity_lux"),
+    np.testing.assert_allclose(colour_values(floor, "Radiosity_lux"),
                                _expected(res, "Floor", 3, "lux"), rtol=1e-5, atol=1e-2)
     # A frame outside the bake keeps the colours of the last baked one shown.
     scene.frame_set(40)
-    np.testing.assert_array_equal(_colours(floor, "Radiosity"), seen[3])
+    np.testing.assert_array_equal(colour_values(floor, "Radiosity"), seen[3])
 
 
 def test_animation_render_shows_each_frames_lighting(empty_scene, tmp_path):
@@ -111,9 +104,9 @@ def test_suspended_handler_writes_nothing(empty_scene, tmp_path):
                            daylight.DaylightSettings(sky="CIE_CLEAR", daylight_factor=False,
                                                      results_path=str(tmp_path / "r.npz")))
     floor = bpy.data.objects["Floor"]
-    shown = _colours(floor, "Radiosity")
+    shown = colour_values(floor, "Radiosity")
     with handlers.suspended():
         empty_scene.frame_set(4)
-    np.testing.assert_array_equal(_colours(floor, "Radiosity"), shown)
+    np.testing.assert_array_equal(colour_values(floor, "Radiosity"), shown)
     empty_scene.frame_set(4)
-    assert not np.array_equal(_colours(floor, "Radiosity"), shown)
+    assert not np.array_equal(colour_values(floor, "Radiosity"), shown)

@@ -16,6 +16,14 @@ from . import cornell, window_room
 WHITE = (0.8, 0.8, 0.8)
 
 
+def colour_values(ob, name="Radiosity"):
+    """(n, 3) float64 copy of the colours of attribute ``name`` of mesh object ``ob``."""
+    attr = ob.data.color_attributes[name]
+    rgba = np.empty(len(attr.data) * 4, dtype=np.float32)
+    attr.data.foreach_get("color", rgba)
+    return rgba.reshape(-1, 4)[:, :3].astype(np.float64)
+
+
 def material(name, base=WHITE, emission=(0.0, 0.0, 0.0), strength=0.0):
     """A rough Principled BSDF material with the given base colour and emission."""
     mat = bpy.data.materials.new(name)
