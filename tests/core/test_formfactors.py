@@ -322,3 +322,29 @@ def test_the_memory_estimate_holds_for_any_ray_count(monkeypatch):
         tracemalloc.stop()
     assert peak <= ff.stats["estimated_bytes"]
     assert f01(ff) == pytest.approx(CUBE_OPPOSITE, abs=0.002)
+
+
+def _digest(ff):
+    """sha256 (first 16 hex digits) of a shooting result's matrix, sky bins and open."""
+    import hashlib
+    h = hashlib.sha256()
+    for part in (ff.matrix, ff.sky_bins):
+        arrays = ([part.indptr, part.indices, part.data] if hasattr(part, "indptr")
+                  else [getattr(part, "array", part)])
+        for a in arrays:
+            h.update(np.ascontiguousarray(a).tobytes())
+    h.update(np.asarray(ff.sky).tobytes())
+    h.update(np.asarray(ff.open).tobytes())
+    return h.hexdigest()[:16]
+
+
+@pytest.mark.parametrize("k, storage, digest", [
+    (2, "csr", "e54b5c2e1fbe1c93"), (2, "dense", "9feb98ccf839df9a"),
+    (4, "csr", "a51e397510d8528c")])
+def test_the_furnished_room_matrices_are_those_of_the_reference_code(k, storage, digest):
+    # Performance work on the shooter must not move a single ray: these digests are
+    # those of the code merged at eefee5d (2880 and 11 520 patches, 256 rays), on this
+    # machine's embreex. A mismatch means an entry changed (or another Embree build).
+    from tools.lab.scale_scenes import furnished_room
+    patches, _, _ = furnished_room(k)
+    assert _digest(shoot(patches, 256, storage=storage)) == digest

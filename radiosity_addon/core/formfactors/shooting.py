@@ -129,6 +129,9 @@ class _Shooter:
         elevation = rng.random()
         self.shifts = rng.random((patches.n, 4))
         self.sampler = RaySampler(patches, N, caster.shift, caster.tri_offset, elevation)
+        # Each patch's frame, (3, 3, n) float32, for the probes of ``_inside``.
+        self._frames32 = np.ascontiguousarray(self.sampler.frames.transpose(1, 2, 0),
+                                              dtype=np.float32)
         n = self.n
         self.MISS, self.BACK, self.DROPPED = n, n + 1, n + 2
         self.width = n + 3
@@ -190,7 +193,8 @@ class _Shooter:
         return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
 
     def _inside(self, rows, o, d):
-        """Which of these back-hitting rays started inside a closed object.
+        """Which of these back-hitting rays (origins, directions ``o``, ``d`` (3, m)
+        float32 from patches ``rows``) started inside a closed object.
 
         A ray that hits the back of a surface either started in the open below a
         one-sided surface (a plane seen from behind absorbs it) or inside a closed
@@ -201,14 +205,26 @@ class _Shooter:
         out into the room. A probe meeting the back of a face with a back patch
         (``backsides``: reached from the open) ran into no object either.
         """
-        nrm = self.sampler.frames[rows, 2].astype(np.float32)
-        t = d - (d * nrm).sum(axis=1, keepdims=True) * nrm
-        length = np.linalg.norm(t, axis=1, keepdims=True)
+        # Component-major (3, m) float32, each step in the order of a sum over the last
+        # axis of (m, 3) rows (the same roundings), without the short-axis reductions.
+        frames = self._frames32
+        nrm = np.take(frames[2], rows, axis=1)
+        dot = d[0] * nrm[0]
+        dot += d[1] * nrm[1]
+        dot += d[2] * nrm[2]
+        t = d - dot * nrm
+        length = t[0] * t[0]
+        length += t[1] * t[1]
+        length += t[2] * t[2]
+        np.sqrt(length, out=length)
+        t /= np.maximum(length, np.float32(1e-30))
         # A ray along the normal has no azimuth: use the frame's first tangent.
-        t = np.where(length > 1e-3, t / np.maximum(length, 1e-30),
-                     self.sampler.frames[rows, 0].astype(np.float32))
-        prim, back, _ = probes.first_hits(self.caster, np.ascontiguousarray(o),
-                                          np.ascontiguousarray(t), local=True)
+        along = np.flatnonzero(length <= 1e-3)
+        t[:, along] = np.take(frames[0], rows[along], axis=1)
+        # The first hit alone (no distances): only whether it is a back.
+        t = np.ascontiguousarray(t.T)
+        prim = self.caster.trace_local(o.T, t)
+        back = probes.meets_back(self.caster.tri_normal, prim, t)
         return back & (self.back_column[prim] == self.BACK)
 
     def _hits_back(self, prim, d):
@@ -262,7 +278,8 @@ class _Shooter:
             back = np.flatnonzero(self._facing(hit, d, ws) > 0.0)
         fate = None
         if len(back):
-            inside = self._inside(p0 + back // N, o[back], d[back])
+            inside = self._inside(p0 + back // N, np.take(o.T, back, axis=1),
+                                  np.take(d.T, back, axis=1))
             fate = np.where(inside, self.DROPPED, self.back_column[prim[back]])
         if not self.dense_keys and N == self.N:  # whole rows, sorted within each
             per_row, c, cnt, rows = self._row_entries(hit[:, 3], back, fate, P, N, ws)
