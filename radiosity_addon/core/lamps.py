@@ -242,14 +242,21 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False):
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if len(live) == 0:
             continue
-        if lamp.cast_shadow:  # np.take: cheaper than fancy indexing of (m, 3) rows
+        if lamp.cast_shadow:
             visible = caster.visible_local if local else caster.visible
-            live = live[visible(np.take(x, live, axis=0), np.take(w, live, axis=0),
-                                dist[live])]
+            live = live[visible(_rows(x, live), _rows(w, live), dist[live])]
         contrib = np.zeros(len(x))
         contrib[live] = weight[live] * cos_x[live]
         H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
     return H
+
+
+def _rows(a, index):
+    """``a[index]`` of an (m, 3) array, from its component-major (3, m) memory when it
+    is a transposed view (``np.take`` copies a non-contiguous array whole first)."""
+    if a.T.flags.c_contiguous:
+        return np.take(a.T, index, axis=1).T
+    return np.take(a, index, axis=0)  # cheaper than fancy indexing of (m, 3) rows
 
 
 def _light_points(count):

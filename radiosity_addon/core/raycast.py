@@ -133,8 +133,9 @@ class RayCaster:
         """``visible`` for rays already in scene coordinates, on the calling thread (as
         ``trace_local``)."""
         dists = np.array(dists, dtype=np.float32)  # embreex writes into it
-        return self._scene.run(np.ascontiguousarray(origins, dtype=np.float32),
-                               np.ascontiguousarray(directions, dtype=np.float32),
+        # Any strides (as ``trace_local``): a transposed view stays one, cast if need be.
+        return self._scene.run(np.asarray(origins, dtype=np.float32),
+                               np.asarray(directions, dtype=np.float32),
                                dists=dists, query="OCCLUDED") == -1
 
     def map(self, fn, items):
