@@ -237,7 +237,8 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False):
             uc = (template[c] + light_shift[k, :, c, None]).reshape(-1)
             uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), and cheaper
             u.append(uc)
-        w, dist, weight = _light_sample(lamp, world, u)
+        trig = _turns(template[1], light_shift[k, :, 1])
+        w, dist, weight = _light_sample(lamp, world, u, trig)
         cos_x = np.einsum("ij,ij->i", w, nrm)
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if len(live) == 0:
@@ -265,12 +266,23 @@ def _light_points(count):
     return (np.arange(1, count + 1)[:, None] * alpha) % 1.0
 
 
-def _light_sample(lamp, xt, u):
+def _turns(a, b):
+    """cos and sin of 2 pi (a + b) for each group's shift ``b`` (groups,) and every
+    template value ``a`` (N,), group-major (groups * N,) like the samples: by the angle
+    sums, trigonometry of N + groups values instead of one per sample (NumPy's float64
+    sin and cos cost tens of nanoseconds a value, more than a shadow ray's share)."""
+    ca, sa = np.cos(2 * np.pi * a), np.sin(2 * np.pi * a)
+    cb, sb = np.cos(2 * np.pi * b)[:, None], np.sin(2 * np.pi * b)[:, None]
+    return (ca * cb - sa * sb).reshape(-1), (sa * cb + ca * sb).reshape(-1)
+
+
+def _light_sample(lamp, xt, u, trig=None):
     """Direction to the lamp (m, 3), shadow-ray length (m,) and weight (m,) per point.
 
     ``xt`` (3, m) are the points, component-major (every NumPy loop then runs over the
     m points, not over three coordinates); ``u`` is a pair of (m,) arrays in [0, 1):
-    each point's light sample. The directions are a view of a (3, m) array.
+    each point's light sample, ``trig`` optionally (cos, sin) of 2 pi u[1] (else
+    computed here). The directions are a view of a (3, m) array.
 
     ``weight * cos(receiver) * lamp.radiance()`` is an unbiased estimate of the
     irradiance at the points (the weight is a solid angle, or 1 / d^2 for a point lamp).
@@ -278,12 +290,12 @@ def _light_sample(lamp, xt, u):
     m = xt.shape[1]
     if lamp.kind == "SUN":
         half = 0.5 * lamp.angle
-        w = _cone(-lamp.direction[None], 1.0 - np.cos(half), u) if half > 0 else \
+        w = _cone(-lamp.direction[None], 1.0 - np.cos(half), u, trig) if half > 0 else \
             np.broadcast_to(-lamp.direction, (m, 3))
         solid = 2 * np.pi * (1 - np.cos(half)) if half > 0 else 1.0
         return w, np.full(m, 1e30), np.full(m, solid)
     if lamp.kind == "AREA":
-        return _area_sample(lamp, xt, u)
+        return _area_sample(lamp, xt, u, trig)
     to_c = lamp.position[:, None] - xt
     d = _length(to_c)
     axis = to_c / d
@@ -293,8 +305,9 @@ def _light_sample(lamp, xt, u):
     elif lamp.soft_falloff:
         # Disk of radius r through the centre, facing the receiver (Cycles' "soft falloff").
         t, b = _tangents(-axis)
-        rr, phi = r * np.sqrt(u[0]), 2 * np.pi * u[1]
-        v = to_c + t * (rr * np.cos(phi)) + b * (rr * np.sin(phi))  # y - x
+        rr = r * np.sqrt(u[0])
+        cos_phi, sin_phi = _cos_sin(u, trig)
+        v = to_c + t * (rr * cos_phi) + b * (rr * sin_phi)  # y - x
         dist = _length(v)
         w = v / dist
         cos_l = (w * axis).sum(axis=0)  # the disk's normal is -axis, seen from x
@@ -303,7 +316,7 @@ def _light_sample(lamp, xt, u):
         # Sphere: uniform directions in the cone it subtends; its solid angle is the weight.
         sin2 = np.minimum((r / d) ** 2, 1.0)
         one_minus_cos = sin2 / (1 + np.sqrt(1 - sin2))
-        w = _cone(axis.T, one_minus_cos, u).T
+        w = _cone(axis.T, one_minus_cos, u, trig).T
         cos_t = (w * axis).sum(axis=0)
         dist = d * cos_t - np.sqrt(np.maximum(r * r - d * d * (1 - cos_t ** 2), 0.0))
         weight = np.where(d > r, 2 * np.pi * one_minus_cos, 0.0)
@@ -322,11 +335,20 @@ def spot_attenuation(lamp, rays):
     return t * t * (3 - 2 * t)
 
 
-def _area_sample(lamp, xt, u):
+def _cos_sin(u, trig):
+    """(cos, sin) of 2 pi u[1]: ``trig`` when given."""
+    if trig is not None:
+        return trig
+    phi = 2 * np.pi * u[1]
+    return np.cos(phi), np.sin(phi)
+
+
+def _area_sample(lamp, xt, u, trig=None):
     eu, ev = lamp.extents
     if lamp.shape in ("DISK", "ELLIPSE"):
-        rr, phi = np.sqrt(u[0]), 2 * np.pi * u[1]
-        a, b = 0.5 * rr * np.cos(phi), 0.5 * rr * np.sin(phi)
+        rr = np.sqrt(u[0])
+        cos_phi, sin_phi = _cos_sin(u, trig)
+        a, b = 0.5 * rr * cos_phi, 0.5 * rr * sin_phi
     else:
         a, b = u[0] - 0.5, u[1] - 0.5
     v = np.outer(eu, a)  # y - x, y = position + a eu + b ev
@@ -369,12 +391,12 @@ def _tangents(n):
     return t, np.stack([n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0])
 
 
-def _cone(axis, one_minus_cos, u):
+def _cone(axis, one_minus_cos, u, trig=None):
     """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``."""
     axis = np.broadcast_to(axis, (len(u[0]), 3))
     cos_t = 1.0 - one_minus_cos * u[0]
     sin_t = np.sqrt(np.maximum(1.0 - cos_t ** 2, 0.0))
-    phi = 2 * np.pi * u[1]
+    cos_phi, sin_phi = _cos_sin(u, trig)
     f = tangent_frames(axis)
-    return ((sin_t * np.cos(phi))[:, None] * f[:, 0] + (sin_t * np.sin(phi))[:, None] * f[:, 1]
+    return ((sin_t * cos_phi)[:, None] * f[:, 0] + (sin_t * sin_phi)[:, None] * f[:, 1]
             + cos_t[:, None] * f[:, 2])

@@ -376,9 +376,11 @@ class _Shooter:
         first = extras.min()
         entry = code < first
         rows = np.zeros((P, 3), np.int64)
-        if not entry.all():
+        if not entry.all():  # each extra column is one run of its row, if any
+            ex = np.flatnonzero(~entry)
             for k, e in enumerate(extras):
-                rows[:, k] = np.count_nonzero(grid == e, axis=1)
+                run = ex[code[ex] == e]
+                rows[starts[run] // N, k] = cnt[run]
         per_row = np.count_nonzero(new.reshape(P, N), axis=1) - np.count_nonzero(rows, axis=1)
         c = code[entry]
         c = c.astype(np.int32) if labels is None else labels[c]
