@@ -50,11 +50,19 @@ def padded_points(count):
 def tangent_frames(normals):
     """(n, 3, 3) orthonormal frames whose third row is the normal."""
     n = np.asarray(normals, dtype=np.float64)
-    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
-    t = np.cross(n, helper)
-    t /= np.linalg.norm(t, axis=1, keepdims=True)
-    b = np.cross(n, t)
-    return np.stack([t, b, n], axis=1)
+    by_x = np.abs(n[:, 0]) < 0.9  # the helper axis: x, else y
+    helper = np.array([by_x, ~by_x, np.zeros_like(by_x)], dtype=np.float64)
+    # By components (np.cross and norms over length-3 rows are slow), the same
+    # products, differences and sums in the same order.
+    t = _cross(n.T, helper)
+    t /= np.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+    return np.stack([t.T, _cross(n.T, t).T, n], axis=1)
+
+
+def _cross(a, b):
+    """Cross products (3, m) of the columns of ``a`` and ``b`` (3, m), as np.cross."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def hit_table(tri_normal, tri_patch, miss, back=None):
