@@ -110,13 +110,17 @@ def patch_boxes(v0, e1, e2, tri_first, normals, area):
     within ``flat`` of its plane.
     """
     starts = tri_first[:-1]
-    f1, f2 = e1[:, starts].T, e2[:, starts].T
-    edges = np.stack([f1, f2, f2 - f1])  # (3, n, 3) the first triangle's edges
-    shortest = np.argmin((edges * edges).sum(axis=2), axis=0)
-    u = edges[shortest, np.arange(len(starts))]
-    u -= (u * normals).sum(axis=1, keepdims=True) * normals
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
-    v = np.cross(normals, u)
+    f1, f2 = e1[:, starts], e2[:, starts]
+    edges = np.stack([f1, f2, f2 - f1])  # (3 edges, 3, n) the first triangle's edges
+    # By components (sums over short last axes are slow), in their order.
+    shortest = np.argmin(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1]
+                         + edges[:, 2] * edges[:, 2], axis=0)
+    u = np.take_along_axis(edges, shortest[None, None], axis=0)[0]  # (3, n)
+    nt = normals.T
+    u -= (u[0] * nt[0] + u[1] * nt[1] + u[2] * nt[2]) * nt
+    u /= np.maximum(np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]), 1e-300)
+    v = _cross(nt, u).T
+    u = u.T
     origin = v0[:, starts].T
     # Every triangle corner's coordinates in its patch's (u, v, normal) frame, by
     # components (reductions over short last axes are slow).
