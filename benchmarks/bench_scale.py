@@ -129,7 +129,9 @@ def child(k, rays_per_patch, order, method, methods, budget_mb):
     from radiosity_addon.core.solvers import solve as solve_system
     from tools.lab.scale_scenes import furnished_room, morton_ordered
 
-    out = {"k": k, "order": order, "rays_per_patch": rays_per_patch}
+    # The one-minute load average as this size starts (a shared machine's other work).
+    out = {"k": k, "order": order, "rays_per_patch": rays_per_patch,
+           "load_average": os.getloadavg()[0]}
     t = time.perf_counter()
     patches, objects, lamps = furnished_room(k)
     if order == "morton":
