@@ -71,11 +71,19 @@ def row_spans(n, step, rows=None):
 def tangent_frames(normals):
     """(n, 3, 3) orthonormal frames whose third row is the normal."""
     n = np.asarray(normals, dtype=np.float64)
-    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
-    t = np.cross(n, helper)
-    t /= np.linalg.norm(t, axis=1, keepdims=True)
-    b = np.cross(n, t)
-    return np.stack([t, b, n], axis=1)
+    by_x = np.abs(n[:, 0]) < 0.9  # the helper axis: x, else y
+    helper = np.array([by_x, ~by_x, np.zeros_like(by_x)], dtype=np.float64)
+    # By components (np.cross and norms over length-3 rows are slow), the same
+    # products, differences and sums in the same order.
+    t = _cross(n.T, helper)
+    t /= np.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+    return np.stack([t.T, _cross(n.T, t).T, n], axis=1)
+
+
+def _cross(a, b):
+    """Cross products (3, m) of the columns of ``a`` and ``b`` (3, m), as np.cross."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def hit_table(tri_normal, tri_patch, miss, back=None):
@@ -123,13 +131,17 @@ def patch_boxes(v0, e1, e2, tri_first, normals, area):
     within ``flat`` of its plane.
     """
     starts = tri_first[:-1]
-    f1, f2 = e1[:, starts].T, e2[:, starts].T
-    edges = np.stack([f1, f2, f2 - f1])  # (3, n, 3) the first triangle's edges
-    shortest = np.argmin((edges * edges).sum(axis=2), axis=0)
-    u = edges[shortest, np.arange(len(starts))]
-    u -= (u * normals).sum(axis=1, keepdims=True) * normals
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
-    v = np.cross(normals, u)
+    f1, f2 = e1[:, starts], e2[:, starts]
+    edges = np.stack([f1, f2, f2 - f1])  # (3 edges, 3, n) the first triangle's edges
+    # By components (sums over short last axes are slow), in their order.
+    shortest = np.argmin(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1]
+                         + edges[:, 2] * edges[:, 2], axis=0)
+    u = np.take_along_axis(edges, shortest[None, None], axis=0)[0]  # (3, n)
+    nt = normals.T
+    u -= (u[0] * nt[0] + u[1] * nt[1] + u[2] * nt[2]) * nt
+    u /= np.maximum(np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]), 1e-300)
+    v = _cross(nt, u).T
+    u = u.T
     origin = v0[:, starts].T
     # Every triangle corner's coordinates in its patch's (u, v, normal) frame, by
     # components (reductions over short last axes are slow).
