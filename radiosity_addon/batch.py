@@ -285,7 +285,7 @@ def _objects(context, args):
         if missing:
             raise Failure(f"no object named {', '.join(missing)} in {bpy.data.filepath}")
         obs = [bpy.data.objects[n] for n in names]
-        return [ob for ob in obs if ob.type == "MESH"], {ob.name for ob in obs}
+        return [ob for ob in obs if ob.type == "MESH"]
     if args.collection:
         coll = bpy.data.collections.get(args.collection)
         if coll is None:
@@ -384,7 +384,7 @@ def _weather(args, option="--annual"):
     return weather
 
 
-def _annual(args, context, objects, instancers, settings, weather, out):
+def _annual(args, context, objects, settings, weather, out):
     """Annual metrics of ``--work-plane``: colour attributes written, JSON saved."""
     import bpy
 
@@ -399,7 +399,7 @@ def _annual(args, context, objects, instancers, settings, weather, out):
     try:
         job = annual.AnnualBake(context, objects, settings, weather, plane,
                                 site=tuple(args.location) if args.location else None,
-                                instancers=instancers, progress=progress,
+                                progress=progress,
                                 transmittance=args.transmittance,
                                 ground_albedo=0.2 if args.ground_albedo is None
                                 else args.ground_albedo,
@@ -476,11 +476,11 @@ def run(args):
     ds = (_daylight_settings(args, daylight, context.scene, sky_weather) if args.daylight
           else None)
     store_settings(context.scene.radiosity, settings)
-    objects, instancers = _objects(context, args)
+    objects = _objects(context, args)
     if args.attach:
         return _attach(args, context.scene, out)
     if weather is not None:
-        return _annual(args, context, objects, instancers, settings, weather, out)
+        return _annual(args, context, objects, settings, weather, out)
     if args.location and sky_weather is None:  # the weather file's hours place the sun
         _key_sun(args, context.scene, daylight)
     print(f"bake.py: estimate: {estimate.estimate(objects, settings).text()}", file=sys.stderr,
@@ -490,10 +490,9 @@ def run(args):
     try:
         if ds is not None:
             report = daylight.bake_daylight(context, objects, settings, ds, progress,
-                                            instancers, blend_path=out or blend)
+                                            blend_path=out or blend)
         else:
-            report = bake_module.bake(context, objects, settings, progress,
-                                      instancers=instancers)
+            report = bake_module.bake(context, objects, settings, progress)
     except bake_module.BakeError as exc:
         raise Failure(str(exc)) from None
     report["input"], report["output"] = blend, out

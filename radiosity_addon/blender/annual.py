@@ -55,7 +55,7 @@ class AnnualBake(Stepped):
     STEPS = ("form_factors", "year", "write")
 
     def __init__(self, context, objects, settings, weather, plane, *, site=None,
-                 instancers=(), progress=None, job=None, **options):
+                 progress=None, job=None, **options):
         check_work_plane(plane)
         if plane not in objects:
             raise BakeError(f"the work plane '{plane.name}' does not take part in the bake: "
@@ -67,7 +67,7 @@ class AnnualBake(Stepped):
                 raise BakeError(str(exc)) from exc
         self.weather, self.plane, self.site, self.options = weather, plane.name, site, options
         self._say = progress or (lambda phase, fraction: None)
-        self.job = job or BakeJob(objects, settings, "form_factors", progress, instancers)
+        self.job = job or BakeJob(objects, settings, "form_factors", progress)
         for suffix in SUFFIXES:
             try:
                 attributes.check_writable(plane, self.job.settings.attribute_name + suffix,

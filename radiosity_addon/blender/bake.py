@@ -57,14 +57,14 @@ class BakeJob(Stepped):
     then); an adaptive bake's solve runs ``pipeline.adaptive``, whose patches it keeps.
     """
 
-    def __init__(self, objects, settings, mode="bake", progress=None, instancers=()):
+    def __init__(self, objects, settings, mode="bake", progress=None):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}")
         try:
             self.settings = bake_settings(settings)
         except SettingsError as exc:
             raise BakeError(str(exc)) from exc
-        self.objects, self.mode, self.instancers = list(objects), mode, set(instancers)
+        self.objects, self.mode = list(objects), mode
         self.phases = MODES[mode]
         self.phase, self.fraction = "waiting", 0.0
         self.seconds, self.notes, self.report = {}, [], None
@@ -148,7 +148,7 @@ class BakeJob(Stepped):
         self.progress("read scene", 0.0)
         s = self.settings
         try:
-            self.scene = read_scene(context, self.objects, instancers=self.instancers,
+            self.scene = read_scene(context, self.objects,
                                     patch_size=s.patch_size_or_none)
         except (SceneReadError, PatchError) as exc:
             raise BakeError(str(exc)) from exc
@@ -266,7 +266,7 @@ class BakeJob(Stepped):
                                estimate=self.refined and self.refined.estimate)
 
 
-def bake(context, objects, settings, progress=None, mode="bake", instancers=()):
+def bake(context, objects, settings, progress=None, mode="bake"):
     """Bake into the colour attribute of ``objects`` (``BakeJob``'s arguments, and the bpy
     ``context``); return the report dict. Nothing is written if ``progress`` cancels."""
-    return BakeJob(objects, settings, mode, progress, instancers).run(context)
+    return BakeJob(objects, settings, mode, progress).run(context)

@@ -251,7 +251,7 @@ def _digest(a):
     return hashlib.sha256(np.ascontiguousarray(a, dtype=np.float64).tobytes()).hexdigest()
 
 
-def bake_daylight(context, objects, settings, ds, progress=None, instancers=(),
+def bake_daylight(context, objects, settings, ds, progress=None,
                   blend_path=None, job=None):
     """Bake the daylight animation of ``objects``; return the report dict.
 
@@ -263,7 +263,7 @@ def bake_daylight(context, objects, settings, ds, progress=None, instancers=(),
     ``blend_path`` is the .blend the scene will be saved as (default: the open one):
     the results file is found relative to it, and placed next to it by default.
     """
-    return DaylightBake(context, objects, settings, ds, progress, instancers, blend_path,
+    return DaylightBake(context, objects, settings, ds, progress, blend_path,
                         job).run(context)
 
 
@@ -282,9 +282,9 @@ class DaylightBake(Stepped):
              "corner_frames", "store")
     THREADED = ("solve_frames", "daylight_factor", "corners")
 
-    def __init__(self, context, objects, settings, ds, progress=None, instancers=(),
+    def __init__(self, context, objects, settings, ds, progress=None,
                  blend_path=None, job=None):
-        self.objects, self.settings, self.ds, self.instancers = objects, settings, ds, instancers
+        self.objects, self.settings, self.ds = objects, settings, ds
         self.blend_path = bpy.data.filepath if blend_path is None else blend_path
         self.job, self._progress = job, progress
         self._say = progress or (lambda phase, fraction: None)
@@ -325,8 +325,7 @@ class DaylightBake(Stepped):
     # -- steps -----------------------------------------------------------------------
     def _form_factors(self, context):
         if self.job is None:
-            self.job = BakeJob(self.objects, self.settings, "form_factors", self._progress,
-                               self.instancers)
+            self.job = BakeJob(self.objects, self.settings, "form_factors", self._progress)
             self.job.run(context)
         job, scene = self.job, context.scene
         self.s, self.patches, self.data, self.geometry = (job.settings, job.patches,

@@ -213,10 +213,10 @@ class DaylightJob:
     (the solves and the gather rays on a worker thread, the colours of one frame a
     step), so that Esc stops it at any point with nothing written."""
 
-    def __init__(self, context, objects, instancers=()):
+    def __init__(self, context, objects):
         self.ds = daylight_settings(context.scene)
-        self.objects, self.instancers = objects, instancers
-        self._ff = BakeJob(objects, context.scene.radiosity, "form_factors", None, instancers)
+        self.objects = objects
+        self._ff = BakeJob(objects, context.scene.radiosity, "form_factors", None)
         self._bake, self._cancelled = None, False
         self.phase, self.fraction, self.report = "form factors", 0.0, None
         self.phases = self._ff.phases
@@ -241,8 +241,7 @@ class DaylightJob:
                 self.phase, self.fraction = self._ff.phase, self._ff.fraction
                 return RUNNING
             self._bake = daylight.DaylightBake(context, self.objects, context.scene.radiosity,
-                                               self.ds, instancers=self.instancers,
-                                               job=self._ff)
+                                               self.ds, job=self._ff)
             if self._cancelled:  # Esc as the form factors finished
                 self._bake.cancel()
         state = self._bake.step(context, threaded)
@@ -276,9 +275,9 @@ class RADIOSITY_OT_bake_daylight(JobOperator, bpy.types.Operator):
     mode = "daylight"
 
     def _job(self, context, progress=None):
-        meshes, names = self._objects(context)
+        meshes = self._objects(context)
         try:
-            return DaylightJob(context, meshes, names)
+            return DaylightJob(context, meshes)
         except (BakeError, ValueError) as exc:  # reported by the job machinery
             raise SceneReadError(str(exc)) from exc
 
@@ -307,14 +306,14 @@ class RADIOSITY_OT_annual_daylight(JobOperator, bpy.types.Operator):
 
         scene = context.scene
         p = getattr(scene, PROPERTY)
-        meshes, names = self._objects(context)
+        meshes = self._objects(context)
         try:
             annual.check_work_plane(p.work_plane)
             weather = weather_file(p)
             lat, lon, _, north = weather_site(scene, weather)
             job = annual.AnnualBake(context, meshes, scene.radiosity, weather, p.work_plane,
                                     site=None if p.epw_site else (lat, lon),
-                                    instancers=names, progress=progress,
+                                    progress=progress,
                                     transmittance=p.transmittance,
                                     ground_albedo=p.ground_albedo, north_offset=north)
         except (BakeError, ValueError) as exc:  # reported by the job machinery

@@ -104,7 +104,7 @@ def rendered(view_layer):
 
 
 def taking_part(context, source="VISIBLE", collection=None):
-    """Mesh objects that receive colours, and the names of all the objects chosen.
+    """Mesh objects that receive colours.
 
     ``source`` is ``"VISIBLE"`` (the view layer), ``"SELECTED"`` or ``"COLLECTION"``
     (``collection``'s objects, nested ones included); hidden objects and objects
@@ -122,13 +122,12 @@ def taking_part(context, source="VISIBLE", collection=None):
         pool = collection.all_objects
     else:
         pool = context.view_layer.objects
-    pool = [ob for ob in pool if _usable(ob)]
-    return [ob for ob in pool if ob.type == "MESH"], {ob.name for ob in pool}
+    return [ob for ob in pool if _usable(ob) and ob.type == "MESH"]
 
 
 def bakeable_objects(context, selected_only=False):
     """Mesh objects that receive: visible in the view layer and enabled for render."""
-    return taking_part(context, "SELECTED" if selected_only else "VISIBLE")[0]
+    return taking_part(context, "SELECTED" if selected_only else "VISIBLE")
 
 
 def read_array(seq, attr, dtype=np.int64, width=1):
@@ -315,7 +314,7 @@ def rendered_lamps(context, depsgraph):
             yield ob, ob.data, ob.matrix_world.copy()
 
 
-def read_scene(context, objects, *, patch_size=None, instancers=()):
+def read_scene(context, objects, *, patch_size=None):
     """Read every rendered mesh from the evaluated depsgraph; ``objects`` receive colours.
 
     Parameters
@@ -328,9 +327,6 @@ def read_scene(context, objects, *, patch_size=None, instancers=()):
     patch_size : float, optional
         Cut faces into patches no longer than this (world units); ``None``: one patch
         per face.
-    instancers : collection of str
-        Ignored (every rendered instance takes part); kept for the callers that pass
-        the names ``taking_part`` returns.
 
     Raises
     ------

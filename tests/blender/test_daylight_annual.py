@@ -58,10 +58,9 @@ def test_annual_operator_writes_the_work_planes_metrics(room):
 def test_cancel_leaves_the_scene_as_it_was(room, phase):
     scene, _ = room
     p = scene.radiosity_day
-    meshes, names = taking_part(bpy.context, scene.radiosity.source, scene.radiosity.collection)
+    meshes = taking_part(bpy.context, scene.radiosity.source, scene.radiosity.collection)
     weather = daylight_panel.weather_file(p)
-    job = annual.AnnualBake(bpy.context, meshes, scene.radiosity, weather, p.work_plane,
-                            instancers=names)
+    job = annual.AnnualBake(bpy.context, meshes, scene.radiosity, weather, p.work_plane)
     with pytest.raises(Cancelled):
         for _ in range(100000):
             assert job.step(bpy.context, threaded=True) != "FINISHED", phase

@@ -166,8 +166,8 @@ def test_cancel_at_any_point_leaves_scene_attributes_and_cache_as_they_were(room
     before = _state(scene, path)
     p = scene.radiosity_day
     p.hour_first, p.hour_last, p.frame_end = 10.0, 16.0, 4  # another bake: other results
-    meshes, names = taking_part(bpy.context, scene.radiosity.source, scene.radiosity.collection)
-    job = daylight_panel.DaylightJob(bpy.context, meshes, names)
+    meshes = taking_part(bpy.context, scene.radiosity.source, scene.radiosity.collection)
+    job = daylight_panel.DaylightJob(bpy.context, meshes)
     with pytest.raises(Cancelled):
         for _ in range(100000):
             state = job.step(bpy.context, threaded=True)

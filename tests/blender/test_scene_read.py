@@ -38,9 +38,9 @@ def test_instances_take_part_as_geometry(lamp_panel, build):
     empty.instance_type, empty.instance_collection = "COLLECTION", props
     bpy.context.scene.collection.objects.link(empty)
     floor = build.add_mesh("Floor", *build.grid(2.0, 2), build.material("Grey"))
-    meshes, names = taking_part(bpy.context)
-    assert cube not in meshes and "Instancer" in names
-    data = read_scene(bpy.context, meshes, instancers=names)
+    meshes = taking_part(bpy.context)
+    assert cube not in meshes
+    data = read_scene(bpy.context, meshes)
     assert data.instances == 1
     assert data.patches.n == 4 + 4 + 6
     assert any("1 instance(s) take part as geometry" in n for n in data.notes)
@@ -54,7 +54,7 @@ def test_hidden_and_disabled_objects_are_left_out(lamp_panel, build):
     obs[0].hide_set(True)
     obs[1].hide_render = True
     obs[2].hide_viewport = True
-    meshes, _ = taking_part(bpy.context)
+    meshes = taking_part(bpy.context)
     assert set(meshes) == {lamp_panel, obs[3]}
 
 
@@ -63,9 +63,9 @@ def test_sources(lamp_panel, build):
     bpy.context.scene.collection.children.link(group)
     inside = build.add_mesh("Inside", *build.grid(1.0, 1), collection=group)
     build.add_mesh("Outside", *build.grid(1.0, 1))
-    assert taking_part(bpy.context, "COLLECTION", group)[0] == [inside]
+    assert taking_part(bpy.context, "COLLECTION", group) == [inside]
     with bpy.context.temp_override(selected_objects=[inside]):
-        assert taking_part(bpy.context, "SELECTED")[0] == [inside]
+        assert taking_part(bpy.context, "SELECTED") == [inside]
     with pytest.raises(SceneReadError, match="none is set"):
         taking_part(bpy.context, "COLLECTION", None)
 

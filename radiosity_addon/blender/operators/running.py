@@ -35,7 +35,7 @@ def meshes_or_report(operator, context):
     """The meshes taking part per the scene's settings, or None after reporting why not."""
     settings = context.scene.radiosity
     try:
-        return taking_part(context, settings.source, settings.collection)[0]
+        return taking_part(context, settings.source, settings.collection)
     except SceneReadError as exc:
         operator.report({"ERROR"}, str(exc))
         return None
@@ -139,8 +139,7 @@ class JobOperator:
         return taking_part(context, source, settings.collection)
 
     def _job(self, context, progress=None):
-        meshes, names = self._objects(context)
-        return BakeJob(meshes, context.scene.radiosity, self.mode, progress, names)
+        return BakeJob(self._objects(context), context.scene.radiosity, self.mode, progress)
 
     def _failed(self, exc):
         self.report({"ERROR"}, str(exc) if not isinstance(exc, Cancelled)
