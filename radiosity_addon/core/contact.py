@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .emitters import emitter_irradiance_at
-from .gather import _BATCH_RAYS, NearContact, ShortHits, _directions, _row_seen, gather_rays
+from .gather import GatherRays, NearContact, ShortHits
 from .lamps import irradiance_at
 from .skydirs import NBINS, bin_index
 
@@ -118,27 +118,20 @@ def _secondary(patches, caster, points, patch, S, seed, short):
     s, n = len(patch), patches.n
     if s == 0:
         return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
-    normals = patches.normal[patch]
-    elevation, cos_sin, shift, frames, hits, lifted = gather_rays(
-        patches, points, normals, caster, S, seed)
-    world = points + caster.offsets(points)[:, None] * normals
+    bundle = GatherRays(patches, points, patches.normal[patch], caster, S, seed)
 
     def batch(p0):
-        p1 = min(s, p0 + step)
-        dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
-        origins = np.repeat(lifted[p0:p1], S, axis=0)
-        prim = caster.trace_local(origins, dirs)
-        col = _row_seen(prim, dirs, hits).astype(np.int64)
-        k, x, inner = short.find(prim, col, origins, dirs, world[p0:p1], S)
+        traced = bundle.trace(p0)
+        dirs, col = traced[1], traced[4].astype(np.int64)
+        k, x, inner = bundle.short(short, p0, traced)
         escaped = col == n + 1
         col[escaped] = n + bin_index(dirs[escaped])
         col[col == n] = -1  # a back side: black
         return col, k, x, inner
 
-    step = max(1, min(_BATCH_RAYS // S, -(-s // (2 * caster.threads))))
     cols, xs, inners = [], [], []
     count = 0
-    for col, k, x, inner in caster.map(batch, range(0, s, step)):
+    for col, k, x, inner in caster.map(batch, bundle.starts()):
         col[k] = n + NBINS + count + np.arange(len(k))
         count += len(k)
         cols.append(col)

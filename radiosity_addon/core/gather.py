@@ -90,31 +90,59 @@ class ShortHits:
         return k, o64 + t[:, None] * d64, row[k]
 
 
-def gather_rays(patches, points, normals, caster, rays, seed):
-    """What the gather's rays are made from, for ``points`` (m, 3) with unit ``normals``:
-    (elevation (K,), azimuth cosines and sines (2, K), per-point elevation shift (m,),
-    per-point turned frames (m, 3, 3), the triangles' ``hit_table``, origins lifted off
-    the surface in the caster's recentred float32 coordinates (m, 3)).
+class GatherRays:
+    """The rays of a final gather from ``points`` (m, 3) with unit ``normals``, ``rays``
+    per point (the module docstring's lattice, shifts and turns), traced by batches of
+    points: ``trace(p0)`` for each of ``starts()``, on the caster's threads.
 
     Per ray only the shifted elevation varies; the azimuth shift turns each point's
     frame, so the lattice's cosines and sines are computed once.
     """
-    m = len(points)
-    lattice = padded_points(rays)[:, 2:]
-    elevation = lattice[:, 0].astype(np.float32)
-    phi = 2.0 * np.pi * lattice[:, 1]
-    rng = np.random.default_rng(seed)
-    shift = rng.random(m).astype(np.float32)
-    frames = turned(tangent_frames(normals), 2.0 * np.pi * rng.random(m)).astype(np.float32)
-    cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
-    # Per triangle its normal and the rows it shows from the front and from the back; a
-    # miss takes the last.
-    v = patches.vertices[patches.triangles]
-    hits = hit_table(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), patches.tri_patch,
-                     patches.n + 1, backsides.back_rows(patches, patches.n))
-    lifted = (points + caster.offsets(points)[:, None] * normals
-              - caster.shift).astype(np.float32)
-    return elevation, cos_sin, shift, frames, hits, lifted
+
+    def __init__(self, patches, points, normals, caster, rays, seed):
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        self.m, self.K, self.caster = len(points), max(1, int(rays)), caster
+        lattice = padded_points(self.K)[:, 2:]
+        self.elevation = lattice[:, 0].astype(np.float32)
+        phi = 2.0 * np.pi * lattice[:, 1]
+        self.cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
+        rng = np.random.default_rng(seed)
+        self.shift = rng.random(self.m).astype(np.float32)
+        self.frames = turned(tangent_frames(normals),
+                             2.0 * np.pi * rng.random(self.m)).astype(np.float32)
+        # Per triangle its normal and the rows it shows from the front and from the
+        # back; a miss takes the last.
+        v = patches.vertices[patches.triangles]
+        self.hits = hit_table(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]),
+                              patches.tri_patch, patches.n + 1,
+                              backsides.back_rows(patches, patches.n))
+        # Origins lifted off the surfaces, in world coordinates (float64: short hits'
+        # points) and in the caster's recentred float32 ones (Embree's).
+        self.world = points + caster.offsets(points)[:, None] * normals
+        self.lifted = (self.world - caster.shift).astype(np.float32)
+        # At least two batches per thread, or a small gather runs on one core.
+        self.step = max(1, min(_BATCH_RAYS // self.K, -(-self.m // (2 * caster.threads))))
+
+    def starts(self):
+        """The first point of each batch."""
+        return range(0, self.m, self.step)
+
+    def trace(self, p0):
+        """The rays of the batch starting at point ``p0``, traced on the calling thread:
+        (its end p1, directions (P K, 3), origins (P K, 3) (both float32, the caster's
+        coordinates), triangle hit (P K,), row seen (P K,): ``_row_seen``)."""
+        p1 = min(self.m, p0 + self.step)
+        dirs = _directions(self.elevation, self.cos_sin, self.shift[p0:p1], self.frames[p0:p1])
+        origins = np.repeat(self.lifted[p0:p1], self.K, axis=0)
+        prim = self.caster.trace_local(origins, dirs)
+        return p1, dirs, origins, prim, _row_seen(prim, dirs, self.hits)
+
+    def short(self, finder, p0, traced):
+        """``finder.find`` (a ``ShortHits``) on the batch at ``p0`` (``trace``'s result):
+        (index of the ray in the batch, hit point in world coordinates, patch)."""
+        p1, dirs, origins, prim, row = traced
+        return finder.find(prim, row, origins, dirs, self.world[p0:p1], self.K)
 
 
 def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
@@ -150,23 +178,18 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     H = np.zeros((m, 3))
     if m == 0:
         return H
-    elevation, cos_sin, shift, frames, hits, lifted = gather_rays(patches, points, normals,
-                                                                  caster, K, seed)
-    world_origins = points + caster.offsets(points)[:, None] * normals
+    bundle = GatherRays(patches, points, normals, caster, K, seed)
     # Radiance by row: the patches', then an absorbing back side's (black), then the world's.
     table = np.vstack([radiance, np.zeros(3), world]).astype(np.float32)
-    n = patches.n
+    short = None if near is None else ShortHits(patches, caster, near.size, near.reach)
 
     def batch(p0):
         # Generation and tracing of one batch, on the caster's threads.
-        p1 = min(m, p0 + step)
-        dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
-        origins = np.repeat(lifted[p0:p1], K, axis=0)
-        prim = caster.trace_local(origins, dirs)
-        row = _row_seen(prim, dirs, hits)
+        traced = bundle.trace(p0)
+        p1, row = traced[0], traced[4]
         close = None
         if short is not None:
-            k, x, patch = short.find(prim, row, origins, dirs, world_origins[p0:p1], K)
+            k, x, patch = bundle.short(short, p0, traced)
             close = (p0 * K + k, x, patch)
         seen = table[row].reshape(p1 - p0, K, 3)
         # Summed by a (1 x K) by (K x 3) product per point (a sum over the middle axis
@@ -174,11 +197,8 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         return p0, p1, np.matmul(ones, seen)[:, 0], close
 
     ones = np.ones((1, K), np.float32)
-    # At least two batches per thread, or a small gather runs on one core.
-    step = max(1, min(_BATCH_RAYS // K, -(-m // (2 * caster.threads))))
-    short = None if near is None else ShortHits(patches, caster, near.size, near.reach)
     found = []
-    for p0, p1, total, close in caster.map(batch, range(0, m, step)):
+    for p0, p1, total, close in caster.map(batch, bundle.starts()):
         H[p0:p1] = total.astype(np.float64) * (np.pi / K)
         if close is not None and len(close[0]):
             found.append(close)
@@ -210,7 +230,7 @@ def _directions(elevation, cos_sin, shift, frames):
 def _row_seen(prim, dirs, hits):
     """Row of the radiance table each ray sees, with n patches: its patch on a front hit,
     on a back hit the face's back patch or n (black: it has none), n + 1 (the world) on
-    a miss (``gather_rays``' ``hits``)."""
+    a miss (``GatherRays.hits``)."""
     hit = np.take(hits, prim, axis=0)
     normal = hit[:, :3].view(np.float32)
     facing = normal[:, 0] * dirs[:, 0] + normal[:, 1] * dirs[:, 1] + normal[:, 2] * dirs[:, 2]

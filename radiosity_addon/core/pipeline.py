@@ -926,26 +926,20 @@ def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=No
     """``GatherMatrix`` of the final gather at ``points``: the rays of
     ``gather.gather_irradiance`` (same lattice, shifts and seed), their hits kept, and
     the short hits that ``short`` (a ``gather.ShortHits``) finds."""
-    from .gather import _BATCH_RAYS, _directions, _row_seen, gather_rays
+    from .gather import GatherRays
     from .skydirs import bin_index
 
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    m, K, n = len(points), max(1, int(rays)), patches.n
-    elevation, cos_sin, shift, frames, hits, lifted = gather_rays(patches, points, normals,
-                                                                  caster, K, seed)
-    world = points + caster.offsets(points)[:, None] * normals
+    bundle = GatherRays(patches, points, normals, caster, rays, seed)
+    m, K, n = bundle.m, bundle.K, patches.n
     width = n + 512
 
     def batch(p0):
-        p1 = min(m, p0 + step)
-        dirs = _directions(elevation, cos_sin, shift[p0:p1], frames[p0:p1])
-        origins = np.repeat(lifted[p0:p1], K, axis=0)
-        prim = caster.trace_local(origins, dirs)
-        col = _row_seen(prim, dirs, hits).astype(np.int64)
+        traced = bundle.trace(p0)
+        p1, dirs = traced[:2]
+        col = traced[4].astype(np.int64)
         close = None
         if short is not None:
-            k, x, patch = short.find(prim, col, origins, dirs, world[p0:p1], K)
+            k, x, patch = bundle.short(short, p0, traced)
             close = (p0 * K + k, x, patch)
         escaped = col == n + 1
         col[escaped] = n + bin_index(dirs[escaped])
@@ -954,9 +948,8 @@ def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=No
         key, count = np.unique(key, return_counts=True)
         return p1, key, count, close
 
-    step = max(1, min(_BATCH_RAYS // K, -(-m // (2 * caster.threads)))) if m else 1
     keys, counts, found = [], [], []
-    for p1, key, count, close in caster.map(batch, range(0, m, step)):
+    for p1, key, count, close in caster.map(batch, bundle.starts()):
         keys.append(key)
         counts.append(count)
         found.append(close)
