@@ -70,6 +70,7 @@ class BakeJob(Stepped):
         self.seconds, self.notes, self.report = {}, [], None
         self.scene = self.geometry = self.light = self.emission = self.system = None
         self.solution = self.vertex_light = self.colours = self.compared = self.refined = None
+        self.own_estimate = None
         self._say, self._next = progress or (lambda phase, fraction: None), 0
         self._current, self._lights, self.written = None, None, False
         # Until the scene is read, the patches are counted as faces of the meshes.
@@ -230,6 +231,9 @@ class BakeJob(Stepped):
         self.vertex_light = pipeline.vertex_gather(
             self.patches, self.vertex_light, self.geometry, self.light, self.solution,
             self.settings, self._reporter("gather at vertices"))
+        self.own_estimate = pipeline.one_level_estimate(
+            self.patches, self.vertex_light, self.geometry, self.light, self.solution,
+            self.settings)
         self.colours = pipeline.colours(self.patches, self.scene.objects, self.geometry,
                                         self.system, self.emission, self.solution,
                                         self.vertex_light, self.settings)
@@ -263,7 +267,8 @@ class BakeJob(Stepped):
         return pipeline.report(self.mode, self.settings, self.patches, self.scene,
                                self.geometry, self.seconds, self.notes, sources=sources,
                                solution=self.solution, compared=self.compared,
-                               estimate=self.refined and self.refined.estimate)
+                               estimate=(self.refined.estimate if self.refined
+                                         else self.own_estimate))
 
 
 def bake(context, objects, settings, progress=None, mode="bake"):

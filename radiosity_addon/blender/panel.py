@@ -227,6 +227,12 @@ class RADIOSITY_PT_results(_Sidebar, bpy.types.Panel):
             col.label(text="Converged" if report["converged"] else "Not converged",
                       icon="CHECKMARK" if report["converged"] else "ERROR")
             _wrapped(col, report["message"])
+        est = report.get("estimated_error")
+        if est:
+            disc = est.get("discretisation")
+            col.label(text=f"Estimated error: {100 * est['total']:.1f}%  (noise "
+                           f"{100 * est['noise']:.1f}%, patches "
+                           + ("not estimated)" if disc is None else f"{100 * disc:.1f}%)"))
         for name, c in report.get("compare", {}).items():
             col.label(text=f"{name}: {'converged' if c['converged'] else 'not converged'}"
                            + (f", {c['seconds']:.3f} s" if "seconds" in c else ""))

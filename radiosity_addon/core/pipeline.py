@@ -475,6 +475,50 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
                    sources={**vertex_light.sources, "vertex_gather_rays": K})
 
 
+# Every NOISE_SHARE-th corner's light is evaluated again for a one-level bake's own
+# error estimate (``one_level_estimate``).
+NOISE_SHARE = 8
+
+
+def one_level_estimate(patches, vertex_light, geometry, light, solution, settings, *,
+                       share=NOISE_SHARE):
+    """A bake without refinement's own error estimate (``report["estimated_error"]``),
+    without a reference: its corner light's noise.
+
+    Every ``share``-th corner's direct and gathered light is evaluated again with other
+    seeds (the same samples and rays); two independent estimates of equal variance
+    differ by sqrt(2) times the error of either, so the noise is the field error
+    sqrt(sum |H1 - H2|^2 / 2 / sum |H1|^2) over those corners. The discretisation (the
+    patch means' own error) needs a second level: a bake with an Error Target or a Time
+    Budget estimates it (``adaptive``). None without light at the corners.
+    """
+    vl = vertex_light
+    if vl is None or (vl.direct is None and vl.indirect is None):
+        return None
+    pts, nrms = vl.points[::share], vl.normals[::share]
+    first = sum(h[::share] for h in (vl.direct, vl.indirect) if h is not None)
+    seed, caster = settings.seed + 1, geometry.caster
+    again = np.zeros_like(first)
+    if vl.direct is not None:
+        N = vl.sources.get("vertex_light_samples") or settings.vertex_samples(
+            geometry.form_factors.rays_per_patch)
+        again += (irradiance_at(pts, nrms, caster, light.lamps, samples=N, seed=seed)
+                  + emitter_irradiance_at(pts, nrms, patches, caster, samples=N, seed=seed))
+    if vl.indirect is not None:
+        K = vl.sources.get("vertex_gather_rays") or settings.gather_rays
+        world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+        reflected = np.maximum(solution.reflected, 0.0)
+        rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
+        again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
+                                   seed=seed, near=rule)
+    total = float(np.sum(first * first))
+    noise = float(np.sqrt(np.sum((first - again) ** 2) / 2.0 / total)) if total > 0 else 0.0
+    return {"total": noise, "noise": noise, "discretisation": None, "target": None,
+            "levels": 1, "corners_checked": len(pts),
+            "stopped": "one level: the patches' own error is not estimated (an Error "
+                       "Target or a Time Budget refines and estimates it)"}
+
+
 # -- colours -----------------------------------------------------------------------
 @dataclass(frozen=True)
 class ObjectColours:

@@ -24,7 +24,8 @@ def test_error_target_refines_and_reports_its_estimate(empty_scene, build):
     s = empty_scene.radiosity
     s.rays_per_patch = 128
     plain = bake(bpy.context, objects, s)
-    assert plain["estimated_error"] is None
+    own = plain["estimated_error"]  # a bake without refinement: its noise only
+    assert own["levels"] == 1 and own["discretisation"] is None and own["noise"] > 0
     s.error_target = 0.05
     report = bake(bpy.context, objects, s)
     est = report["estimated_error"]

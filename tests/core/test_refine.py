@@ -184,3 +184,25 @@ def test_direct_variation_of_some_patches_matches_the_whole_and_of_none_is_zero(
     part = refine.direct_variation(patches, caster, [LAMP], rows=rows)
     assert not part[~rows].any() and part[rows].max() > 0
     assert np.corrcoef(part[rows], full[rows])[0, 1] > 0.5  # the same test, other samples
+
+
+def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
+    patches, meshes = scene(floor_and_box())
+    light = pipeline.Light([LAMP])
+    g = pipeline.form_factors(patches, SETTINGS)
+    em = pipeline.emission(g.patches, g.form_factors, g.caster, light,
+                           samples=SETTINGS.lamp_samples())
+    sol = pipeline.solve(pipeline.system(g.patches, g.form_factors, em), em.Le, SETTINGS)
+
+    def corner_light(settings):
+        vl = pipeline.vertex_direct(g.patches, meshes, g, light, settings)
+        vl = pipeline.vertex_gather(g.patches, vl, g, light, sol, settings)
+        return vl, vl.direct + vl.indirect
+
+    vl, H = corner_light(SETTINGS)
+    est = pipeline.one_level_estimate(g.patches, vl, g, light, sol, SETTINGS)
+    _, other = corner_light(replace(SETTINGS, seed=5))
+    measured = np.sqrt(np.sum((H - other) ** 2) / 2.0 / np.sum(H * H))
+    assert est["levels"] == 1 and est["discretisation"] is None
+    assert est["total"] == est["noise"] > 0
+    assert measured / 1.5 <= est["noise"] <= 1.5 * measured, (est, measured)
