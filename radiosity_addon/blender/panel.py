@@ -228,7 +228,7 @@ class RADIOSITY_PT_results(_Sidebar, bpy.types.Panel):
                       icon="CHECKMARK" if report["converged"] else "ERROR")
             _wrapped(col, report["message"])
         est = report.get("estimated_error")
-        if est:
+        if est and est.get("total") is not None:
             disc = est.get("discretisation")
             col.label(text=f"Estimated error: {100 * est['total']:.1f}%  (noise "
                            f"{100 * est['noise']:.1f}%, patches "

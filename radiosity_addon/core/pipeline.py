@@ -511,12 +511,15 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
         rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
         again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
                                    seed=seed, near=rule)
-    total = float(np.sum(first * first))
-    noise = float(np.sqrt(np.sum((first - again) ** 2) / 2.0 / total)) if total > 0 else 0.0
+    stopped = ("one level: the patches' own error is not estimated (an Error Target or "
+               "a Time Budget refines and estimates it)")
+    with np.errstate(invalid="ignore", over="ignore"):
+        total = float(np.sum(first * first))
+        noise = float(np.sqrt(np.sum((first - again) ** 2) / 2.0 / total)) if total > 0 else 0.0
+    if not (np.isfinite(noise) and np.isfinite(total)):  # too large for float64 sums
+        noise, stopped = None, "the corner light is too large to estimate its noise"
     return {"total": noise, "noise": noise, "discretisation": None, "target": None,
-            "levels": 1, "corners_checked": len(pts),
-            "stopped": "one level: the patches' own error is not estimated (an Error "
-                       "Target or a Time Budget refines and estimates it)"}
+            "levels": 1, "corners_checked": len(pts), "stopped": stopped}
 
 
 # -- colours -----------------------------------------------------------------------
