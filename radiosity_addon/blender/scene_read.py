@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.geometry_checks import enclosed_facing_outward
-from ..core.patches import PatchSet
+from ..core.patches import ObjectPatches, PatchSet
 from . import patching
 from .materials import read_material
 
@@ -37,37 +37,6 @@ _EMITTER_PROBES = 8
 
 class SceneReadError(ValueError):
     """The scene cannot be baked as it is (the message says what to change)."""
-
-
-@dataclass
-class ObjectPatches:
-    """Where one object's patches sit in the patch arrays, and how they map to its corners.
-
-    ``loops``, ``patch`` and ``weight`` list (face corner, local patch, weight) triples:
-    a corner's colour is the weighted mean of its patches'. ``corner_points`` (corners,
-    3) are the world positions of the corners' vertices. Instances have no corners.
-    ``receives``: colours are asked for (else it only lights, shadows and reflects);
-    ``linked``: its data comes from a library (read-only).
-    """
-
-    name: str
-    first_patch: int
-    patches: int
-    loops: np.ndarray
-    patch: np.ndarray
-    weight: np.ndarray
-    receives: bool = True
-    linked: bool = False
-    corner_points: np.ndarray = None
-
-    @property
-    def writable(self):
-        """Colours are written to it: it receives and is not linked from a library."""
-        return self.receives and not self.linked
-
-    @property
-    def mapping(self):
-        return self.loops, self.patch, self.weight
 
 
 @dataclass

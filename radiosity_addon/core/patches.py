@@ -134,3 +134,34 @@ def _per_patch(values, n, what):
     if not np.isfinite(a).all():
         raise PatchError(f"{what} contains NaN or inf")
     return np.ascontiguousarray(a)
+
+
+@dataclass
+class ObjectPatches:
+    """Where one object's patches sit in the patch arrays, and how they map to its corners.
+
+    ``loops``, ``patch`` and ``weight`` list (face corner, local patch, weight) triples:
+    a corner's colour is the weighted mean of its patches'. ``corner_points`` (corners,
+    3) are the world positions of the corners' vertices. Instances have no corners.
+    ``receives``: colours are asked for (else it only lights, shadows and reflects);
+    ``linked``: its data comes from a library (read-only).
+    """
+
+    name: str
+    first_patch: int
+    patches: int
+    loops: np.ndarray
+    patch: np.ndarray
+    weight: np.ndarray
+    receives: bool = True
+    linked: bool = False
+    corner_points: np.ndarray = None
+
+    @property
+    def writable(self):
+        """Colours are written to it: it receives and is not linked from a library."""
+        return self.receives and not self.linked
+
+    @property
+    def mapping(self):
+        return self.loops, self.patch, self.weight

@@ -1,46 +1,28 @@
 """Blender-free scenes with mesh corners, for the adaptive bake's tests and benchmark.
 
 ``scene`` gives what ``blender.scene_read`` would: a ``PatchSet`` with one patch per
-quad and per-object ranges with their corner mapping (``Mesh``).
+quad and per-object ranges with their corner mapping (``ObjectPatches``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from radiosity_addon.core import pipeline, refine
+from radiosity_addon.core.patches import ObjectPatches
 from tools.lab import cornell
 
 
-@dataclass
-class Mesh:
-    """An object's patch range and corner mapping, as ``blender.scene_read`` makes them."""
-
-    name: str
-    first_patch: int
-    patches: int
-    loops: np.ndarray
-    patch: np.ndarray
-    weight: np.ndarray
-    writable: bool = True
-    corner_points: np.ndarray = None
-
-    @property
-    def mapping(self):
-        return self.loops, self.patch, self.weight
-
-
 def scene(objects):
-    """(PatchSet, [Mesh]) of ``cornell.SceneObject`` s: one patch per quad, four corners."""
+    """(PatchSet, [ObjectPatches]) of ``cornell.SceneObject`` s: a patch per quad, 4 corners."""
     patches = cornell.to_patches(objects)
     meshes, first = [], 0
     for ob in objects:
         nf = len(ob.faces)
         area = patches.area[first:first + nf]
-        meshes.append(Mesh(ob.name, first, nf, np.arange(4 * nf), np.repeat(np.arange(nf), 4),
-                           np.repeat(area, 4), corner_points=ob.vertices[ob.faces].reshape(-1, 3)))
+        meshes.append(ObjectPatches(ob.name, first, nf, np.arange(4 * nf),
+                                    np.repeat(np.arange(nf), 4), np.repeat(area, 4),
+                                    corner_points=ob.vertices[ob.faces].reshape(-1, 3)))
         first += nf
     return patches, meshes
 

@@ -14,19 +14,16 @@ Patch counts: 720 k^2 (k = 4: 11.5k, 8: 46k, 17: 208k, 37: 986k).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from radiosity_addon.core.lamps import Lamp
 from radiosity_addon.core.ordering import ranges_order
-from radiosity_addon.core.patches import PatchSet
-from tools.lab.refine_scenes import Mesh
+from radiosity_addon.core.patches import ObjectPatches, PatchSet
 
 WHITE, WOOD, FABRIC = (0.8, 0.8, 0.8), (0.55, 0.35, 0.2), (0.3, 0.35, 0.6)
 ROOM = (6.0, 5.0, 3.0)
-
-
-# One object's patch range and corners, as ``blender.scene_read.ObjectPatches``.
-SceneObject = Mesh
 
 
 def _rect(origin, eu, ev, face_size, k):
@@ -108,7 +105,7 @@ def _room_objects():
 
 
 def furnished_room(k, face_size=0.5, emissive=False):
-    """(PatchSet, [SceneObject], lamps) of the furnished room, k x k patches a face.
+    """(PatchSet, [ObjectPatches], lamps) of the furnished room, k x k patches a face.
 
     ``emissive`` adds a glowing ceiling panel (patches with emission) besides the lamps.
     """
@@ -137,7 +134,7 @@ def furnished_room(k, face_size=0.5, emissive=False):
         rho.append(np.tile(colour, (npatch - first, 1)))
         emit.append(np.zeros((npatch - first, 3)))
         names += [name] * (npatch - first)
-        objects.append(SceneObject(name, first, npatch - first,
+        objects.append(ObjectPatches(name, first, npatch - first,
                                    *(np.concatenate(x) for x in mapping),
                                    corner_points=np.concatenate(corner_points)))
     emission = np.concatenate(emit)
@@ -166,8 +163,7 @@ def reordered(patches, objects, order):
         patch = inverse[o.first_patch + o.patch] - o.first_patch
         if patch.min() < 0 or patch.max() >= o.patches:
             raise ValueError(f"the order moves patches of {o.name} out of its range")
-        out.append(SceneObject(o.name, o.first_patch, o.patches, o.loops, patch, o.weight,
-                               o.writable, o.corner_points))
+        out.append(replace(o, patch=patch))
     return patches.reordered(order), out
 
 
