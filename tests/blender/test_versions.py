@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import glob
 import os
+import shutil
 import subprocess
 
 import pytest
@@ -75,22 +76,47 @@ def _python(version):
     return None
 
 
+# A release's venv takes 1.0-1.6 GB (docs/install.md); below this much free disk the
+# release is skipped with the figures rather than failing halfway through pip.
+NEEDS_FREE = 2.0e9
+
+
 def _venv(release):
-    """The venv of ``bpy==release``, made if absent; its Python's path."""
-    exe = os.path.join(VENVS, f"bpy-{release}", "bin", "python")
-    stamp = os.path.join(VENVS, f"bpy-{release}", ".installed")
+    """The venv of ``bpy==release``, made if absent; its Python's path and whether it was
+    made now."""
+    home = os.path.join(VENVS, f"bpy-{release}")
+    exe, stamp = os.path.join(home, "bin", "python"), os.path.join(home, ".installed")
     if os.path.exists(stamp):
-        return exe
+        return exe, False
     python, numpy = RELEASES[release]
     base = _python(python)
     if base is None:
         pytest.skip(f"Blender {release} needs Python {python}, not found")
-    subprocess.run([base, "-m", "venv", "--clear", os.path.dirname(os.path.dirname(exe))],
-                   check=True)
+    os.makedirs(VENVS, exist_ok=True)
+    shutil.rmtree(home, ignore_errors=True)  # a venv left half-made by an earlier run
+    free = shutil.disk_usage(VENVS).free
+    if free < NEEDS_FREE:
+        pytest.skip(f"Blender {release}'s bpy venv needs about {NEEDS_FREE / 1e9:.1f} GB "
+                    f"of free disk; {free / 1e9:.2f} GB free under {VENVS}")
+    subprocess.run([base, "-m", "venv", home], check=True)
     subprocess.run([exe, "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                    f"bpy=={release}", numpy], check=True)
+                    "--no-cache-dir", f"bpy=={release}", numpy], check=True)
     open(stamp, "w").close()
-    return exe
+    return exe, True
+
+
+@pytest.fixture(scope="module")
+def blender(request):
+    """``(release, python)`` of the release in ``request.param``.
+
+    Module scope groups the tests by release, so in CI (``CI`` set) each venv this run
+    made is removed once its tests are done: one venv on disk at a time, not five.
+    """
+    release = request.param
+    exe, made = _venv(release)
+    yield release, exe
+    if made and os.environ.get("CI"):
+        shutil.rmtree(os.path.join(VENVS, f"bpy-{release}"), ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
@@ -100,37 +126,40 @@ def zip_path(tmp_path_factory):
         package.this_platform()]
 
 
-def _run(release, script, *args, tmp_path):
+def _run(python, script, *args, tmp_path):
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
     env.pop("PYTHONPATH", None)  # this checkout must not stand in for the installed zip
-    return subprocess.run([_venv(release), "-c", script, *args], capture_output=True,
+    return subprocess.run([python, "-c", script, *args], capture_output=True,
                           text=True, env=env, cwd=str(tmp_path), timeout=600)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("release", [r for r in RELEASES if r != "4.2.0"])
-def test_installs_enables_and_bakes(release, zip_path, tmp_path):
-    run = _run(release, _BAKE, zip_path, tmp_path=tmp_path)
+@pytest.mark.parametrize("blender", [r for r in RELEASES if r != "4.2.0"], indirect=True)
+def test_installs_enables_and_bakes(blender, zip_path, tmp_path):
+    release, python = blender
+    run = _run(python, _BAKE, zip_path, tmp_path=tmp_path)
     assert f"VERSION-OK {release}" in run.stdout, run.stdout[-3000:] + run.stderr[-3000:]
 
 
 @pytest.mark.slow
-def test_blender_4_2_0_refuses_the_zip(zip_path, tmp_path):
+@pytest.mark.parametrize("blender", ["4.2.0"], indirect=True)
+def test_blender_4_2_0_refuses_the_zip(blender, zip_path, tmp_path):
     """4.2.0's installer would pick the wrong Python's wheel: the manifest turns it away."""
-    run = _run("4.2.0", _BAKE, zip_path, tmp_path=tmp_path)
+    run = _run(blender[1], _BAKE, zip_path, tmp_path=tmp_path)
     assert "VERSION-OK" not in run.stdout
     assert "4.2.13" in run.stdout + run.stderr, run.stdout[-3000:] + run.stderr[-3000:]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("release", ["4.2.13", "5.1.2"])
-def test_batch_bake_from_the_installed_extension(release, zip_path, tmp_path):
-    install = _run(release, _INSTALL_CLI, zip_path, tmp_path=tmp_path)
+@pytest.mark.parametrize("blender", ["4.2.13", "5.1.2"], indirect=True)
+def test_batch_bake_from_the_installed_extension(blender, zip_path, tmp_path):
+    release, python = blender
+    install = _run(python, _INSTALL_CLI, zip_path, tmp_path=tmp_path)
     assert install.returncode == 0, install.stdout[-3000:] + install.stderr[-3000:]
     report, glb = tmp_path / "report.json", tmp_path / "scene.glb"
     # 4.2's bpy module crashes at exit after any glTF export (docs/batch.md): 5.x only.
     gltf = [] if release.startswith("4.2") else [str(glb)]
-    run = _run(release, _BATCH, str(tmp_path / "scene.blend"), str(report), *gltf,
+    run = _run(python, _BATCH, str(tmp_path / "scene.blend"), str(report), *gltf,
                tmp_path=tmp_path)
     assert run.returncode == 0 and report.exists(), run.stdout[-3000:] + run.stderr[-3000:]
     assert not gltf or b"COLOR_0" in glb.read_bytes()
