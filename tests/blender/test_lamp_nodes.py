@@ -1,10 +1,8 @@
 """Lamp node trees (Blender 5.1 gives every lamp one): an Emission node into the Light
-Output multiplies the lamp's colour x power; anything else is noted."""
+Output multiplies the lamp's colour x power; anything else is noted. That 5.1's lamps
+come with that tree is checked in its own bpy module by ``test_versions.py``."""
 
 from __future__ import annotations
-
-import os
-import subprocess
 
 import numpy as np
 import pytest
@@ -12,9 +10,6 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from radiosity_addon.blender.lighting import scene_lamps, tree_factor  # noqa: E402
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-PYTHON_51 = os.path.join(ROOT, ".venv-versions", "bpy-5.1.2", "bin", "python")
 
 
 def _tree(colour=(1.0, 1.0, 1.0, 1.0), strength=1.0, shader="EMISSION", linked=True,
@@ -72,26 +67,3 @@ def test_a_lamps_emission_node_is_read_from_blender(empty_scene):
     notes = []
     lamp, = scene_lamps(bpy.context, notes)
     assert np.allclose(lamp.color * lamp.power, [100.0, 50.0, 0.0]) and notes == []
-
-
-_SCRIPT = """
-import sys
-sys.path.insert(0, sys.argv[1])
-import bpy
-from radiosity_addon.blender import lighting
-bpy.ops.wm.read_factory_settings(use_empty=True)
-light = bpy.data.lights.new("Bulb", "POINT")
-nodes = lighting._plain_nodes(light.node_tree)
-factor, notes = lighting.tree_factor(nodes, "Bulb")
-print(bpy.app.version_string, sorted(n["type"] for n in nodes), factor.tolist(), notes)
-"""
-
-
-@pytest.mark.skipif(not os.path.exists(PYTHON_51), reason="no bpy 5.1.2 in .venv-versions")
-def test_blender_5_1_lamps_have_the_default_tree_and_it_is_read():
-    out = subprocess.run([PYTHON_51, "-c", _SCRIPT, ROOT], capture_output=True, text=True,
-                         timeout=300, env={k: v for k, v in os.environ.items()
-                                           if k != "PYTHONPATH"})
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines()[-1] == (
-        "5.1.2 ['EMISSION', 'OUTPUT_LIGHT'] [1.0, 1.0, 1.0] []")

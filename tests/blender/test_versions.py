@@ -163,3 +163,26 @@ def test_batch_bake_from_the_installed_extension(blender, zip_path, tmp_path):
                tmp_path=tmp_path)
     assert run.returncode == 0 and report.exists(), run.stdout[-3000:] + run.stderr[-3000:]
     assert not gltf or b"COLOR_0" in glb.read_bytes()
+
+
+_LAMP_TREE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import bpy
+from radiosity_addon.blender import lighting
+bpy.ops.wm.read_factory_settings(use_empty=True)
+light = bpy.data.lights.new("Bulb", "POINT")
+nodes = lighting._plain_nodes(light.node_tree)
+factor, notes = lighting.tree_factor(nodes, "Bulb")
+print(bpy.app.version_string, sorted(n["type"] for n in nodes), factor.tolist(), notes)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("blender", ["5.1.2"], indirect=True)
+def test_blender_5_1_lamps_have_the_default_tree_and_it_is_read(blender, tmp_path):
+    """5.1 gives every new lamp an Emission node into the Light Output: read as x1."""
+    run = _run(blender[1], _LAMP_TREE, ROOT, tmp_path=tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.strip().splitlines()[-1] == (
+        "5.1.2 ['EMISSION', 'OUTPUT_LIGHT'] [1.0, 1.0, 1.0] []")
