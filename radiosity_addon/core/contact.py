@@ -32,7 +32,7 @@ import numpy as np
 
 from .emitters import emitter_irradiance_at
 from .gather import GatherRays, NearContact, ShortHits
-from .lamps import irradiance_at
+from .lamps import LitPoints, irradiance_at
 from .skydirs import NBINS, bin_index
 
 # A hit closer than this times the square root of the hit patch's area is short.
@@ -207,17 +207,81 @@ def near_contact(patches, caster, lamps, reflected, sky, *, rays, seed=0, reach=
 class FrameLight:
     """The rule for daylight frames: the short hits of a ``GatherMatrix``'s rays traced
     once (``contact_points``, the emitters' light at them), then per frame the lamps'
-    shadow rays and one linear step (``irradiance``)."""
+    shadow rays and one linear step.
+
+    With one secondary ray each, a short hit's radiance is a chain down the levels:
+    L = rho0 (E0 / pi + rho1 (E1 / pi + ... + the B1 or sky its last ray saw)), so
+    ``irradiance``'s change is, per corner, a fixed linear map of the patches' B1, the
+    sky and the direct light at the points. It is kept as two sparse maps (``_paths``):
+    per point its corner and weight for its own direct light, per ray end its corner,
+    column and weight; a frame then takes only the points that its lamps light.
+    """
 
     def __init__(self, patches, caster, m, short, *, rays, seed=0, reach=REACH):
         self.patches, self.caster, self.m, self.seed = patches, caster, m, seed
         ray, points, patch = short
         self.points = contact_points(patches, caster, ray, rays, points, patch,
                                      seed=seed + 3, reach=reach)
-        self.emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
+        # The points' shadow-ray origins and light samples, for every frame's lamps
+        # (``lamp_light``'s).
+        self.lit = LitPoints(*self.points.lit(patches), caster, samples=1, seed=seed + 1)
+        self.corner, self.direct_weight, self.end = _paths(self.points, patches)
+        emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
+        self.emitters = self._direct(np.flatnonzero(emitters.any(axis=1)),
+                                     emitters[emitters.any(axis=1)])
+
+    def _direct(self, k, E):
+        """(m, 3) the change from the direct light ``E`` (k, 3) at the points ``k`` (in
+        ``ContactPoints.lit`` order)."""
+        w = self.direct_weight[k] * E
+        c = self.corner[k]
+        return np.stack([np.bincount(c, w[:, i], minlength=self.m) for i in range(3)], axis=1)
 
     def irradiance(self, lamps, reflected, sky):
         """(m, 3) the rule's change to the frame's gathered light (``irradiance``)."""
-        direct = self.emitters + lamp_light(self.points, self.patches, self.caster, lamps,
-                                            seed=self.seed + 1)
-        return irradiance(self.points, self.m, self.patches, reflected, sky, direct)
+        from .skydirs import NBINS
+
+        n = self.patches.n
+        sky = np.broadcast_to(np.zeros(3) if sky is None else np.asarray(sky, np.float64),
+                              (NBINS, 3))
+        table = np.vstack([np.maximum(reflected, 0.0), sky])
+        corner, column, weight = self.end
+        seen = weight * table[column]
+        H = np.stack([np.bincount(corner, seen[:, i], minlength=self.m) for i in range(3)],
+                     axis=1)
+        return H + self.emitters + self._direct(*self.lit.irradiance(lamps, sparse=True))
+
+
+def _paths(cp, patches):
+    """The linear maps of ``FrameLight``: per point of ``cp`` (``lit`` order) its corner
+    and the (p, 3) weight of its direct light; per ray end (corner, column below
+    n + NBINS of ``radiance``'s table, (e, 3) weight), the first level's patch B1 with
+    weight -pi / K (the gather's matrix took it)."""
+    from .skydirs import NBINS
+
+    rho, n, S, K = patches.rho, patches.n, cp.secondary, cp.rays
+    levels = list(cp.first.levels())
+    corner = cp.ray // K
+    # Per point: its corner and pi / K times the product of the rho's (and 1 / S's)
+    # down to it, its own rho included.
+    scale = rho[cp.first.patch] * (np.pi / K)
+    corners, direct, ends = [], [], [(corner, cp.first.patch, np.broadcast_to(
+        -np.pi / K, (len(corner), 3)))]
+    for b in levels:
+        corners.append(corner)
+        direct.append(scale / np.pi)
+        if b.column is None:
+            break
+        col = b.column
+        parent = np.repeat(np.arange(len(b.patch)), S)
+        up = scale[parent] / S
+        seen = (col >= 0) & (col < n + NBINS)
+        ends.append((corner[parent[seen]], col[seen], up[seen]))
+        inner = np.flatnonzero(col >= n + NBINS)
+        order = col[inner] - (n + NBINS)  # the next level's point of each such ray
+        nxt = np.empty(len(inner), np.int64)
+        nxt[order] = inner
+        corner = corner[parent[nxt]]
+        scale = up[nxt] * rho[b.next.patch]
+    end = tuple(np.concatenate(a) for a in zip(*ends))
+    return np.concatenate(corners), np.concatenate(direct), end

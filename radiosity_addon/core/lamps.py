@@ -205,54 +205,138 @@ def irradiance_at(points, normals, caster, lamps, *, samples=16, seed=0):
     -------
     (m, 3) float64
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    m, N = len(points), max(1, int(samples))
-    lamps = _lit(lamps)
-    if not lamps or m == 0:
-        return np.zeros((m, 3))
-    light_shift = np.random.default_rng(seed).random((len(lamps), m, 2))
-    x = np.repeat(points + caster.offsets(points)[:, None] * normals, N, axis=0)
-    return _estimate(x, np.repeat(normals, N, axis=0), caster, lamps, light_shift, N)
+    return LitPoints(points, normals, caster, samples=samples, seed=seed).irradiance(lamps)
+
+
+class LitPoints:
+    """Points made ready for ``irradiance_at``'s shadow rays once, for the lights of
+    many frames at the same points (a daylight frame's sun at the near-contact rule's
+    points): the lifted origins, the normals and each lamp's light-sample shifts, so
+    that ``irradiance(lamps)`` equals ``irradiance_at(points, normals, caster, lamps,
+    samples=samples, seed=seed)``."""
+
+    def __init__(self, points, normals, caster, *, samples=16, seed=0):
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        self.m, self.N, self.caster, self.seed = len(points), max(1, int(samples)), caster, seed
+        lifted = points + caster.offsets(points)[:, None] * normals if self.m else points
+        self.x = np.repeat(lifted, self.N, axis=0) if self.N > 1 else lifted
+        self.normal = np.repeat(normals, self.N, axis=0) if self.N > 1 else normals
+        # Component-major world positions (``_light_sample``) and the float32 origins in
+        # the caster's coordinates (its shadow rays'), made once.
+        self.xt = np.array(self.x.T, dtype=np.float64, order="C")
+        self.origins = (self.x - caster.shift).astype(np.float32)
+        self._shift = np.zeros((0, self.m, 2))
+
+    def shifts(self, count):
+        """(count, m, 2) light-sample shifts of the first ``count`` lamps: the prefix of
+        one seeded stream, so a lamp's shifts do not depend on how many follow it."""
+        if len(self._shift) < count:
+            self._shift = np.random.default_rng(self.seed).random((count, self.m, 2))
+        return self._shift[:count]
+
+    def irradiance(self, lamps, sparse=False):
+        """(m, 3) irradiance of ``lamps`` at the points; ``sparse`` (one sample a point):
+        at the points they light only, (index (k,), irradiance (k, 3)), a point lit by
+        several lamps once for each."""
+        lamps = _lit(lamps)
+        if not lamps or self.m == 0:
+            return ((np.zeros(0, np.int64), np.zeros((0, 3))) if sparse else
+                    np.zeros((self.m, 3)))
+        return _estimate(self.x, self.normal, self.caster, lamps, self.shifts(len(lamps)),
+                         self.N, xt=self.xt, origins=self.origins, sparse=sparse)
 
 
 def _lit(lamps):
     return [lp for lp in lamps if lp.power != 0 and np.any(lp.color != 0)]
 
 
-def _estimate(x, nrm, caster, lamps, light_shift, N, local=False):
+def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origins=None,
+              sparse=False):
     """(len(x) / N, 3) mean irradiance of consecutive groups of N points ``x``.
 
     ``light_shift`` (lamps, groups, 2) shifts each group's stratified light samples.
     ``local``: ``x`` are float32 origins in the caster's recentred coordinates, lifted
     off their surfaces, and the shadow rays are traced on the calling thread; else ``x``
-    are world positions (float64) traced on the caster's threads.
+    are world positions (float64) traced on the caster's threads. ``xt``: the world
+    positions component-major, ``origins`` the float32 ones in the caster's coordinates
+    (then traced on its threads), when the caller has them. ``sparse`` (N = 1): only the
+    lit points, (index (k,), irradiance (k, 3)), a point lit by several lamps once for
+    each.
     """
-    H = np.zeros((len(x) // N, 3))
+    H, parts = np.zeros((len(x) // N, 3)), []
     template = _light_points(N).T
-    # World positions, component-major (see ``_light_sample``).
-    world = np.array(x.T, dtype=np.float64, order="C")
-    if local:
-        world += caster.shift[:, None]
+    if xt is None:  # world positions, component-major (see ``_light_sample``)
+        xt = np.array(x.T, dtype=np.float64, order="C")
+        if local:
+            xt += caster.shift[:, None]
     for k, lamp in enumerate(lamps):
-        u = []
-        for c in range(2):  # (groups, N) sums: no broadcast over a short last axis
-            uc = (template[c] + light_shift[k, :, c, None]).reshape(-1)
-            uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), and cheaper
-            u.append(uc)
-        trig = _turns(template[1], light_shift[k, :, 1])
-        w, dist, weight = _light_sample(lamp, world, u, trig)
-        cos_x = np.einsum("ij,ij->i", w, nrm)
+        u = trig = None
+        if not _delta(lamp):
+            u = []
+            for c in range(2):  # (groups, N) sums: no broadcast over a short last axis
+                uc = (template[c] + light_shift[k, :, c, None]).reshape(-1)
+                uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), and cheaper
+                u.append(uc)
+            if _turning(lamp):
+                trig = _turns(template[1], light_shift[k, :, 1])
+        w, dist, weight = _light_sample(lamp, xt, u, trig)
+        if lamp.kind == "SUN" and w.strides[0] == 0:  # one direction for every point
+            cos_x = nrm @ w[0]
+        else:
+            cos_x = np.einsum("ij,ij->i", w, nrm)
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if len(live) == 0:
             continue
-        if lamp.cast_shadow:
+        if lamp.kind == "SUN" and w.strides[0] == 0:
+            seen = np.broadcast_to(w[0], (len(live), 3))  # no copy of one direction
+        else:
+            seen = _rows(w, live)
+        if lamp.cast_shadow and origins is not None:
+            live = live[_visible(caster, np.take(origins, live, axis=0), seen, dist[live])]
+        elif lamp.cast_shadow:
             visible = caster.visible_local if local else caster.visible
-            live = live[visible(_rows(x, live), _rows(w, live), dist[live])]
-        contrib = np.zeros(len(x))
-        contrib[live] = weight[live] * cos_x[live]
-        H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
+            live = live[visible(_rows(x, live), seen, dist[live])]
+        value = weight[live] * cos_x[live]
+        if N > 1:
+            contrib = np.zeros(len(x))
+            contrib[live] = value
+            H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
+        elif sparse:
+            parts.append((live, np.outer(value, lamp.radiance())))
+        else:
+            H[live] += np.outer(value, lamp.radiance())
+    if sparse:
+        return (np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64),
+                np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 3)))
     return H
+
+
+def _visible(caster, origins, directions, dists):
+    """``caster.visible_local`` on the caster's threads, by batches."""
+    step = max(_BATCH_RAYS, -(-len(dists) // (2 * caster.threads)))
+
+    def batch(k):
+        return caster.visible_local(origins[k:k + step], directions[k:k + step],
+                                    dists[k:k + step])
+
+    return np.concatenate(list(caster.map(batch, range(0, len(dists), step))))
+
+
+def _delta(lamp):
+    """Whether ``lamp`` gives every point one direction, its light samples unused (a sun
+    of angle 0, a point or spot lamp of radius 0)."""
+    if lamp.kind == "SUN":
+        return lamp.angle <= 0
+    return lamp.kind in ("POINT", "SPOT") and lamp.radius <= 0
+
+
+def _turning(lamp):
+    """Whether ``lamp``'s samples take an azimuth (``_turns``): a disc sun, a disk or
+    ellipse area lamp, a point or spot lamp with a radius."""
+    if lamp.kind == "AREA":
+        return lamp.shape in ("DISK", "ELLIPSE")
+    return not _delta(lamp)
 
 
 def _rows(a, index):
@@ -396,10 +480,11 @@ def _tangents(n):
 
 def _cone(axis, one_minus_cos, u, trig=None):
     """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``."""
-    axis = np.broadcast_to(axis, (len(u[0]), 3))
     cos_t = 1.0 - one_minus_cos * u[0]
     sin_t = np.sqrt(np.maximum(1.0 - cos_t ** 2, 0.0))
     cos_phi, sin_phi = _cos_sin(u, trig)
-    f = tangent_frames(axis)
-    return ((sin_t * cos_phi)[:, None] * f[:, 0] + (sin_t * sin_phi)[:, None] * f[:, 1]
-            + cos_t[:, None] * f[:, 2])
+    # One axis (a sun): one frame for every point, not one per point.
+    f = (tangent_frames(axis)[0] if len(axis) == 1 else
+         tangent_frames(np.broadcast_to(axis, (len(u[0]), 3))).transpose(1, 0, 2))
+    return ((sin_t * cos_phi)[:, None] * f[0] + (sin_t * sin_phi)[:, None] * f[1]
+            + cos_t[:, None] * f[2])
