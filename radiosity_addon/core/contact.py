@@ -33,6 +33,7 @@ import numpy as np
 from .emitters import emitter_irradiance_at
 from .gather import GatherRays, NearContact, ShortHits
 from .lamps import LitPoints, irradiance_at
+from .sampling import tangent_frames
 from .skydirs import NBINS, bin_index
 
 # A hit closer than this times the square root of the hit patch's area is short.
@@ -100,10 +101,12 @@ def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECON
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     S = max(1, int(secondary))
     short = short_hits(patches, caster, reach)
+    tangent = tangent_frames(patches.normal)  # the points' frames, by patch
     levels = [(points, patch)]
     columns = []
     for level in range(bounces):
-        column, inner = _secondary(patches, caster, *levels[-1], S, seed + level, short)
+        column, inner = _secondary(patches, caster, *levels[-1], S, seed + level, short,
+                                   tangent)
         columns.append(column)
         levels.append(inner)
     first = Bounce(*levels[-1])
@@ -112,13 +115,15 @@ def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECON
     return ContactPoints(rays, ray, S, first)
 
 
-def _secondary(patches, caster, points, patch, S, seed, short):
+def _secondary(patches, caster, points, patch, S, seed, short, tangent):
     """The outcome column (p S,) of ``S`` rays from each of ``points`` on ``patch``
-    (``Bounce``), and their short hits (points (q, 3), patch (q,))."""
+    (``Bounce``), and their short hits (points (q, 3), patch (q,)); ``tangent`` the
+    patches' ``tangent_frames``."""
     s, n = len(patch), patches.n
     if s == 0:
         return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
-    bundle = GatherRays(patches, points, patches.normal[patch], caster, S, seed)
+    bundle = GatherRays(patches, points, patches.normal[patch], caster, S, seed,
+                        tangent=tangent[patch])
 
     def batch(p0):
         traced = bundle.trace(p0)
@@ -174,7 +179,9 @@ def radiance(cp, patches, reflected, sky, direct):
             continue
         # By column: the patches' B1, the sky bins, the next level's hits, black last.
         table = np.vstack([B1, sky, L, np.zeros((1, 3))])
-        seen = table[b.column].reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
+        seen = table[b.column]
+        if cp.secondary > 1:
+            seen = seen.reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
         L = np.maximum(rho[b.patch] * (E / np.pi + seen), 0.0)
     return L
 

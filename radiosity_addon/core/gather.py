@@ -93,13 +93,14 @@ class ShortHits:
 class GatherRays:
     """The rays of a final gather from ``points`` (m, 3) with unit ``normals``, ``rays``
     per point (the module docstring's lattice, shifts and turns), traced by batches of
-    points: ``trace(p0)`` for each of ``starts()``, on the caster's threads.
+    points: ``trace(p0)`` for each of ``starts()``, on the caster's threads. ``tangent``
+    (m, 3, 3), optional: ``sampling.tangent_frames(normals)``, when the caller has them.
 
     Per ray only the shifted elevation varies; the azimuth shift turns each point's
     frame, so the lattice's cosines and sines are computed once.
     """
 
-    def __init__(self, patches, points, normals, caster, rays, seed):
+    def __init__(self, patches, points, normals, caster, rays, seed, tangent=None):
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
         self.m, self.K, self.caster = len(points), max(1, int(rays)), caster
@@ -109,7 +110,9 @@ class GatherRays:
         self.cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
         rng = np.random.default_rng(seed)
         self.shift = rng.random(self.m).astype(np.float32)
-        self.frames = turned(tangent_frames(normals),
+        # ``tangent``: the normals' ``tangent_frames`` when the caller has them (one per
+        # patch, picked for points on patches, costs far less).
+        self.frames = turned(tangent_frames(normals) if tangent is None else tangent,
                              2.0 * np.pi * rng.random(self.m)).astype(np.float32)
         # Per triangle its normal and the rows it shows from the front and from the
         # back; a miss takes the last.

@@ -479,12 +479,14 @@ def _tangents(n):
 
 
 def _cone(axis, one_minus_cos, u, trig=None):
-    """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``."""
+    """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``
+    (one (1, 3) or one per point), a view of a (3, m) array: by components, each a
+    sum over the m points (a short last axis of 3 is several times slower)."""
     cos_t = 1.0 - one_minus_cos * u[0]
     sin_t = np.sqrt(np.maximum(1.0 - cos_t ** 2, 0.0))
     cos_phi, sin_phi = _cos_sin(u, trig)
+    a, b = sin_t * cos_phi, sin_t * sin_phi
     # One axis (a sun): one frame for every point, not one per point.
     f = (tangent_frames(axis)[0] if len(axis) == 1 else
-         tangent_frames(np.broadcast_to(axis, (len(u[0]), 3))).transpose(1, 0, 2))
-    return ((sin_t * cos_phi)[:, None] * f[0] + (sin_t * sin_phi)[:, None] * f[1]
-            + cos_t[:, None] * f[2])
+         tangent_frames(np.broadcast_to(axis, (len(u[0]), 3))).transpose(1, 2, 0))
+    return np.stack([a * f[0][c] + b * f[1][c] + cos_t * f[2][c] for c in range(3)]).T
