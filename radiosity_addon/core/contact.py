@@ -32,7 +32,7 @@ import numpy as np
 
 from .emitters import emitter_irradiance_at
 from .gather import GatherRays, NearContact, ShortHits
-from .lamps import LitPoints, irradiance_at
+from .lamps import LitPoints
 from .sampling import tangent_frames
 from .skydirs import NBINS, bin_index
 
@@ -145,10 +145,12 @@ def _secondary(patches, caster, points, patch, S, seed, short, tangent):
     return np.concatenate(cols), (np.concatenate(xs).reshape(-1, 3), np.concatenate(inners))
 
 
-def lamp_light(cp, patches, caster, lamps, *, samples=1, seed=0):
-    """(s + q, 3) direct irradiance of ``lamps`` at the points of ``cp`` (``lit``)."""
-    x, normal = cp.lit(patches)
-    return irradiance_at(x, normal, caster, lamps, samples=samples, seed=seed)
+def lamp_light(cp, patches, caster, lamps, *, seed=0):
+    """(s + q, 3) direct irradiance of ``lamps`` at the points of ``cp`` (``lit``): one
+    light sample and one shadow ray a point for all lamps (``lamps.LitPoints``'
+    ``one_ray``: the gather averages many short hits)."""
+    return LitPoints(*cp.lit(patches), caster, samples=1, seed=seed).irradiance(
+        lamps, one_ray=True)
 
 
 def emitter_light(cp, patches, caster, *, samples=1, seed=0):
@@ -256,7 +258,7 @@ class FrameLight:
         seen = weight * table[column]
         H = np.stack([np.bincount(corner, seen[:, i], minlength=self.m) for i in range(3)],
                      axis=1)
-        return H + self.emitters + self._direct(*self.lit.irradiance(lamps, sparse=True))
+        return H + self.emitters + self._direct(*self.lit.irradiance(lamps, sparse=True, one_ray=True))
 
 
 def _paths(cp, patches):

@@ -29,7 +29,7 @@ from typing import Callable
 import numpy as np
 
 from . import backsides
-from .sampling import hit_table, padded_points, tangent_frames, turned
+from .sampling import hit_table, padded_points, tangent_frames
 
 # Rays per batch: about 100 bytes of working memory a ray, two batches in flight per
 # thread.
@@ -112,8 +112,8 @@ class GatherRays:
         self.shift = rng.random(self.m).astype(np.float32)
         # ``tangent``: the normals' ``tangent_frames`` when the caller has them (one per
         # patch, picked for points on patches, costs far less).
-        self.frames = turned(tangent_frames(normals) if tangent is None else tangent,
-                             2.0 * np.pi * rng.random(self.m)).astype(np.float32)
+        self.frames = _turned(tangent_frames(normals) if tangent is None else tangent,
+                              2.0 * np.pi * rng.random(self.m))
         # Per triangle its normal and the rows it shows from the front and from the
         # back; a miss takes the last.
         v = patches.vertices[patches.triangles]
@@ -215,6 +215,19 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
         # The change never takes more than the rays brought; rounding might.
         np.maximum(H, 0.0, out=H)
     return H
+
+
+def _turned(frames, angles):
+    """``sampling.turned(frames, angles)`` as float32, by components (the same products
+    and sums, several times faster than over rows of 3)."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.empty(frames.shape, np.float32)
+    for i in range(3):
+        t, b = frames[:, 0, i], frames[:, 1, i]
+        out[:, 0, i] = c * t + s * b
+        out[:, 1, i] = c * b - s * t
+        out[:, 2, i] = frames[:, 2, i]
+    return out
 
 
 def _directions(elevation, cos_sin, shift, frames):

@@ -227,6 +227,7 @@ class LitPoints:
         self.xt = np.array(self.x.T, dtype=np.float64, order="C")
         self.origins = (self.x - caster.shift).astype(np.float32)
         self._shift = np.zeros((0, self.m, 2))
+        self._pick = None  # ``_one_ray``'s uniforms
 
     def shifts(self, count):
         """(count, m, 2) light-sample shifts of the first ``count`` lamps: the prefix of
@@ -235,16 +236,89 @@ class LitPoints:
             self._shift = np.random.default_rng(self.seed).random((count, self.m, 2))
         return self._shift[:count]
 
-    def irradiance(self, lamps, sparse=False):
+    def irradiance(self, lamps, sparse=False, one_ray=False):
         """(m, 3) irradiance of ``lamps`` at the points; ``sparse`` (one sample a point):
         at the points they light only, (index (k,), irradiance (k, 3)), a point lit by
-        several lamps once for each."""
+        several lamps once for each. ``one_ray`` (one sample a point): one shadow ray a
+        point for all lamps (``_one_ray``), not one per lamp."""
         lamps = _lit(lamps)
         if not lamps or self.m == 0:
             return ((np.zeros(0, np.int64), np.zeros((0, 3))) if sparse else
                     np.zeros((self.m, 3)))
+        if one_ray and len(lamps) > 1 and self.N == 1:
+            if self._pick is None:
+                self._pick = np.random.default_rng([self.seed, 1]).random(self.m)
+            k, E = _one_ray(self, lamps, self.shifts(len(lamps)), self._pick)
+            if sparse:
+                return k, E
+            H = np.zeros((self.m, 3))
+            H[k] = E
+            return H
         return _estimate(self.x, self.normal, self.caster, lamps, self.shifts(len(lamps)),
                          self.N, xt=self.xt, origins=self.origins, sparse=sparse)
+
+
+def _one_ray(points, lamps, light_shift, pick):
+    """(index (k,), irradiance (k, 3)) of ``lamps`` at the lit ones of ``points`` (a
+    ``LitPoints`` of one sample each), by one shadow ray a point: each lamp's light
+    sample is taken as in ``_estimate``, its unshadowed estimate c_j = weight x cos x
+    luminance (the sum of the colour's channels), then one lamp j is picked with
+    probability c_j / sum c (``pick`` (m,) uniform in [0, 1)) and only its shadow ray
+    traced; the estimate is its colour / luminance times sum c where it is visible.
+    Unbiased, as "Monte Carlo techniques for direct lighting calculations" (Shirley,
+    Wang, Zimmerman) choose a light by its estimated contribution; the noise it adds is
+    the visibility's, where lamps are shadowed differently."""
+    m = points.m
+    c = np.zeros((len(lamps), m))
+    samples = []
+    for j, lamp in enumerate(lamps):
+        u, trig = _uniforms(lamp, light_shift[j])
+        samples.append((u, trig))
+        _, _, weight, cos_x = _sample(lamp, points.xt, points.normal, u, trig)
+        c[j] = np.where((weight > 0) & (cos_x > 0), weight * cos_x, 0.0) * lamp.radiance().sum()
+    total = c.sum(axis=0)
+    chosen = np.minimum((np.cumsum(c, axis=0) <= pick * total).sum(axis=0), len(lamps) - 1)
+    index, values = [], []
+    for j, lamp in enumerate(lamps):
+        k = np.flatnonzero((chosen == j) & (c[j] > 0))
+        if len(k) == 0:
+            continue
+        if lamp.cast_shadow:  # the same sample again, at the points that picked it
+            u, trig = samples[j]
+            w, dist, _, _ = _sample(lamp, points.xt[:, k], points.normal[k],
+                                    None if u is None else [a[k] for a in u],
+                                    None if trig is None else [a[k] for a in trig])
+            k = k[_visible(points.caster, np.take(points.origins, k, axis=0), w, dist)]
+        radiance = lamp.radiance()
+        index.append(k)
+        values.append(np.outer(total[k], radiance / radiance.sum()))
+    if not index:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    return np.concatenate(index), np.concatenate(values)
+
+
+def _uniforms(lamp, light_shift):
+    """One light sample a point (as ``_estimate`` with N = 1): its pair of uniforms and
+    (cos, sin) of its azimuth, each None when ``lamp`` takes none, from ``light_shift``
+    (m, 2)."""
+    if _delta(lamp):
+        return None, None
+    template = _light_points(1)[0]
+    u = []
+    for c in range(2):
+        uc = light_shift[:, c] + template[c]
+        uc -= uc >= 1.0
+        u.append(uc)
+    return u, _turns(template[1:], light_shift[:, 1]) if _turning(lamp) else None
+
+
+def _sample(lamp, xt, nrm, u, trig):
+    """Direction, shadow-ray length, weight and receiver cosine of the light samples
+    ``u``, ``trig`` (``_uniforms``) at the points ``xt`` (3, m) with normals ``nrm``."""
+    w, dist, weight = _light_sample(lamp, xt, u, trig)
+    if w.strides[0] == 0:
+        return w, dist, weight, nrm @ w[0]
+    return w, dist, weight, np.einsum("ij,ij->i", w, nrm)
 
 
 def _lit(lamps):
