@@ -9,8 +9,9 @@ itself, as a final gather with direct light recomputed at short hits does:
 
     L(x) = rho / pi * ( E_direct(x) + pi * mean over s of L_s ),
 
-E_direct the lamps' and emitters' light at x by shadow rays (one sample each: the
-gather averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
+E_direct the lamps' and emitters' light at x by shadow rays (one sample each, and one
+shadow ray for all lamps, the lamp picked by its unshadowed estimate: the gather
+averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
 cosine-distributed rays from x (one is enough for the same reason): the mean B1 of
 the patch hit, the sky for a ray that escapes, black on a back side, and at a hit y
 that is itself short L(y), by the same rule, ``BOUNCES`` levels deep; at the last
@@ -20,8 +21,9 @@ the floor under it then see the gap, not the open room, while in a concave corne
 back the light bounced into it.
 
 Everything after the rays is linear in the patches' B1, the sky and the direct light at
-the points: ``ContactPoints`` keeps the rays' outcomes, so a daylight frame traces only
-the lamps' shadow rays at the points and takes the same light a still bake would.
+the points: ``ContactPoints`` keeps the rays' outcomes and ``FrameLight`` that linear
+map, so a daylight frame traces only the lamps' shadow rays at the points and takes the
+same light a still bake would.
 """
 
 from __future__ import annotations
@@ -292,5 +294,12 @@ def _paths(cp, patches):
         nxt[order] = inner
         corner = corner[parent[nxt]]
         scale = up[nxt] * rho[b.next.patch]
-    end = tuple(np.concatenate(a) for a in zip(*ends))
+    # The ends by (corner, column), duplicates summed: a corner's rays often end on one
+    # patch.
+    corner, column, weight = (np.concatenate(a) for a in zip(*ends))
+    width = n + NBINS
+    key, at = np.unique(corner * width + column, return_inverse=True)
+    weight = np.stack([np.bincount(at, weight[:, c], minlength=len(key)) for c in range(3)],
+                      axis=1)
+    end = (key // width, key % width, weight)
     return np.concatenate(corners), np.concatenate(direct), end

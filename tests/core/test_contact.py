@@ -1,5 +1,6 @@
 """The near-contact rule (core/contact.py): no leak under a box 1 cm above a lit floor,
-and the daylight frames' linear form equal to the still gather."""
+the daylight frames' linear form equal to the still gather, and its one shadow ray a
+point for all lamps unbiased."""
 
 from __future__ import annotations
 
@@ -8,11 +9,13 @@ import pytest
 
 from radiosity_addon.core import contact, pipeline
 from radiosity_addon.core.gather import gather_irradiance
-from radiosity_addon.core.lamps import Lamp
+from radiosity_addon.core.lamps import Lamp, LitPoints, irradiance_at
 from radiosity_addon.core.settings import BakeSettings
 from tools.lab.refine_scenes import floor_and_box, scene
 
 LAMP = Lamp("POINT", (1.0, 1.0, 1.0), 400.0, position=(1.2, 0.4, 1.4), radius=0.05)
+# A second, coloured lamp: the frames' and the still's one-ray lamp choice must agree.
+SUN = Lamp("SUN", (1.0, 0.8, 0.5), 3.0, direction=(-0.4, 0.3, -1.0), angle=0.02)
 SETTINGS = BakeSettings(rays_per_patch=256, estimator="shooting")
 
 
@@ -40,19 +43,47 @@ def test_the_box_bottom_sees_the_gap_not_the_lit_floor(solved):
     assert ours.sum() < 0.2 * leaky.sum()
 
 
-def test_frames_take_the_still_gathers_light(solved):
+@pytest.mark.parametrize("lamps", [[LAMP], [LAMP, SUN]], ids=["one lamp", "two lamps"])
+def test_frames_take_the_still_gathers_light(solved, lamps):
     """``GatherMatrix`` + ``FrameLight``: the still gather with the rule, to rounding."""
     patches, _, g, reflected, vl = solved
     K, sky = 64, np.array([0.2, 0.3, 0.5])
-    near = contact.near_contact(patches, g.caster, [LAMP], reflected, sky, rays=K, seed=5)
+    near = contact.near_contact(patches, g.caster, lamps, reflected, sky, rays=K, seed=5)
     still = gather_irradiance(vl.points, vl.normals, patches, g.caster, reflected, sky,
                               rays=K, seed=5, near=near)
     gm = pipeline.gather_matrix(patches, vl.points, vl.normals, g.caster, rays=K, seed=5,
                                 short=contact.short_hits(patches, g.caster))
     assert len(gm.short[0]) > 0
     frame = contact.FrameLight(patches, g.caster, gm.m, gm.short, rays=K, seed=5)
-    H = gm.irradiance(reflected, sky) + frame.irradiance([LAMP], reflected, sky)
-    np.testing.assert_allclose(H, still, rtol=1e-4, atol=1e-5 * np.abs(still).max())
+    for _ in range(2):  # a later frame reuses the kept points and samples
+        H = gm.irradiance(reflected, sky) + frame.irradiance(lamps, reflected, sky)
+        np.testing.assert_allclose(H, still, rtol=1e-4, atol=1e-5 * np.abs(still).max())
+
+
+def test_one_ray_for_all_lamps_is_unbiased(solved):
+    """``LitPoints.irradiance(one_ray=True)``: unshadowed white lamps give exactly the
+    per-lamp estimate (the chosen lamp's share is the sum); with shadows the mean over
+    a floor is the same, and the points lit by neither lamp stay dark."""
+    patches, _, g, _, _ = solved
+    rng = np.random.default_rng(7)
+    x = np.c_[rng.uniform(-1.0, 1.0, (40000, 2)), np.zeros(40000)]
+    n = np.tile([0.0, 0.0, 1.0], (len(x), 1))
+    white = [LAMP, Lamp("SUN", (1.0, 1.0, 1.0), 3.0, direction=(-0.4, 0.3, -1.0))]
+    per_lamp = irradiance_at(x, n, g.caster, white, samples=1, seed=2)
+    one = LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(white, one_ray=True)
+    unshadowed = [Lamp(**{**vars(lp), "cast_shadow": False}) for lp in white]
+    np.testing.assert_allclose(
+        LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(unshadowed, one_ray=True),
+        irradiance_at(x, n, g.caster, unshadowed, samples=1, seed=2), rtol=1e-12)
+    np.testing.assert_allclose(one.mean(axis=0), per_lamp.mean(axis=0), rtol=0.02)
+    assert not one[per_lamp.sum(axis=1) == 0].any()
+    coloured = [LAMP, SUN]
+    k, E = LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(coloured, sparse=True,
+                                                                  one_ray=True)
+    dense = LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(coloured, one_ray=True)
+    np.testing.assert_array_equal(dense[k], E)
+    np.testing.assert_allclose(dense.mean(axis=0), irradiance_at(
+        x, n, g.caster, coloured, samples=1, seed=2).mean(axis=0), rtol=0.02)
 
 
 def test_no_short_hits_change_nothing(solved):
