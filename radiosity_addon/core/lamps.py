@@ -260,41 +260,62 @@ class LitPoints:
 
 def _one_ray(points, lamps, light_shift, pick):
     """(index (k,), irradiance (k, 3)) of ``lamps`` at the lit ones of ``points`` (a
-    ``LitPoints`` of one sample each), by one shadow ray a point: each lamp's light
-    sample is taken as in ``_estimate``, its unshadowed estimate c_j = weight x cos x
-    luminance (the sum of the colour's channels), then one lamp j is picked with
-    probability c_j / sum c (``pick`` (m,) uniform in [0, 1)) and only its shadow ray
-    traced; the estimate is its colour / luminance times sum c where it is visible.
-    Unbiased, as "Monte Carlo techniques for direct lighting calculations" (Shirley,
-    Wang, Zimmerman) choose a light by its estimated contribution; the noise it adds is
-    the visibility's, where lamps are shadowed differently."""
-    m = points.m
-    c = np.zeros((len(lamps), m))
-    samples = []
-    for j, lamp in enumerate(lamps):
-        u, trig = _uniforms(lamp, light_shift[j])
-        samples.append((u, trig))
-        _, _, weight, cos_x = _sample(lamp, points.xt, points.normal, u, trig)
-        c[j] = np.where((weight > 0) & (cos_x > 0), weight * cos_x, 0.0) * lamp.radiance().sum()
-    total = c.sum(axis=0)
-    chosen = np.minimum((np.cumsum(c, axis=0) <= pick * total).sum(axis=0), len(lamps) - 1)
+    ``LitPoints`` of one sample each), by one light sample and one shadow ray a point:
+    lamp j is picked with probability p_j, a mixture of its share of a cheap guess of
+    the unshadowed light (``_guess``, at the lamp's centre) and a uniform choice (so
+    that p_j > 0 wherever lamp j could give light), by ``pick`` (m,) uniform in [0, 1);
+    then only its light sample is taken (as ``_estimate``'s) and its shadow ray traced,
+    and the estimate is that sample's light over p_j. Unbiased, as "Monte Carlo
+    techniques for direct lighting calculations" (Shirley, Wang, Zimmerman) choose a
+    light by its estimated contribution; the noise it adds is the visibility's where
+    lamps are shadowed differently, and the guess's error."""
+    m, count = points.m, len(lamps)
+    guess = np.stack([_guess(lamp, points.xt, points.normal) for lamp in lamps])
+    total = guess.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.where(total > 0, guess / total, 1.0 / count)
+    p = (1.0 - _UNIFORM_SHARE) * share + _UNIFORM_SHARE / count
+    chosen = np.minimum((np.cumsum(p, axis=0) <= pick).sum(axis=0), count - 1)
     index, values = [], []
     for j, lamp in enumerate(lamps):
-        k = np.flatnonzero((chosen == j) & (c[j] > 0))
+        k = np.flatnonzero(chosen == j)
         if len(k) == 0:
             continue
-        if lamp.cast_shadow:  # the same sample again, at the points that picked it
-            u, trig = samples[j]
-            w, dist, _, _ = _sample(lamp, points.xt[:, k], points.normal[k],
-                                    None if u is None else [a[k] for a in u],
-                                    None if trig is None else [a[k] for a in trig])
-            k = k[_visible(points.caster, np.take(points.origins, k, axis=0), w, dist)]
-        radiance = lamp.radiance()
-        index.append(k)
-        values.append(np.outer(total[k], radiance / radiance.sum()))
+        u, trig = _uniforms(lamp, light_shift[j, k])
+        w, dist, weight, cos_x = _sample(lamp, points.xt[:, k], points.normal[k], u, trig)
+        live = np.flatnonzero((weight > 0) & (cos_x > 0))
+        if lamp.cast_shadow and len(live):
+            live = live[_visible(points.caster, np.take(points.origins, k[live], axis=0),
+                                 _rows(w, live) if w.strides[0] else w[:len(live)],
+                                 dist[live])]
+        index.append(k[live])
+        values.append(np.outer(weight[live] * cos_x[live] / p[j, k[live]], lamp.radiance()))
     if not index:
         return np.zeros(0, np.int64), np.zeros((0, 3))
     return np.concatenate(index), np.concatenate(values)
+
+
+# ``_one_ray``'s share of the uniform choice among lamps.
+_UNIFORM_SHARE = 0.1
+
+
+def _guess(lamp, xt, nrm):
+    """(m,) a cheap guess of ``lamp``'s unshadowed irradiance (W/m^2, times the sum of
+    its colour's channels) at the points ``xt`` (3, m) with normals ``nrm`` (m, 3), from
+    its centre: only ``_one_ray``'s choice of lamp takes it, never the light itself."""
+    scale = lamp.power * lamp.color.sum()
+    if lamp.kind == "SUN":
+        return scale * np.maximum(nrm @ -lamp.direction, 0.0)
+    v = lamp.position[:, None] - xt
+    d2 = np.maximum(np.einsum("ij,ij->j", v, v), 1e-12)
+    cos_x = np.maximum(np.einsum("ij,ji->i", nrm, v), 0.0) / np.sqrt(d2)
+    if lamp.kind == "AREA":
+        cos_l = np.maximum(-(lamp.direction @ v), 0.0) / np.sqrt(d2)
+        return scale / np.pi * cos_x * cos_l / d2
+    g = scale / (4 * np.pi) * cos_x / d2
+    if lamp.kind == "SPOT":
+        g = g * spot_attenuation(lamp, -(v / np.sqrt(d2)).T)
+    return g
 
 
 def _uniforms(lamp, light_shift):

@@ -61,9 +61,9 @@ def test_frames_take_the_still_gathers_light(solved, lamps):
 
 
 def test_one_ray_for_all_lamps_is_unbiased(solved):
-    """``LitPoints.irradiance(one_ray=True)``: unshadowed white lamps give exactly the
-    per-lamp estimate (the chosen lamp's share is the sum); with shadows the mean over
-    a floor is the same, and the points lit by neither lamp stay dark."""
+    """``LitPoints.irradiance(one_ray=True)``: the mean over a floor is the per-lamp
+    estimate's, with and without shadows and with coloured lamps, its spread not much
+    larger, and the points lit by neither lamp's sample stay dark."""
     patches, _, g, _, _ = solved
     rng = np.random.default_rng(7)
     x = np.c_[rng.uniform(-1.0, 1.0, (40000, 2)), np.zeros(40000)]
@@ -72,10 +72,12 @@ def test_one_ray_for_all_lamps_is_unbiased(solved):
     per_lamp = irradiance_at(x, n, g.caster, white, samples=1, seed=2)
     one = LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(white, one_ray=True)
     unshadowed = [Lamp(**{**vars(lp), "cast_shadow": False}) for lp in white]
-    np.testing.assert_allclose(
-        LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(unshadowed, one_ray=True),
-        irradiance_at(x, n, g.caster, unshadowed, samples=1, seed=2), rtol=1e-12)
+    open_one = LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(unshadowed,
+                                                                       one_ray=True)
+    open_all = irradiance_at(x, n, g.caster, unshadowed, samples=1, seed=2)
+    np.testing.assert_allclose(open_one.mean(axis=0), open_all.mean(axis=0), rtol=0.01)
     np.testing.assert_allclose(one.mean(axis=0), per_lamp.mean(axis=0), rtol=0.02)
+    assert one[:, 0].std() < 1.3 * per_lamp[:, 0].std()
     assert not one[per_lamp.sum(axis=1) == 0].any()
     coloured = [LAMP, SUN]
     k, E = LitPoints(x, n, g.caster, samples=1, seed=2).irradiance(coloured, sparse=True,
