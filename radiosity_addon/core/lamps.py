@@ -408,12 +408,21 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
 
 
 def _visible(caster, origins, directions, dists):
-    """``caster.visible_local`` on the caster's threads, by batches."""
+    """``caster.visible_local`` on the caster's threads, by batches. One direction for
+    every ray (a broadcast, a sun's) goes to Embree as one (1, 3) row and a sun's
+    unbounded length as one scalar, without per-ray copies."""
+    one = directions.strides[0] == 0
+    sun = one and np.all(dists == 1e30)
+    row = np.asarray(directions[:1], dtype=np.float32)
     step = max(_BATCH_RAYS, -(-len(dists) // (2 * caster.threads)))
 
     def batch(k):
-        return caster.visible_local(origins[k:k + step], directions[k:k + step],
-                                    dists[k:k + step])
+        if sun:
+            return caster.trace_local(origins[k:k + step], row, query="OCCLUDED",
+                                      dists=1e30) == -1
+        return caster.visible_local(origins[k:k + step],
+                                    np.broadcast_to(row, (len(dists[k:k + step]), 3)) if one
+                                    else directions[k:k + step], dists[k:k + step])
 
     return np.concatenate(list(caster.map(batch, range(0, len(dists), step))))
 
