@@ -86,7 +86,7 @@ class ContactPoints:
         their normals)."""
         levels = list(self.first.levels())
         patch = np.concatenate([b.patch for b in levels])
-        return np.concatenate([b.points for b in levels]), patches.normal[patch]
+        return np.concatenate([b.points for b in levels]), np.take(patches.normal, patch, axis=0)
 
 
 def short_hits(patches, caster, reach=REACH):
@@ -124,8 +124,9 @@ def _secondary(patches, caster, points, patch, S, seed, short, tangent):
     s, n = len(patch), patches.n
     if s == 0:
         return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
-    bundle = GatherRays(patches, points, patches.normal[patch], caster, S, seed,
-                        tangent=tangent[patch])
+    # Rows by np.take: several times faster than fancy indexing of (m, 3) rows.
+    bundle = GatherRays(patches, points, np.take(patches.normal, patch, axis=0), caster, S,
+                        seed, tangent=np.take(tangent, patch, axis=0))
 
     def batch(p0):
         traced = bundle.trace(p0)
@@ -179,14 +180,14 @@ def radiance(cp, patches, reflected, sky, direct):
     for b, end in zip(levels[::-1], ends[::-1]):
         E = direct[end - len(b.patch):end]
         if b.column is None:
-            L = rho[b.patch] * E / np.pi
+            L = np.take(rho, b.patch, axis=0) * E / np.pi
             continue
         # By column: the patches' B1, the sky bins, the next level's hits, black last.
         table = np.vstack([B1, sky, L, np.zeros((1, 3))])
-        seen = table[b.column]
+        seen = np.take(table, b.column, axis=0)
         if cp.secondary > 1:
             seen = seen.reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
-        L = np.maximum(rho[b.patch] * (E / np.pi + seen), 0.0)
+        L = np.maximum(np.take(rho, b.patch, axis=0) * (E / np.pi + seen), 0.0)
     return L
 
 
@@ -194,7 +195,7 @@ def irradiance(cp, m, patches, reflected, sky, direct):
     """(m, 3) what the rule changes in a gather of ``m`` points whose rays took the
     patch means B1 at the short hits of ``cp``: (pi / K) (L(x) - B1) per short hit."""
     L = radiance(cp, patches, reflected, sky, direct)
-    change = (L - np.maximum(reflected, 0.0)[cp.patch]) * (np.pi / cp.rays)
+    change = (L - np.take(np.maximum(reflected, 0.0), cp.patch, axis=0)) * (np.pi / cp.rays)
     point = cp.ray // cp.rays
     return np.stack([np.bincount(point, change[:, c], minlength=m) for c in range(3)], axis=1)
 
@@ -244,7 +245,7 @@ class FrameLight:
     def _direct(self, k, E):
         """(m, 3) the change from the direct light ``E`` (k, 3) at the points ``k`` (in
         ``ContactPoints.lit`` order)."""
-        w = self.direct_weight[k] * E
+        w = np.take(self.direct_weight, k, axis=0) * E
         c = self.corner[k]
         return np.stack([np.bincount(c, w[:, i], minlength=self.m) for i in range(3)], axis=1)
 
@@ -257,7 +258,7 @@ class FrameLight:
                               (NBINS, 3))
         table = np.vstack([np.maximum(reflected, 0.0), sky])
         corner, column, weight = self.end
-        seen = weight * table[column]
+        seen = weight * np.take(table, column, axis=0)
         H = np.stack([np.bincount(corner, seen[:, i], minlength=self.m) for i in range(3)],
                      axis=1)
         return H + self.emitters + self._direct(*self.lit.irradiance(lamps, sparse=True, one_ray=True))
@@ -275,7 +276,7 @@ def _paths(cp, patches):
     corner = cp.ray // K
     # Per point: its corner and pi / K times the product of the rho's (and 1 / S's)
     # down to it, its own rho included.
-    scale = rho[cp.first.patch] * (np.pi / K)
+    scale = np.take(rho, cp.first.patch, axis=0) * (np.pi / K)
     corners, direct, ends = [], [], [(corner, cp.first.patch, np.broadcast_to(
         -np.pi / K, (len(corner), 3)))]
     for b in levels:
@@ -285,7 +286,7 @@ def _paths(cp, patches):
             break
         col = b.column
         parent = np.repeat(np.arange(len(b.patch)), S)
-        up = scale[parent] / S
+        up = np.take(scale, parent, axis=0) / S
         seen = (col >= 0) & (col < n + NBINS)
         ends.append((corner[parent[seen]], col[seen], up[seen]))
         inner = np.flatnonzero(col >= n + NBINS)
@@ -293,7 +294,7 @@ def _paths(cp, patches):
         nxt = np.empty(len(inner), np.int64)
         nxt[order] = inner
         corner = corner[parent[nxt]]
-        scale = up[nxt] * rho[b.next.patch]
+        scale = np.take(up, nxt, axis=0) * np.take(rho, b.next.patch, axis=0)
     # The ends by (corner, column), duplicates summed: a corner's rays often end on one
     # patch.
     corner, column, weight = (np.concatenate(a) for a in zip(*ends))

@@ -29,6 +29,7 @@ from typing import Callable
 import numpy as np
 
 from . import backsides
+from .lamps import along
 from .sampling import hit_table, padded_points, tangent_frames
 
 # Rays per batch: about 100 bytes of working memory a ray, two batches in flight per
@@ -84,10 +85,11 @@ class ShortHits:
         with np.errstate(invalid="ignore"):
             k = np.flatnonzero((num * np.sign(den) < tab[:, 4] * np.abs(den))
                                & (row < self.n))
-        tri, o64, d64 = prim[k], world[k // per], d[k].astype(np.float64)
-        c = self.normal[tri]
+        tri, o64 = prim[k], np.take(world, k // per, axis=0)
+        d64 = np.take(d, k, axis=0).astype(np.float64)
+        c = np.take(self.normal, tri, axis=0)
         t = (self.offset[tri] - np.einsum("ij,ij->i", c, o64)) / np.einsum("ij,ij->i", c, d64)
-        return k, o64 + t[:, None] * d64, row[k]
+        return k, along(o64, t, d64), row[k]
 
 
 class GatherRays:
@@ -122,7 +124,7 @@ class GatherRays:
                               backsides.back_rows(patches, patches.n))
         # Origins lifted off the surfaces, in world coordinates (float64: short hits'
         # points) and in the caster's recentred float32 ones (Embree's).
-        self.world = points + caster.offsets(points)[:, None] * normals
+        self.world = along(points, caster.offsets(points), normals)
         self.lifted = (self.world - caster.shift).astype(np.float32)
         # At least two batches per thread, or a small gather runs on one core.
         self.step = max(1, min(_BATCH_RAYS // self.K, -(-self.m // (2 * caster.threads))))
@@ -210,8 +212,8 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     if found:
         # Evaluated here, not in the batches: its rays use the caster's threads.
         ray, x, patch = (np.concatenate(a) for a in zip(*found))
-        L = near.radiance_at(x, patches.normal[patch], patch, ray)
-        np.add.at(H, ray // K, (L - table[patch]) * (np.pi / K))
+        L = near.radiance_at(x, np.take(patches.normal, patch, axis=0), patch, ray)
+        np.add.at(H, ray // K, (L - np.take(table, patch, axis=0)) * (np.pi / K))
         # The change never takes more than the rays brought; rounding might.
         np.maximum(H, 0.0, out=H)
     return H
@@ -237,6 +239,13 @@ def _directions(elevation, cos_sin, shift, frames):
     u = elevation[None] + shift[:, None]
     u -= u >= 1.0
     r = np.sqrt(u)
+    if u.shape[1] == 1:  # one ray a point: by components (a stack of 1 x 3 by 3 x 3
+        # products is several times slower)
+        a, b, c = r[:, 0] * cos_sin[0, 0], r[:, 0] * cos_sin[1, 0], np.sqrt(1.0 - u[:, 0])
+        out = np.empty((len(a), 3), np.float32)
+        for i in range(3):
+            out[:, i] = a * frames[:, 0, i] + b * frames[:, 1, i] + c * frames[:, 2, i]
+        return out
     local = np.empty((*u.shape, 3), np.float32)
     np.multiply(r[..., None], cos_sin.T, out=local[..., :2])
     np.sqrt(1.0 - u, out=local[..., 2])

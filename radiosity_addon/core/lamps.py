@@ -219,7 +219,7 @@ class LitPoints:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
         self.m, self.N, self.caster, self.seed = len(points), max(1, int(samples)), caster, seed
-        lifted = points + caster.offsets(points)[:, None] * normals if self.m else points
+        lifted = along(points, caster.offsets(points), normals) if self.m else points
         self.x = np.repeat(lifted, self.N, axis=0) if self.N > 1 else lifted
         self.normal = np.repeat(normals, self.N, axis=0) if self.N > 1 else normals
         # Component-major world positions (``_light_sample``) and the float32 origins in
@@ -282,14 +282,15 @@ def _one_ray(points, lamps, light_shift, pick):
         if len(k) == 0:
             continue
         u, trig = _uniforms(lamp, light_shift[j, k])
-        w, dist, weight, cos_x = _sample(lamp, points.xt[:, k], points.normal[k], u, trig)
+        w, dist, weight, cos_x = _sample(lamp, np.take(points.xt, k, axis=1),
+                                         np.take(points.normal, k, axis=0), u, trig)
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if lamp.cast_shadow and len(live):
             live = live[_visible(points.caster, np.take(points.origins, k[live], axis=0),
                                  _rows(w, live) if w.strides[0] else w[:len(live)],
                                  dist[live])]
         index.append(k[live])
-        values.append(np.outer(weight[live] * cos_x[live] / p[j, k[live]], lamp.radiance()))
+        values.append(_times(weight[live] * cos_x[live] / p[j, k[live]], lamp.radiance()))
     if not index:
         return np.zeros(0, np.int64), np.zeros((0, 3))
     return np.concatenate(index), np.concatenate(values)
@@ -396,11 +397,11 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
         if N > 1:
             contrib = np.zeros(len(x))
             contrib[live] = value
-            H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
+            H += _times(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
         elif sparse:
-            parts.append((live, np.outer(value, lamp.radiance())))
+            parts.append((live, _times(value, lamp.radiance())))
         else:
-            H[live] += np.outer(value, lamp.radiance())
+            H[live] += _times(value, lamp.radiance())
     if sparse:
         return (np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64),
                 np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 3)))
@@ -441,6 +442,24 @@ def _turning(lamp):
     if lamp.kind == "AREA":
         return lamp.shape in ("DISK", "ELLIPSE")
     return not _delta(lamp)
+
+
+def _times(v, rgb):
+    """``np.outer(v, rgb)`` (m, 3), by columns: NumPy's broadcast over a last axis of 3 is
+    many times slower than three passes over the m values."""
+    out = np.empty((len(v), 3))
+    for c in range(3):
+        np.multiply(v, rgb[c], out=out[:, c])
+    return out
+
+
+def along(x, t, d):
+    """``x + t[:, None] * d`` for (m, 3) ``x``, ``d`` and (m,) ``t``, by columns (as
+    ``_times``)."""
+    out = np.empty(np.broadcast_shapes(x.shape, d.shape))
+    for c in range(3):
+        out[:, c] = x[:, c] + t * d[:, c]
+    return out
 
 
 def _rows(a, index):

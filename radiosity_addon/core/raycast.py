@@ -105,8 +105,12 @@ class RayCaster:
         ``2^-16`` of the points' largest recentred coordinate, at least that of the
         median triangle (see the class docstring).
         """
-        local = np.abs(np.asarray(points, dtype=np.float64).reshape(-1, 3) - self.shift)
-        return _OFFSET * np.maximum(local.max(axis=1), self._floor)
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        # By columns: a max over rows of 3 is ten times slower.
+        largest = np.abs(p[:, 0] - self.shift[0])
+        for c in (1, 2):
+            np.maximum(largest, np.abs(p[:, c] - self.shift[c]), out=largest)
+        return _OFFSET * np.maximum(largest, self._floor)
 
     def commit(self):
         """Build the acceleration structure now (a run() from two threads at once would race)."""
