@@ -86,7 +86,8 @@ class ContactPoints:
         their normals)."""
         levels = list(self.first.levels())
         patch = np.concatenate([b.patch for b in levels])
-        return np.concatenate([b.points for b in levels]), np.take(patches.normal, patch, axis=0)
+        return (np.concatenate([b.points for b in levels]),
+                np.take(patches.normal, patch, axis=0))
 
 
 def short_hits(patches, caster, reach=REACH):
@@ -239,8 +240,8 @@ class FrameLight:
         self.lit = LitPoints(*self.points.lit(patches), caster, samples=1, seed=seed + 1)
         self.corner, self.direct_weight, self.end = _paths(self.points, patches)
         emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
-        self.emitters = self._direct(np.flatnonzero(emitters.any(axis=1)),
-                                     emitters[emitters.any(axis=1)])
+        k = np.flatnonzero(emitters.any(axis=1))
+        self.emitters = self._direct(k, emitters[k])
 
     def _direct(self, k, E):
         """(m, 3) the change from the direct light ``E`` (k, 3) at the points ``k`` (in
@@ -251,9 +252,6 @@ class FrameLight:
 
     def irradiance(self, lamps, reflected, sky):
         """(m, 3) the rule's change to the frame's gathered light (``irradiance``)."""
-        from .skydirs import NBINS
-
-        n = self.patches.n
         sky = np.broadcast_to(np.zeros(3) if sky is None else np.asarray(sky, np.float64),
                               (NBINS, 3))
         table = np.vstack([np.maximum(reflected, 0.0), sky])
@@ -261,7 +259,8 @@ class FrameLight:
         seen = weight * np.take(table, column, axis=0)
         H = np.stack([np.bincount(corner, seen[:, i], minlength=self.m) for i in range(3)],
                      axis=1)
-        return H + self.emitters + self._direct(*self.lit.irradiance(lamps, sparse=True, one_ray=True))
+        lit = self.lit.irradiance(lamps, sparse=True, one_ray=True)
+        return H + self.emitters + self._direct(*lit)
 
 
 def _paths(cp, patches):
@@ -269,8 +268,6 @@ def _paths(cp, patches):
     and the (p, 3) weight of its direct light; per ray end (corner, column below
     n + NBINS of ``radiance``'s table, (e, 3) weight), the first level's patch B1 with
     weight -pi / K (the gather's matrix took it)."""
-    from .skydirs import NBINS
-
     rho, n, S, K = patches.rho, patches.n, cp.secondary, cp.rays
     levels = list(cp.first.levels())
     corner = cp.ray // K

@@ -269,7 +269,7 @@ def _one_ray(points, lamps, light_shift, pick):
     techniques for direct lighting calculations" (Shirley, Wang, Zimmerman) choose a
     light by its estimated contribution; the noise it adds is the visibility's where
     lamps are shadowed differently, and the guess's error."""
-    m, count = points.m, len(lamps)
+    count = len(lamps)
     guess = np.stack([_guess(lamp, points.xt, points.normal) for lamp in lamps])
     total = guess.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -360,7 +360,7 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
     lit points, (index (k,), irradiance (k, 3)), a point lit by several lamps once for
     each.
     """
-    H, parts = np.zeros((len(x) // N, 3)), []
+    H, parts = (None if sparse else np.zeros((len(x) // N, 3))), []
     template = _light_points(N).T
     if xt is None:  # world positions, component-major (see ``_light_sample``)
         xt = np.array(x.T, dtype=np.float64, order="C")
@@ -456,7 +456,7 @@ def _times(v, rgb):
 def along(x, t, d):
     """``x + t[:, None] * d`` for (m, 3) ``x``, ``d`` and (m,) ``t``, by columns (as
     ``_times``)."""
-    out = np.empty(np.broadcast_shapes(x.shape, d.shape))
+    out = np.empty(x.shape)
     for c in range(3):
         out[:, c] = x[:, c] + t * d[:, c]
     return out
