@@ -31,7 +31,7 @@ from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
 from .gather import gather_irradiance
 from .history import max_unshot_power
-from .lamps import direct_irradiance, irradiance_at
+from .lamps import LitPoints, direct_irradiance, irradiance_at
 from .raycast import RayCaster
 from .solvers import SolveError, choose_method
 from .solvers import solve as solve_system
@@ -1029,6 +1029,7 @@ class FrameCorners:
         self.mappings = {o.name: corner_mapping(patches, o, geometry) for o in self.objects}
         self.vertex_light = vertex_direct(patches, self.objects, geometry, Light(), settings)
         self.gather = self.contact = None
+        self._lit = None  # the corners made ready for one shadow ray each
         if self.vertex_light is not None and settings.indirect_at_vertices:
             caster = geometry.caster
             self.gather = gather_matrix(patches, self.vertex_light.points,
@@ -1049,8 +1050,15 @@ class FrameCorners:
         direct = vl.direct
         if light.lamps:
             N = samples or s.vertex_samples(self.geometry.form_factors.rays_per_patch)
-            lamps = irradiance_at(vl.points, vl.normals, self.geometry.caster, light.lamps,
-                                  samples=N, seed=s.seed)
+            if N > 1:
+                lamps = irradiance_at(vl.points, vl.normals, self.geometry.caster,
+                                      light.lamps, samples=N, seed=s.seed)
+            else:  # delta lamps: irradiance_at's set-up kept for every frame (with N
+                # samples it would hold N copies of the corners)
+                if self._lit is None:
+                    self._lit = LitPoints(vl.points, vl.normals, self.geometry.caster,
+                                          samples=1, seed=s.seed)
+                lamps = self._lit.irradiance(light.lamps)
             direct = lamps if direct is None else direct + lamps
         if direct is None:
             direct = np.zeros((len(vl.points), 3))
