@@ -9,8 +9,9 @@ itself, as a final gather with direct light recomputed at short hits does:
 
     L(x) = rho / pi * ( E_direct(x) + pi * mean over s of L_s ),
 
-E_direct the lamps' and emitters' light at x by shadow rays (one sample each: the
-gather averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
+E_direct the lamps' and emitters' light at x by shadow rays (one sample each, and one
+shadow ray for all lamps, the lamp picked by its unshadowed estimate: the gather
+averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
 cosine-distributed rays from x (one is enough for the same reason): the mean B1 of
 the patch hit, the sky for a ray that escapes, black on a back side, and at a hit y
 that is itself short L(y), by the same rule, ``BOUNCES`` levels deep; at the last
@@ -20,8 +21,9 @@ the floor under it then see the gap, not the open room, while in a concave corne
 back the light bounced into it.
 
 Everything after the rays is linear in the patches' B1, the sky and the direct light at
-the points: ``ContactPoints`` keeps the rays' outcomes, so a daylight frame traces only
-the lamps' shadow rays at the points and takes the same light a still bake would.
+the points: ``ContactPoints`` keeps the rays' outcomes and ``FrameLight`` that linear
+map, so a daylight frame traces only the lamps' shadow rays at the points and takes the
+same light a still bake would.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ import numpy as np
 
 from .emitters import emitter_irradiance_at
 from .gather import GatherRays, NearContact, ShortHits
-from .lamps import irradiance_at
+from .lamps import LitPoints
+from .sampling import tangent_frames
 from .skydirs import NBINS, bin_index
 
 # A hit closer than this times the square root of the hit patch's area is short.
@@ -83,7 +86,8 @@ class ContactPoints:
         their normals)."""
         levels = list(self.first.levels())
         patch = np.concatenate([b.patch for b in levels])
-        return np.concatenate([b.points for b in levels]), patches.normal[patch]
+        return (np.concatenate([b.points for b in levels]),
+                np.take(patches.normal, patch, axis=0))
 
 
 def short_hits(patches, caster, reach=REACH):
@@ -100,10 +104,12 @@ def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECON
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     S = max(1, int(secondary))
     short = short_hits(patches, caster, reach)
+    tangent = tangent_frames(patches.normal)  # the points' frames, by patch
     levels = [(points, patch)]
     columns = []
     for level in range(bounces):
-        column, inner = _secondary(patches, caster, *levels[-1], S, seed + level, short)
+        column, inner = _secondary(patches, caster, *levels[-1], S, seed + level, short,
+                                   tangent)
         columns.append(column)
         levels.append(inner)
     first = Bounce(*levels[-1])
@@ -112,13 +118,16 @@ def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECON
     return ContactPoints(rays, ray, S, first)
 
 
-def _secondary(patches, caster, points, patch, S, seed, short):
+def _secondary(patches, caster, points, patch, S, seed, short, tangent):
     """The outcome column (p S,) of ``S`` rays from each of ``points`` on ``patch``
-    (``Bounce``), and their short hits (points (q, 3), patch (q,))."""
+    (``Bounce``), and their short hits (points (q, 3), patch (q,)); ``tangent`` the
+    patches' ``tangent_frames``."""
     s, n = len(patch), patches.n
     if s == 0:
         return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
-    bundle = GatherRays(patches, points, patches.normal[patch], caster, S, seed)
+    # Rows by np.take: several times faster than fancy indexing of (m, 3) rows.
+    bundle = GatherRays(patches, points, np.take(patches.normal, patch, axis=0), caster, S,
+                        seed, tangent=np.take(tangent, patch, axis=0))
 
     def batch(p0):
         traced = bundle.trace(p0)
@@ -140,10 +149,12 @@ def _secondary(patches, caster, points, patch, S, seed, short):
     return np.concatenate(cols), (np.concatenate(xs).reshape(-1, 3), np.concatenate(inners))
 
 
-def lamp_light(cp, patches, caster, lamps, *, samples=1, seed=0):
-    """(s + q, 3) direct irradiance of ``lamps`` at the points of ``cp`` (``lit``)."""
-    x, normal = cp.lit(patches)
-    return irradiance_at(x, normal, caster, lamps, samples=samples, seed=seed)
+def lamp_light(cp, patches, caster, lamps, *, seed=0):
+    """(s + q, 3) direct irradiance of ``lamps`` at the points of ``cp`` (``lit``): one
+    light sample and one shadow ray a point for all lamps (``lamps.LitPoints``'
+    ``one_ray``: the gather averages many short hits)."""
+    return LitPoints(*cp.lit(patches), caster, samples=1, seed=seed).irradiance(
+        lamps, one_ray=True)
 
 
 def emitter_light(cp, patches, caster, *, samples=1, seed=0):
@@ -170,12 +181,14 @@ def radiance(cp, patches, reflected, sky, direct):
     for b, end in zip(levels[::-1], ends[::-1]):
         E = direct[end - len(b.patch):end]
         if b.column is None:
-            L = rho[b.patch] * E / np.pi
+            L = np.take(rho, b.patch, axis=0) * E / np.pi
             continue
         # By column: the patches' B1, the sky bins, the next level's hits, black last.
         table = np.vstack([B1, sky, L, np.zeros((1, 3))])
-        seen = table[b.column].reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
-        L = np.maximum(rho[b.patch] * (E / np.pi + seen), 0.0)
+        seen = np.take(table, b.column, axis=0)
+        if cp.secondary > 1:
+            seen = seen.reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
+        L = np.maximum(np.take(rho, b.patch, axis=0) * (E / np.pi + seen), 0.0)
     return L
 
 
@@ -183,7 +196,7 @@ def irradiance(cp, m, patches, reflected, sky, direct):
     """(m, 3) what the rule changes in a gather of ``m`` points whose rays took the
     patch means B1 at the short hits of ``cp``: (pi / K) (L(x) - B1) per short hit."""
     L = radiance(cp, patches, reflected, sky, direct)
-    change = (L - np.maximum(reflected, 0.0)[cp.patch]) * (np.pi / cp.rays)
+    change = (L - np.take(np.maximum(reflected, 0.0), cp.patch, axis=0)) * (np.pi / cp.rays)
     point = cp.ray // cp.rays
     return np.stack([np.bincount(point, change[:, c], minlength=m) for c in range(3)], axis=1)
 
@@ -207,17 +220,84 @@ def near_contact(patches, caster, lamps, reflected, sky, *, rays, seed=0, reach=
 class FrameLight:
     """The rule for daylight frames: the short hits of a ``GatherMatrix``'s rays traced
     once (``contact_points``, the emitters' light at them), then per frame the lamps'
-    shadow rays and one linear step (``irradiance``)."""
+    shadow rays and one linear step.
+
+    With one secondary ray each, a short hit's radiance is a chain down the levels:
+    L = rho0 (E0 / pi + rho1 (E1 / pi + ... + the B1 or sky its last ray saw)), so
+    ``irradiance``'s change is, per corner, a fixed linear map of the patches' B1, the
+    sky and the direct light at the points. It is kept as two sparse maps (``_paths``):
+    per point its corner and weight for its own direct light, per ray end its corner,
+    column and weight; a frame then takes only the points that its lamps light.
+    """
 
     def __init__(self, patches, caster, m, short, *, rays, seed=0, reach=REACH):
         self.patches, self.caster, self.m, self.seed = patches, caster, m, seed
         ray, points, patch = short
         self.points = contact_points(patches, caster, ray, rays, points, patch,
                                      seed=seed + 3, reach=reach)
-        self.emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
+        # The points' shadow-ray origins and light samples, for every frame's lamps
+        # (``lamp_light``'s).
+        self.lit = LitPoints(*self.points.lit(patches), caster, samples=1, seed=seed + 1)
+        self.corner, self.direct_weight, self.end = _paths(self.points, patches)
+        emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
+        k = np.flatnonzero(emitters.any(axis=1))
+        self.emitters = self._direct(k, emitters[k])
+
+    def _direct(self, k, E):
+        """(m, 3) the change from the direct light ``E`` (k, 3) at the points ``k`` (in
+        ``ContactPoints.lit`` order)."""
+        w = np.take(self.direct_weight, k, axis=0) * E
+        c = self.corner[k]
+        return np.stack([np.bincount(c, w[:, i], minlength=self.m) for i in range(3)], axis=1)
 
     def irradiance(self, lamps, reflected, sky):
         """(m, 3) the rule's change to the frame's gathered light (``irradiance``)."""
-        direct = self.emitters + lamp_light(self.points, self.patches, self.caster, lamps,
-                                            seed=self.seed + 1)
-        return irradiance(self.points, self.m, self.patches, reflected, sky, direct)
+        sky = np.broadcast_to(np.zeros(3) if sky is None else np.asarray(sky, np.float64),
+                              (NBINS, 3))
+        table = np.vstack([np.maximum(reflected, 0.0), sky])
+        corner, column, weight = self.end
+        seen = weight * np.take(table, column, axis=0)
+        H = np.stack([np.bincount(corner, seen[:, i], minlength=self.m) for i in range(3)],
+                     axis=1)
+        lit = self.lit.irradiance(lamps, sparse=True, one_ray=True)
+        return H + self.emitters + self._direct(*lit)
+
+
+def _paths(cp, patches):
+    """The linear maps of ``FrameLight``: per point of ``cp`` (``lit`` order) its corner
+    and the (p, 3) weight of its direct light; per ray end (corner, column below
+    n + NBINS of ``radiance``'s table, (e, 3) weight), the first level's patch B1 with
+    weight -pi / K (the gather's matrix took it)."""
+    rho, n, S, K = patches.rho, patches.n, cp.secondary, cp.rays
+    levels = list(cp.first.levels())
+    corner = cp.ray // K
+    # Per point: its corner and pi / K times the product of the rho's (and 1 / S's)
+    # down to it, its own rho included.
+    scale = np.take(rho, cp.first.patch, axis=0) * (np.pi / K)
+    corners, direct, ends = [], [], [(corner, cp.first.patch, np.broadcast_to(
+        -np.pi / K, (len(corner), 3)))]
+    for b in levels:
+        corners.append(corner)
+        direct.append(scale / np.pi)
+        if b.column is None:
+            break
+        col = b.column
+        parent = np.repeat(np.arange(len(b.patch)), S)
+        up = np.take(scale, parent, axis=0) / S
+        seen = (col >= 0) & (col < n + NBINS)
+        ends.append((corner[parent[seen]], col[seen], up[seen]))
+        inner = np.flatnonzero(col >= n + NBINS)
+        order = col[inner] - (n + NBINS)  # the next level's point of each such ray
+        nxt = np.empty(len(inner), np.int64)
+        nxt[order] = inner
+        corner = corner[parent[nxt]]
+        scale = np.take(up, nxt, axis=0) * np.take(rho, b.next.patch, axis=0)
+    # The ends by (corner, column), duplicates summed: a corner's rays often end on one
+    # patch.
+    corner, column, weight = (np.concatenate(a) for a in zip(*ends))
+    width = n + NBINS
+    key, at = np.unique(corner * width + column, return_inverse=True)
+    weight = np.stack([np.bincount(at, weight[:, c], minlength=len(key)) for c in range(3)],
+                      axis=1)
+    end = (key // width, key % width, weight)
+    return np.concatenate(corners), np.concatenate(direct), end

@@ -29,7 +29,8 @@ from typing import Callable
 import numpy as np
 
 from . import backsides
-from .sampling import hit_table, padded_points, tangent_frames, turned
+from .lamps import along
+from .sampling import hit_table, padded_points, tangent_frames
 
 # Rays per batch: about 100 bytes of working memory a ray, two batches in flight per
 # thread.
@@ -84,22 +85,24 @@ class ShortHits:
         with np.errstate(invalid="ignore"):
             k = np.flatnonzero((num * np.sign(den) < tab[:, 4] * np.abs(den))
                                & (row < self.n))
-        tri, o64, d64 = prim[k], world[k // per], d[k].astype(np.float64)
-        c = self.normal[tri]
+        tri, o64 = prim[k], np.take(world, k // per, axis=0)
+        d64 = np.take(d, k, axis=0).astype(np.float64)
+        c = np.take(self.normal, tri, axis=0)
         t = (self.offset[tri] - np.einsum("ij,ij->i", c, o64)) / np.einsum("ij,ij->i", c, d64)
-        return k, o64 + t[:, None] * d64, row[k]
+        return k, along(o64, t, d64), row[k]
 
 
 class GatherRays:
     """The rays of a final gather from ``points`` (m, 3) with unit ``normals``, ``rays``
     per point (the module docstring's lattice, shifts and turns), traced by batches of
-    points: ``trace(p0)`` for each of ``starts()``, on the caster's threads.
+    points: ``trace(p0)`` for each of ``starts()``, on the caster's threads. ``tangent``
+    (m, 3, 3), optional: ``sampling.tangent_frames(normals)``, when the caller has them.
 
     Per ray only the shifted elevation varies; the azimuth shift turns each point's
     frame, so the lattice's cosines and sines are computed once.
     """
 
-    def __init__(self, patches, points, normals, caster, rays, seed):
+    def __init__(self, patches, points, normals, caster, rays, seed, tangent=None):
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
         self.m, self.K, self.caster = len(points), max(1, int(rays)), caster
@@ -109,8 +112,10 @@ class GatherRays:
         self.cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
         rng = np.random.default_rng(seed)
         self.shift = rng.random(self.m).astype(np.float32)
-        self.frames = turned(tangent_frames(normals),
-                             2.0 * np.pi * rng.random(self.m)).astype(np.float32)
+        # ``tangent``: the normals' ``tangent_frames`` when the caller has them (one per
+        # patch, picked for points on patches, costs far less).
+        self.frames = _turned(tangent_frames(normals) if tangent is None else tangent,
+                              2.0 * np.pi * rng.random(self.m))
         # Per triangle its normal and the rows it shows from the front and from the
         # back; a miss takes the last.
         v = patches.vertices[patches.triangles]
@@ -119,7 +124,7 @@ class GatherRays:
                               backsides.back_rows(patches, patches.n))
         # Origins lifted off the surfaces, in world coordinates (float64: short hits'
         # points) and in the caster's recentred float32 ones (Embree's).
-        self.world = points + caster.offsets(points)[:, None] * normals
+        self.world = along(points, caster.offsets(points), normals)
         self.lifted = (self.world - caster.shift).astype(np.float32)
         # At least two batches per thread, or a small gather runs on one core.
         self.step = max(1, min(_BATCH_RAYS // self.K, -(-self.m // (2 * caster.threads))))
@@ -207,11 +212,24 @@ def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,
     if found:
         # Evaluated here, not in the batches: its rays use the caster's threads.
         ray, x, patch = (np.concatenate(a) for a in zip(*found))
-        L = near.radiance_at(x, patches.normal[patch], patch, ray)
-        np.add.at(H, ray // K, (L - table[patch]) * (np.pi / K))
+        L = near.radiance_at(x, np.take(patches.normal, patch, axis=0), patch, ray)
+        np.add.at(H, ray // K, (L - np.take(table, patch, axis=0)) * (np.pi / K))
         # The change never takes more than the rays brought; rounding might.
         np.maximum(H, 0.0, out=H)
     return H
+
+
+def _turned(frames, angles):
+    """``sampling.turned(frames, angles)`` as float32, by components (the same products
+    and sums, several times faster than over rows of 3)."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.empty(frames.shape, np.float32)
+    for i in range(3):
+        t, b = frames[:, 0, i], frames[:, 1, i]
+        out[:, 0, i] = c * t + s * b
+        out[:, 1, i] = c * b - s * t
+        out[:, 2, i] = frames[:, 2, i]
+    return out
 
 
 def _directions(elevation, cos_sin, shift, frames):
@@ -221,6 +239,13 @@ def _directions(elevation, cos_sin, shift, frames):
     u = elevation[None] + shift[:, None]
     u -= u >= 1.0
     r = np.sqrt(u)
+    if u.shape[1] == 1:  # one ray a point: by components (a stack of 1 x 3 by 3 x 3
+        # products is several times slower)
+        a, b, c = r[:, 0] * cos_sin[0, 0], r[:, 0] * cos_sin[1, 0], np.sqrt(1.0 - u[:, 0])
+        out = np.empty((len(a), 3), np.float32)
+        for i in range(3):
+            out[:, i] = a * frames[:, 0, i] + b * frames[:, 1, i] + c * frames[:, 2, i]
+        return out
     local = np.empty((*u.shape, 3), np.float32)
     np.multiply(r[..., None], cos_sin.T, out=local[..., :2])
     np.sqrt(1.0 - u, out=local[..., 2])

@@ -205,54 +205,261 @@ def irradiance_at(points, normals, caster, lamps, *, samples=16, seed=0):
     -------
     (m, 3) float64
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    m, N = len(points), max(1, int(samples))
-    lamps = _lit(lamps)
-    if not lamps or m == 0:
-        return np.zeros((m, 3))
-    light_shift = np.random.default_rng(seed).random((len(lamps), m, 2))
-    x = np.repeat(points + caster.offsets(points)[:, None] * normals, N, axis=0)
-    return _estimate(x, np.repeat(normals, N, axis=0), caster, lamps, light_shift, N)
+    return LitPoints(points, normals, caster, samples=samples, seed=seed).irradiance(lamps)
+
+
+class LitPoints:
+    """Points made ready for ``irradiance_at``'s shadow rays once, for the lights of
+    many frames at the same points (a daylight frame's sun at the near-contact rule's
+    points): the lifted origins, the normals and each lamp's light-sample shifts, so
+    that ``irradiance(lamps)`` equals ``irradiance_at(points, normals, caster, lamps,
+    samples=samples, seed=seed)``."""
+
+    def __init__(self, points, normals, caster, *, samples=16, seed=0):
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        self.m, self.N, self.caster, self.seed = len(points), max(1, int(samples)), caster, seed
+        lifted = along(points, caster.offsets(points), normals) if self.m else points
+        self.x = np.repeat(lifted, self.N, axis=0) if self.N > 1 else lifted
+        self.normal = np.repeat(normals, self.N, axis=0) if self.N > 1 else normals
+        # Component-major world positions (``_light_sample``) and the float32 origins in
+        # the caster's coordinates (its shadow rays'), made once.
+        self.xt = np.array(self.x.T, dtype=np.float64, order="C")
+        self.origins = (self.x - caster.shift).astype(np.float32)
+        self._shift = np.zeros((0, self.m, 2))
+        self._pick = None  # ``_one_ray``'s uniforms
+
+    def shifts(self, count):
+        """(count, m, 2) light-sample shifts of the first ``count`` lamps: the prefix of
+        one seeded stream, so a lamp's shifts do not depend on how many follow it."""
+        if len(self._shift) < count:
+            self._shift = np.random.default_rng(self.seed).random((count, self.m, 2))
+        return self._shift[:count]
+
+    def irradiance(self, lamps, sparse=False, one_ray=False):
+        """(m, 3) irradiance of ``lamps`` at the points; ``sparse`` (one sample a point):
+        at the points they light only, (index (k,), irradiance (k, 3)), a point lit by
+        several lamps once for each. ``one_ray`` (one sample a point): one shadow ray a
+        point for all lamps (``_one_ray``), not one per lamp."""
+        lamps = _lit(lamps)
+        if not lamps or self.m == 0:
+            return ((np.zeros(0, np.int64), np.zeros((0, 3))) if sparse else
+                    np.zeros((self.m, 3)))
+        if one_ray and len(lamps) > 1 and self.N == 1:
+            if self._pick is None:
+                self._pick = np.random.default_rng([self.seed, 1]).random(self.m)
+            k, E = _one_ray(self, lamps, self.shifts(len(lamps)), self._pick)
+            if sparse:
+                return k, E
+            H = np.zeros((self.m, 3))
+            H[k] = E
+            return H
+        return _estimate(self.x, self.normal, self.caster, lamps, self.shifts(len(lamps)),
+                         self.N, xt=self.xt, origins=self.origins, sparse=sparse)
+
+
+def _one_ray(points, lamps, light_shift, pick):
+    """(index (k,), irradiance (k, 3)) of ``lamps`` at the lit ones of ``points`` (a
+    ``LitPoints`` of one sample each), by one light sample and one shadow ray a point:
+    lamp j is picked with probability p_j, a mixture of its share of a cheap guess of
+    the unshadowed light (``_guess``, at the lamp's centre) and a uniform choice (so
+    that p_j > 0 wherever lamp j could give light), by ``pick`` (m,) uniform in [0, 1);
+    then only its light sample is taken (as ``_estimate``'s) and its shadow ray traced,
+    and the estimate is that sample's light over p_j. Unbiased, as "Monte Carlo
+    techniques for direct lighting calculations" (Shirley, Wang, Zimmerman) choose a
+    light by its estimated contribution; the noise it adds is the visibility's where
+    lamps are shadowed differently, and the guess's error."""
+    count = len(lamps)
+    guess = np.stack([_guess(lamp, points.xt, points.normal) for lamp in lamps])
+    total = guess.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.where(total > 0, guess / total, 1.0 / count)
+    p = (1.0 - _UNIFORM_SHARE) * share + _UNIFORM_SHARE / count
+    chosen = np.minimum((np.cumsum(p, axis=0) <= pick).sum(axis=0), count - 1)
+    index, values = [], []
+    for j, lamp in enumerate(lamps):
+        k = np.flatnonzero(chosen == j)
+        if len(k) == 0:
+            continue
+        u, trig = _uniforms(lamp, light_shift[j, k])
+        w, dist, weight, cos_x = _sample(lamp, np.take(points.xt, k, axis=1),
+                                         np.take(points.normal, k, axis=0), u, trig)
+        live = np.flatnonzero((weight > 0) & (cos_x > 0))
+        if lamp.cast_shadow and len(live):
+            live = live[_visible(points.caster, np.take(points.origins, k[live], axis=0),
+                                 _rows(w, live) if w.strides[0] else w[:len(live)],
+                                 dist[live])]
+        index.append(k[live])
+        values.append(_times(weight[live] * cos_x[live] / p[j, k[live]], lamp.radiance()))
+    if not index:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    return np.concatenate(index), np.concatenate(values)
+
+
+# ``_one_ray``'s share of the uniform choice among lamps.
+_UNIFORM_SHARE = 0.1
+
+
+def _guess(lamp, xt, nrm):
+    """(m,) a cheap guess of ``lamp``'s unshadowed irradiance (W/m^2, times the sum of
+    its colour's channels) at the points ``xt`` (3, m) with normals ``nrm`` (m, 3), from
+    its centre: only ``_one_ray``'s choice of lamp takes it, never the light itself."""
+    scale = lamp.power * lamp.color.sum()
+    if lamp.kind == "SUN":
+        return scale * np.maximum(nrm @ -lamp.direction, 0.0)
+    v = lamp.position[:, None] - xt
+    d2 = np.maximum(np.einsum("ij,ij->j", v, v), 1e-12)
+    cos_x = np.maximum(np.einsum("ij,ji->i", nrm, v), 0.0) / np.sqrt(d2)
+    if lamp.kind == "AREA":
+        cos_l = np.maximum(-(lamp.direction @ v), 0.0) / np.sqrt(d2)
+        return scale / np.pi * cos_x * cos_l / d2
+    g = scale / (4 * np.pi) * cos_x / d2
+    if lamp.kind == "SPOT":
+        g = g * spot_attenuation(lamp, -(v / np.sqrt(d2)).T)
+    return g
+
+
+def _uniforms(lamp, light_shift):
+    """One light sample a point (as ``_estimate`` with N = 1): its pair of uniforms and
+    (cos, sin) of its azimuth, each None when ``lamp`` takes none, from ``light_shift``
+    (m, 2)."""
+    if _delta(lamp):
+        return None, None
+    template = _light_points(1)[0]
+    u = []
+    for c in range(2):
+        uc = light_shift[:, c] + template[c]
+        uc -= uc >= 1.0
+        u.append(uc)
+    return u, _turns(template[1:], light_shift[:, 1]) if _turning(lamp) else None
+
+
+def _sample(lamp, xt, nrm, u, trig):
+    """Direction, shadow-ray length, weight and receiver cosine of the light samples
+    ``u``, ``trig`` (``_uniforms``) at the points ``xt`` (3, m) with normals ``nrm``."""
+    w, dist, weight = _light_sample(lamp, xt, u, trig)
+    if w.strides[0] == 0:
+        return w, dist, weight, nrm @ w[0]
+    return w, dist, weight, np.einsum("ij,ij->i", w, nrm)
 
 
 def _lit(lamps):
     return [lp for lp in lamps if lp.power != 0 and np.any(lp.color != 0)]
 
 
-def _estimate(x, nrm, caster, lamps, light_shift, N, local=False):
+def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origins=None,
+              sparse=False):
     """(len(x) / N, 3) mean irradiance of consecutive groups of N points ``x``.
 
     ``light_shift`` (lamps, groups, 2) shifts each group's stratified light samples.
     ``local``: ``x`` are float32 origins in the caster's recentred coordinates, lifted
     off their surfaces, and the shadow rays are traced on the calling thread; else ``x``
-    are world positions (float64) traced on the caster's threads.
+    are world positions (float64) traced on the caster's threads. ``xt``: the world
+    positions component-major, ``origins`` the float32 ones in the caster's coordinates
+    (then traced on its threads), when the caller has them. ``sparse`` (N = 1): only the
+    lit points, (index (k,), irradiance (k, 3)), a point lit by several lamps once for
+    each.
     """
-    H = np.zeros((len(x) // N, 3))
+    H, parts = (None if sparse else np.zeros((len(x) // N, 3))), []
     template = _light_points(N).T
-    # World positions, component-major (see ``_light_sample``).
-    world = np.array(x.T, dtype=np.float64, order="C")
-    if local:
-        world += caster.shift[:, None]
+    if xt is None:  # world positions, component-major (see ``_light_sample``)
+        xt = np.array(x.T, dtype=np.float64, order="C")
+        if local:
+            xt += caster.shift[:, None]
     for k, lamp in enumerate(lamps):
-        u = []
-        for c in range(2):  # (groups, N) sums: no broadcast over a short last axis
-            uc = (template[c] + light_shift[k, :, c, None]).reshape(-1)
-            uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), and cheaper
-            u.append(uc)
-        trig = _turns(template[1], light_shift[k, :, 1])
-        w, dist, weight = _light_sample(lamp, world, u, trig)
-        cos_x = np.einsum("ij,ij->i", w, nrm)
+        u = trig = None
+        if not _delta(lamp):
+            u = []
+            for c in range(2):  # (groups, N) sums: no broadcast over a short last axis
+                uc = (template[c] + light_shift[k, :, c, None]).reshape(-1)
+                uc -= uc >= 1.0  # both in [0, 1): the same as % 1.0 (exact), and cheaper
+                u.append(uc)
+            if _turning(lamp):
+                trig = _turns(template[1], light_shift[k, :, 1])
+        w, dist, weight = _light_sample(lamp, xt, u, trig)
+        if lamp.kind == "SUN" and w.strides[0] == 0:  # one direction for every point
+            cos_x = nrm @ w[0]
+        else:
+            cos_x = np.einsum("ij,ij->i", w, nrm)
         live = np.flatnonzero((weight > 0) & (cos_x > 0))
         if len(live) == 0:
             continue
-        if lamp.cast_shadow:
+        if lamp.kind == "SUN" and w.strides[0] == 0:
+            seen = np.broadcast_to(w[0], (len(live), 3))  # no copy of one direction
+        else:
+            seen = _rows(w, live)
+        if lamp.cast_shadow and origins is not None:
+            live = live[_visible(caster, np.take(origins, live, axis=0), seen, dist[live])]
+        elif lamp.cast_shadow:
             visible = caster.visible_local if local else caster.visible
-            live = live[visible(_rows(x, live), _rows(w, live), dist[live])]
-        contrib = np.zeros(len(x))
-        contrib[live] = weight[live] * cos_x[live]
-        H += np.outer(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
+            live = live[visible(_rows(x, live), seen, dist[live])]
+        value = weight[live] * cos_x[live]
+        if N > 1:
+            contrib = np.zeros(len(x))
+            contrib[live] = value
+            H += _times(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
+        elif sparse:
+            parts.append((live, _times(value, lamp.radiance())))
+        else:
+            H[live] += _times(value, lamp.radiance())
+    if sparse:
+        return (np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64),
+                np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 3)))
     return H
+
+
+def _visible(caster, origins, directions, dists):
+    """``caster.visible_local`` on the caster's threads, by batches. One direction for
+    every ray (a broadcast, a sun's) goes to Embree as one (1, 3) row and a sun's
+    unbounded length as one scalar, without per-ray copies."""
+    one = directions.strides[0] == 0
+    sun = one and np.all(dists == 1e30)
+    row = np.asarray(directions[:1], dtype=np.float32)
+    step = max(_BATCH_RAYS, -(-len(dists) // (2 * caster.threads)))
+
+    def batch(k):
+        if sun:
+            return caster.trace_local(origins[k:k + step], row, query="OCCLUDED",
+                                      dists=1e30) == -1
+        return caster.visible_local(origins[k:k + step],
+                                    np.broadcast_to(row, (len(dists[k:k + step]), 3)) if one
+                                    else directions[k:k + step], dists[k:k + step])
+
+    return np.concatenate(list(caster.map(batch, range(0, len(dists), step))))
+
+
+def _delta(lamp):
+    """Whether ``lamp`` gives every point one direction, its light samples unused (a sun
+    of angle 0, a point or spot lamp of radius 0)."""
+    if lamp.kind == "SUN":
+        return lamp.angle <= 0
+    return lamp.kind in ("POINT", "SPOT") and lamp.radius <= 0
+
+
+def _turning(lamp):
+    """Whether ``lamp``'s samples take an azimuth (``_turns``): a disc sun, a disk or
+    ellipse area lamp, a point or spot lamp with a radius."""
+    if lamp.kind == "AREA":
+        return lamp.shape in ("DISK", "ELLIPSE")
+    return not _delta(lamp)
+
+
+def _times(v, rgb):
+    """``np.outer(v, rgb)`` (m, 3), by columns: NumPy's broadcast over a last axis of 3 is
+    many times slower than three passes over the m values."""
+    out = np.empty((len(v), 3))
+    for c in range(3):
+        np.multiply(v, rgb[c], out=out[:, c])
+    return out
+
+
+def along(x, t, d):
+    """``x + t[:, None] * d`` for (m, 3) ``x``, ``d`` and (m,) ``t``, by columns (as
+    ``_times``)."""
+    out = np.empty(x.shape)
+    for c in range(3):
+        out[:, c] = x[:, c] + t * d[:, c]
+    return out
 
 
 def _rows(a, index):
@@ -395,11 +602,14 @@ def _tangents(n):
 
 
 def _cone(axis, one_minus_cos, u, trig=None):
-    """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``."""
-    axis = np.broadcast_to(axis, (len(u[0]), 3))
+    """Uniform unit directions (m, 3) in cones of ``1 - cos(half angle)`` around ``axis``
+    (one (1, 3) or one per point), a view of a (3, m) array: by components, each a
+    sum over the m points (a short last axis of 3 is several times slower)."""
     cos_t = 1.0 - one_minus_cos * u[0]
     sin_t = np.sqrt(np.maximum(1.0 - cos_t ** 2, 0.0))
     cos_phi, sin_phi = _cos_sin(u, trig)
-    f = tangent_frames(axis)
-    return ((sin_t * cos_phi)[:, None] * f[:, 0] + (sin_t * sin_phi)[:, None] * f[:, 1]
-            + cos_t[:, None] * f[:, 2])
+    a, b = sin_t * cos_phi, sin_t * sin_phi
+    # One axis (a sun): one frame for every point, not one per point.
+    f = (tangent_frames(axis)[0] if len(axis) == 1 else
+         tangent_frames(np.broadcast_to(axis, (len(u[0]), 3))).transpose(1, 2, 0))
+    return np.stack([a * f[0][c] + b * f[1][c] + cos_t * f[2][c] for c in range(3)]).T
