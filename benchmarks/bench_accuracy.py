@@ -73,8 +73,9 @@ def cycles_time_for(cycles_runs, error):
     return last["seconds"] * (last[cc.HEADLINE] / error) ** 2, True
 
 
-def bench_scene(context, scene, refs, cycles_samples=None, progress=print):
-    """One scene: the saved Cycles side, the add-on's variants, all scored."""
+def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=None):
+    """One scene: the saved Cycles side, the add-on's variants (those named in ``only``
+    if given), all scored."""
     from radiosity_addon.core.settings import BakeSettings
 
     objects = cc.build_scene(context, scene)
@@ -89,12 +90,17 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print):
     runs, values = [], []
     default_rays = BakeSettings().rays_per_patch
     for name, rays, overrides in variants():
+        if only and name not in only:
+            continue
         v, seconds, report = cc.addon_bake(context, objects, rays or default_rays,
                                            overrides=overrides)
         values.append(v)
+        est = report.get("estimated_error") or {}
         runs.append({"variant": name, "rays": rays or default_rays, "seconds": seconds,
                      "patches": report["patches"], "settings": overrides,
-                     "phases": report["seconds"]})
+                     "phases": report["seconds"],
+                     "estimated_error": {k: est.get(k) for k in
+                                         ("total", "noise", "discretisation")}})
         progress(f"{scene}: add-on {name}: {seconds:.2f} s, {report['patches']} patches")
     if cycles_samples:
         cc.one_sided_emitters(materials)
@@ -115,13 +121,18 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print):
         t, extrapolated = cycles_time_for(result["cycles"], run[cc.HEADLINE])
         run.update(cycles_seconds_same_error=t, cycles_extrapolated=extrapolated,
                    speedup=t / run["seconds"])
+        total = (run.get("estimated_error") or {}).get("total")
+        run["estimate_over_measured"] = (total / run[cc.HEADLINE] if total is not None
+                                         and run[cc.HEADLINE] > 0 else None)
     result["targets"] = targets(result["addon"])
     return result
 
 
 def targets(addon_runs):
     """The issue's targets, met or missed, with the figures."""
-    default = next(r for r in addon_runs if r["variant"] == "default")
+    default = next((r for r in addon_runs if r["variant"] == "default"), None)
+    if default is None:
+        return {}
     best3 = [r for r in addon_runs if r[cc.HEADLINE] <= 0.03]
     fastest3 = max(best3, key=lambda r: r["speedup"]) if best3 else None
     return {"default_within_5pct_10x": {
@@ -157,20 +168,30 @@ def summary(result):
             f"reference {ref['runs']} x {ref['samples']} samples, noise (off seams) "
             f"{ref['noise'].get('off_seam', 0):.4f}",
             "| run | seconds | patches | error | every | seams | interior | per-vertex "
-            "relative (earlier headline) | Cycles same error | ratio |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+            "relative (earlier headline) | Cycles same error | ratio | estimated (noise, "
+            "patches) | estimated / error |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def cells(r):
         return " | ".join("-" if r.get(k) is None else f"{r[k]:.4f}" for k in (
             cc.HEADLINE, "err_every", "err_seam", "err_interior", cc.EARLIER_HEADLINE))
 
+    def estimate(r):
+        e = r.get("estimated_error") or {}
+        if e.get("total") is None:
+            return "- | -"
+        parts = ", ".join("-" if e.get(k) is None else f"{e[k]:.4f}"
+                          for k in ("noise", "discretisation"))
+        return f"{e['total']:.4f} ({parts}) | {r['estimate_over_measured']:.2f}"
+
     for r in result["cycles"]:
-        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {cells(r)} | - | - |")
+        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {cells(r)} | - | - "
+                    "| - | - |")
     for r in result["addon"]:
         mark = " (extrapolated)" if r["cycles_extrapolated"] else ""
         rows.append(f"| add-on {r['variant']} | {r['seconds']:.2f} | {r['patches']} | "
                     f"{cells(r)} | {r['cycles_seconds_same_error']:.1f}{mark} | "
-                    f"{r['speedup']:.1f}x |")
+                    f"{r['speedup']:.1f}x | {estimate(r)} |")
     return "\n".join(rows)
 
 
@@ -185,11 +206,16 @@ def main(argv=None):
                              "16,64,256,1024)")
     parser.add_argument("--saved-cycles", action="store_true",
                         help="take Cycles' runs from the saved comparisons instead")
+    parser.add_argument("--variants", default="",
+                        help="only these add-on runs, comma-separated (e.g. default)")
+    parser.add_argument("--calibration", action="store_true",
+                        help="allow compare_cycles.py's other scenes with a saved side "
+                             "(cornell, sun_room, contact_sun): the estimate's calibration")
     args = parser.parse_args(argv)
     if args.saved_cycles:
         args.cycles_samples = None
     scenes = [s for s in args.scenes.split(",") if s]
-    unknown = [s for s in scenes if s not in SCENES]
+    unknown = [s for s in scenes if s not in SCENES and not args.calibration]
     if unknown:
         parser.error(f"unknown scenes {unknown}; choose from {sorted(SCENES)}")
     missing = [s for s in scenes if not os.path.exists(os.path.join(args.refs, s + ".npz"))]
@@ -205,7 +231,8 @@ def main(argv=None):
         with open(path) as fh:
             results = json.load(fh)
     for scene in scenes:
-        result = bench_scene(bpy.context, scene, args.refs, args.cycles_samples)
+        result = bench_scene(bpy.context, scene, args.refs, args.cycles_samples,
+                             only=[v for v in args.variants.split(",") if v])
         result.update(scene=scene, code=cc.code_version())
         results[scene] = result
         plot(result, os.path.join(args.out, f"accuracy_{scene}.png"))

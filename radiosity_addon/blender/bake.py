@@ -233,7 +233,7 @@ class BakeJob(Stepped):
             self.settings, self._reporter("gather at vertices"))
         self.own_estimate = pipeline.one_level_estimate(
             self.patches, self.vertex_light, self.geometry, self.light, self.solution,
-            self.settings)
+            self.settings, self.emission, self.scene.objects)
         self.colours = pipeline.colours(self.patches, self.scene.objects, self.geometry,
                                         self.system, self.emission, self.solution,
                                         self.vertex_light, self.settings)

@@ -29,7 +29,7 @@ from . import backsides, formfactors, probes
 from .contact import FrameLight, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
-from .gather import gather_irradiance
+from .gather import NearContact, gather_irradiance
 from .history import max_unshot_power
 from .lamps import direct_irradiance, irradiance_at
 from .raycast import RayCaster
@@ -476,25 +476,130 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
 
 
 # Every NOISE_SHARE-th corner's light is evaluated again for a one-level bake's own
-# error estimate (``one_level_estimate``).
+# error estimate (``one_level_estimate``), or more of them so that at least
+# _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by).
 NOISE_SHARE = 8
+_CHECKED_CORNERS = 256
+# A gather ray's hit counts as everything-short for the patch-mean check (``_regather``):
+# every front hit then comes to ``radiance_at``, which sorts out the truly short ones.
+_EVERY_HIT = 1e30
 
 
-def one_level_estimate(patches, vertex_light, geometry, light, solution, settings, *,
-                       share=NOISE_SHARE):
+def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, rays, seed):
+    """The gather at ``pts`` as ``vertex_gather`` does it (same rays, same near-contact
+    rule), and what the patch means cost there.
+
+    At each hit y of a ray that is not short, the patch mean's direct part (lamps and
+    emitters, ``shadow_rayed``) is replaced by the direct light at y itself, one shadow
+    sample (the final gather with direct light recomputed at the hit, cf. Wallace,
+    Cohen and Greenberg, "A two-pass solution to the rendering equation"). The change
+    is summed separately over the even and the odd rays of each point: two independent
+    estimates of the same change, whose product is free of their sampling noise.
+
+    Returns (H (m, 3), change over the even rays, over the odd rays), irradiance.
+    """
+    m, K, caster = len(pts), max(2, int(rays)), geometry.caster
+    world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+    rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
+    # The gather's table holds float32: a hit not short returns exactly its entry.
+    table = reflected.astype(np.float32).astype(np.float64)
+    origins = pts + caster.offsets(pts)[:, None] * nrms
+    halves = np.zeros((2, m, 3))
+
+    def radiance_at(points, normals, patch, ray):
+        L = table[patch]
+        far = np.linalg.norm(points - origins[ray // K], axis=1) >= rule.reach * rule.size[patch]
+        if not far.all():
+            close = ~far
+            L[close] = rule.radiance_at(points[close], normals[close], patch[close], ray[close])
+        x, nx, j, r = points[far], normals[far], patch[far], ray[far]
+        E = np.zeros((len(x), 3))
+        if light.lamps:
+            E += irradiance_at(x, nx, caster, light.lamps, samples=1, seed=seed + 11)
+        if patches.emission.any():
+            E += emitter_irradiance_at(x, nx, patches, caster, samples=1, seed=seed + 13)
+        dL = patches.rho[j] * (E - shadow_rayed[j]) / np.pi * (2.0 * np.pi / K)
+        for h in (0, 1):
+            sel = r % 2 == h
+            np.add.at(halves[h], r[sel] // K, dL[sel])
+        return L
+
+    near = NearContact(radiance_at, rule.size, _EVERY_HIT)
+    H = gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K, seed=seed,
+                          near=near)
+    return H, halves[0], halves[1]
+
+
+def _corner_scales(patches, objects, vl, domain):
+    """Per corner of ``vl`` (a ``VertexLight`` of ``objects``): its weight (its share of
+    the faces' area), its reflectance (3,), so that errors are taken on the written
+    colours as the accuracy benchmark weighs them; and the factor by which the vertex
+    mean of a POINT bake divides the corners' squared noise (its corners' light is
+    independent: sum_v W_v sum_c a_c^2 |C_c|^2 / sum_v W_v |V_v|^2, a_c a corner's share
+    of its vertex, V_v = sum_c a_c C_c)."""
+    m = len(vl.normals)
+    writable = [o for o in objects if o.writable and o.corner_points is not None]
+    if len(writable) != len(vl.frames):
+        return np.ones(m), np.ones((m, 3)), 1.0
+    w, rho, vertex, base = [], [], [], 0
+    for o, f in zip(writable, vl.frames):
+        sl = slice(o.first_patch, o.first_patch + o.patches)
+        w.append(np.bincount(o.loops, o.weight, minlength=f.corners)[f.index])
+        rho.append(corner_means(patches.rho[sl], o.mapping, f.corners)[f.index])
+        _, inverse = np.unique(o.corner_points[f.index], axis=0, return_inverse=True)
+        vertex.append(base + inverse.ravel())
+        base += int(inverse.max()) + 1 if len(inverse) else 0
+    w, rho, vertex = np.concatenate(w), np.concatenate(rho), np.concatenate(vertex)
+    if domain != "POINT" or not len(w):
+        return w, rho, 1.0
+    C = rho * sum(h for h in (vl.direct, vl.indirect) if h is not None)
+    W = np.bincount(vertex, w)
+    a = w / np.where(W > 0, W, 1.0)[vertex]
+    V = np.stack([np.bincount(vertex, a * C[:, k], minlength=len(W)) for k in range(3)], 1)
+    spread = np.bincount(vertex, a * a * np.einsum("ij,ij->i", C, C), minlength=len(W))
+    whole = float(np.sum(W * np.einsum("ij,ij->i", V, V)))
+    return w, rho, float(np.sum(W * spread) / whole) if whole > 0 else 1.0
+
+
+def _field_error(diff_sq, reference, weights):
+    """sqrt(sum w ``diff_sq`` / sum w |reference|^2) (``diff_sq`` (m,), ``reference``
+    (m, 3)): the field error, the accuracy benchmark's headline measure
+    (docs/accuracy.md)."""
+    total = float(np.sum(weights * np.einsum("ij,ij->i", reference, reference)))
+    return float(np.sqrt(max(float(np.sum(weights * diff_sq)), 0.0) / total)) \
+        if total > 0 else 0.0
+
+
+def one_level_estimate(patches, vertex_light, geometry, light, solution, settings,
+                       emission_=None, objects=None, *, share=NOISE_SHARE):
     """A bake without refinement's own error estimate (``report["estimated_error"]``),
-    without a reference: its corner light's noise.
+    without a reference or a second level: its corner light's noise and what its patch
+    means cost.
 
-    Every ``share``-th corner's direct and gathered light is evaluated again with other
-    seeds (the same samples and rays); two independent estimates of equal variance
-    differ by sqrt(2) times the error of either, so the noise is the field error
-    sqrt(sum |H1 - H2|^2 / 2 / sum |H1|^2) over those corners. The discretisation (the
-    patch means' own error) needs a second level: a bake with an Error Target or a Time
-    Budget estimates it (``adaptive``). None without light at the corners.
+    Every ``share``-th corner's direct and gathered light (or more of them, so that at
+    least ``_CHECKED_CORNERS`` are) is evaluated again with other seeds (the same
+    samples and rays). Two independent estimates of equal variance
+    differ by sqrt(2) times the error of either: the noise is the field error of the
+    difference over sqrt(2). The gather taken again sees patch means; at each hit not
+    short (a short one takes the light at the hit point already, ``core.contact``) the
+    direct part of the hit patch's mean is replaced by the direct light at the hit
+    (``_regather``); the change, free of its own noise (the product of its even-ray and
+    odd-ray halves), is the discretisation. Both are field errors over those corners'
+    reflected light, sqrt(sum w |change|^2 / sum w |C|^2) (the accuracy benchmark's
+    headline measure); with ``objects`` (the scene's per-object ranges) w is each
+    corner's share of the faces' area and C its colour, and a POINT bake's noise is
+    that of its vertex means (``_corner_scales``); the total is their root sum of
+    squares. ``emission_`` (the bake's ``Emission``) gives the patches' direct light;
+    without it the discretisation is None. None without light at the corners.
     """
     vl = vertex_light
     if vl is None or (vl.direct is None and vl.indirect is None):
         return None
+    share = max(1, min(share, len(vl.normals) // _CHECKED_CORNERS))
+    w, rho, spread = ((np.ones(len(vl.normals)), np.ones((len(vl.normals), 3)), 1.0)
+                      if objects is None else
+                      _corner_scales(patches, objects, vl, settings.domain))
+    w, rho = w[::share], rho[::share]
     pts, nrms = vl.points[::share], vl.normals[::share]
     first = sum(h[::share] for h in (vl.direct, vl.indirect) if h is not None)
     seed, caster = settings.seed + 1, geometry.caster
@@ -504,21 +609,33 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
             geometry.form_factors.rays_per_patch)
         again += (irradiance_at(pts, nrms, caster, light.lamps, samples=N, seed=seed)
                   + emitter_irradiance_at(pts, nrms, patches, caster, samples=N, seed=seed))
+    disc_sq = None
     if vl.indirect is not None:
         K = vl.sources.get("vertex_gather_rays") or settings.gather_rays
-        world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
         reflected = np.maximum(solution.reflected, 0.0)
-        rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
-        again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
-                                   seed=seed, near=rule)
-    stopped = ("one level: the patches' own error is not estimated (an Error Target or "
-               "a Time Budget refines and estimates it)")
+        if emission_ is None:
+            world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+            rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K,
+                                seed=seed)
+            again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
+                                       seed=seed, near=rule)
+        else:
+            H, even, odd = _regather(patches, pts, nrms, geometry, light, reflected,
+                                     emission_.shadow_rayed, rays=K, seed=seed)
+            again += H
+            disc_sq = np.einsum("ij,ij->i", rho * even, rho * odd)
+    elif emission_ is not None:
+        disc_sq = np.zeros(len(pts))
+    stopped = "one level: the patches' error estimated from the direct light at the hits"
     with np.errstate(invalid="ignore", over="ignore"):
-        total = float(np.sum(first * first))
-        noise = float(np.sqrt(np.sum((first - again) ** 2) / 2.0 / total)) if total > 0 else 0.0
-    if not (np.isfinite(noise) and np.isfinite(total)):  # too large for float64 sums
-        noise, stopped = None, "the corner light is too large to estimate its noise"
-    return {"total": noise, "noise": noise, "discretisation": None, "target": None,
+        noise = np.sqrt(spread) * _field_error(
+            np.sum((rho * (first - again)) ** 2, axis=1) / 2.0, rho * first, w)
+        disc = None if disc_sq is None else _field_error(disc_sq, rho * first, w)
+        total = float(np.hypot(noise, disc or 0.0))
+    if not all(np.isfinite(x) for x in (noise, disc or 0.0, total, float(np.sum(first)))):
+        noise = disc = total = None  # too large for float64 sums
+        stopped = "the corner light is too large to estimate its error"
+    return {"total": total, "noise": noise, "discretisation": disc, "target": None,
             "levels": 1, "corners_checked": len(pts), "stopped": stopped}
 
 

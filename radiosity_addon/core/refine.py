@@ -247,3 +247,13 @@ def corner_error(a, b, weights, reference=None):
         return 0.0
     rel = np.linalg.norm(a - b, axis=1) / np.maximum(size, floor)
     return float(np.sqrt(np.average(rel * rel, weights=w)))
+
+
+def field_error(a, b, weights):
+    """sqrt(sum w |a - b|^2 / sum w |b|^2) over the corners (RGB vectors): the field
+    error, the accuracy benchmark's headline measure, in which a one-level bake
+    estimates its own error (``pipeline.one_level_estimate``)."""
+    w = np.asarray(weights, dtype=np.float64)
+    d = np.einsum("ij,ij->i", a - b, a - b)
+    total = float(np.sum(w * np.einsum("ij,ij->i", b, b)))
+    return float(np.sqrt(np.sum(w * d) / total)) if total > 0 else 0.0

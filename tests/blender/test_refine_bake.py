@@ -24,8 +24,9 @@ def test_error_target_refines_and_reports_its_estimate(empty_scene, build):
     s = empty_scene.radiosity
     s.rays_per_patch = 128
     plain = bake(bpy.context, objects, s)
-    own = plain["estimated_error"]  # a bake without refinement: its noise only
-    assert own["levels"] == 1 and own["discretisation"] is None and own["noise"] > 0
+    own = plain["estimated_error"]  # a bake without refinement: noise and patch means
+    assert own["levels"] == 1 and own["noise"] > 0 and own["discretisation"] >= 0
+    assert own["total"] >= own["noise"]
     s.error_target = 0.05
     report = bake(bpy.context, objects, s)
     est = report["estimated_error"]

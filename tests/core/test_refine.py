@@ -206,3 +206,8 @@ def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
     assert est["levels"] == 1 and est["discretisation"] is None
     assert est["total"] == est["noise"] > 0
     assert measured / 1.5 <= est["noise"] <= 1.5 * measured, (est, measured)
+    # With the emission and the objects: the patch means' cost too, on the colours.
+    full = pipeline.one_level_estimate(g.patches, vl, g, light, sol, SETTINGS, em, meshes)
+    assert full["discretisation"] is not None and full["discretisation"] >= 0
+    assert full["total"] == pytest.approx(np.hypot(full["noise"], full["discretisation"]))
+    assert 0 < full["noise"] < est["noise"]  # vertex means average their corners' noise

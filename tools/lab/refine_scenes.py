@@ -50,8 +50,9 @@ def floor_and_box(face=0.5, gap=0.01):
     return objects
 
 
-def bake(patches, meshes, light, settings):
-    """Written corner values and weights of one bake on ``patches`` (no refinement)."""
+def bake(patches, meshes, light, settings, *, estimate=False):
+    """Written corner values and weights of one bake on ``patches`` (no refinement), and
+    with ``estimate`` its own error estimate (``pipeline.one_level_estimate``) third."""
     g = pipeline.form_factors(patches, settings)
     patches = g.patches  # back sides included
     em = pipeline.emission(patches, g.form_factors, g.caster, light,
@@ -60,5 +61,9 @@ def bake(patches, meshes, light, settings):
     sol = pipeline.solve(sys_, em.Le, settings)
     vl = pipeline.vertex_direct(patches, meshes, g, light, settings)
     vl = pipeline.vertex_gather(patches, vl, g, light, sol, settings)
-    return pipeline.written_corners(
+    out = pipeline.written_corners(
         pipeline.colours(patches, meshes, g, sys_, em, sol, vl, settings))
+    if estimate:
+        return (*out, pipeline.one_level_estimate(patches, vl, g, light, sol, settings, em,
+                                                  meshes))
+    return out
