@@ -100,7 +100,8 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
                      "patches": report["patches"], "settings": overrides,
                      "phases": report["seconds"],
                      "estimated_error": {k: est.get(k) for k in
-                                         ("total", "noise", "discretisation")}})
+                                         ("total", "noise", "discretisation",
+                                          "estimate_seconds")}})
         progress(f"{scene}: add-on {name}: {seconds:.2f} s, {report['patches']} patches")
     if cycles_samples:
         cc.one_sided_emitters(materials)
@@ -182,7 +183,9 @@ def summary(result):
             return "- | -"
         parts = ", ".join("-" if e.get(k) is None else f"{e[k]:.4f}"
                           for k in ("noise", "discretisation"))
-        return f"{e['total']:.4f} ({parts}) | {r['estimate_over_measured']:.2f}"
+        cost = ("" if e.get("estimate_seconds") is None else
+                f", {e['estimate_seconds']:.2f} s")
+        return f"{e['total']:.4f} ({parts}{cost}) | {r['estimate_over_measured']:.2f}"
 
     for r in result["cycles"]:
         rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {cells(r)} | - | - "

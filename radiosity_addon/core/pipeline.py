@@ -478,8 +478,11 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
 # Every NOISE_SHARE-th corner's light is evaluated again for a one-level bake's own
 # error estimate (``one_level_estimate``), or more of them so that at least
 # _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by).
-NOISE_SHARE = 8
+NOISE_SHARE = 16
 _CHECKED_CORNERS = 256
+# Of every _HIT_STRIDE rays of a point two have their hit's direct light evaluated
+# (``_regather``): the change's cost at a fraction of the shadow rays.
+_HIT_STRIDE = 4
 # A gather ray's hit counts as everything-short for the patch-mean check (``_regather``):
 # every front hit then comes to ``radiance_at``, which sorts out the truly short ones.
 _EVERY_HIT = 1e30
@@ -493,12 +496,14 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
     emitters, ``shadow_rayed``) is replaced by the direct light at y itself, one shadow
     sample (the final gather with direct light recomputed at the hit, cf. Wallace,
     Cohen and Greenberg, "A two-pass solution to the rendering equation"). The change
-    is summed separately over the even and the odd rays of each point: two independent
+    is estimated twice, from the rays k = 0 and k = 1 modulo ``_HIT_STRIDE`` of each
+    point (the rays are spread over the hemisphere, so each set is): two independent
     estimates of the same change, whose product is free of their sampling noise.
 
-    Returns (H (m, 3), change over the even rays, over the odd rays), irradiance.
+    Returns (H (m, 3), the change from the first set of rays, from the second),
+    irradiance.
     """
-    m, K, caster = len(pts), max(2, int(rays)), geometry.caster
+    m, K, caster = len(pts), max(_HIT_STRIDE, int(rays)), geometry.caster
     world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
     rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
     # The gather's table holds float32: a hit not short returns exactly its entry.
@@ -512,15 +517,16 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
         if not far.all():
             close = ~far
             L[close] = rule.radiance_at(points[close], normals[close], patch[close], ray[close])
+        far &= ray % _HIT_STRIDE < 2
         x, nx, j, r = points[far], normals[far], patch[far], ray[far]
         E = np.zeros((len(x), 3))
         if light.lamps:
             E += irradiance_at(x, nx, caster, light.lamps, samples=1, seed=seed + 11)
         if patches.emission.any():
             E += emitter_irradiance_at(x, nx, patches, caster, samples=1, seed=seed + 13)
-        dL = patches.rho[j] * (E - shadow_rayed[j]) / np.pi * (2.0 * np.pi / K)
+        dL = patches.rho[j] * (E - shadow_rayed[j]) / np.pi * (_HIT_STRIDE * np.pi / K)
         for h in (0, 1):
-            sel = r % 2 == h
+            sel = r % _HIT_STRIDE == h
             np.add.at(halves[h], r[sel] // K, dL[sel])
         return L
 
@@ -590,9 +596,10 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
     corner's share of the faces' area and C its colour, and a POINT bake's noise is
     that of its vertex means (``_corner_scales``); the total is their root sum of
     squares. ``emission_`` (the bake's ``Emission``) gives the patches' direct light;
-    without it the discretisation is None. None without light at the corners.
+    without it the discretisation is None. ``estimate_seconds`` is what the estimate
+    took. None without light at the corners.
     """
-    vl = vertex_light
+    vl, start = vertex_light, time.perf_counter()
     if vl is None or (vl.direct is None and vl.indirect is None):
         return None
     share = max(1, min(share, len(vl.normals) // _CHECKED_CORNERS))
@@ -636,7 +643,48 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
         noise = disc = total = None  # too large for float64 sums
         stopped = "the corner light is too large to estimate its error"
     return {"total": total, "noise": noise, "discretisation": disc, "target": None,
-            "levels": 1, "corners_checked": len(pts), "stopped": stopped}
+            "levels": 1, "corners_checked": len(pts), "stopped": stopped,
+            "estimate_seconds": time.perf_counter() - start}
+
+
+def _hit_discretisation(patches, objects, vl, geometry, light, solution, emission_, colour_list,
+                        settings, *, share=NOISE_SHARE):
+    """An adaptive level's patch-mean check (``one_level_estimate``'s rule, ``_regather``)
+    as a relative RMS over the written corners (``refine.corner_error``'s measure: each
+    corner relative to its colour, at least ``refine.DARK`` of the mean), or None
+    without gathered light at the corners."""
+    from .refine import DARK
+
+    if vl is None or vl.indirect is None:
+        return None
+    frames = {f.name: f for f in vl.frames}
+    index, first = [], 0
+    for o, c in zip([o for o in objects if o.writable], colour_list):
+        loops = c.mapping[0]
+        corners = len(c.extra) if c.extra is not None else int(loops.max()) + 1
+        if o.name in frames:
+            index.append(first + frames[o.name].index)
+        first += corners
+    index = np.concatenate(index) if index else np.zeros(0, np.int64)
+    if len(index) != len(vl.normals):
+        return None
+    C, w = written_corners(colour_list)
+    w_c, rho, _ = _corner_scales(patches, objects, vl, "CORNER")
+    step = max(1, min(share, len(index) // _CHECKED_CORNERS))
+    K = vl.sources.get("vertex_gather_rays") or settings.gather_rays
+    _, even, odd = _regather(patches, vl.points[::step], vl.normals[::step], geometry, light,
+                             np.maximum(solution.reflected, 0.0), emission_.shadow_rayed,
+                             rays=K, seed=settings.seed + 2)
+    size = np.linalg.norm(C, axis=1)
+    floor = DARK * float(np.average(size, weights=w)) if w.sum() > 0 else 0.0
+    if floor <= 0:
+        return 0.0
+    r = rho[::step]
+    d2 = np.einsum("ij,ij->i", r * even, r * odd) / np.pi ** 2
+    rel = d2 / np.maximum(size[index[::step]], floor) ** 2
+    wk = w_c[::step]
+    return float(np.sqrt(max(float(np.sum(wk * rel) / np.sum(wk)), 0.0))) if wk.sum() > 0 \
+        else 0.0
 
 
 # -- colours -----------------------------------------------------------------------
@@ -905,6 +953,12 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             if prev.get("change"):
                 q = float(np.clip(change / prev["change"], 0.25, 0.75))
             disc = change * q / (1.0 - q)
+        # The patch means' cost at the hits of this level's gather: it sees error the
+        # change between levels misses (a change within the noise, patches never split).
+        at_hits = _hit_discretisation(patches, objects, vl, geometry, light, sol, em, cols,
+                                      settings)
+        if at_hits is not None and prev is not None:
+            disc = max(disc, at_hits)
         total = float(np.hypot(noise, disc or 0.0))
         est = {"total": total, "noise": noise, "discretisation": disc}
         records.append(level_record(level, time.perf_counter() - start, patches.n, est,

@@ -78,13 +78,15 @@ def test_gather_near_contact_keeps_the_box_bottom_dark():
     assert refine.corner_error(C, R, w) < 0.6 * refine.corner_error(leaky, R, w)
 
 
-# Missed on the Cornell box since the near-contact rule (core/contact.py) is on in
-# every level: both changes between levels fall within the half-budget noise, the
-# discretisation half comes out 0 and the estimate (1.9%) is 0.58 of the measured 3.3%.
+# Missed on the Cornell box: both changes between levels fall within the half-budget
+# noise and the patch means' cost at the gather's hits (``pipeline._hit_discretisation``)
+# is 0.1%, so the estimate (1.9%, its noise) is 0.58 of the measured 3.3%. What is
+# missing is not measured by either part (the solution's own noise: both halves gather
+# from one solve).
 @pytest.mark.parametrize("name", [
     pytest.param("cornell", marks=pytest.mark.xfail(
         strict=True, reason="estimate 0.58x the measured error: the changes between "
-        "levels are within the noise")),
+        "levels are within the noise, the patch means' cost at the hits is 0.1%")),
     "floor_and_box"])
 def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name):
     if name == "cornell":
