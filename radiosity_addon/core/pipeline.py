@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import backsides, formfactors, probes
+from . import contact as near_rule
 from .contact import FrameLight, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
@@ -479,10 +480,12 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
 # error estimate (``one_level_estimate``), or more of them so that at least
 # _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by).
 NOISE_SHARE = 16
-_CHECKED_CORNERS = 256
+_CHECKED_CORNERS = 128
 # Of every _HIT_STRIDE rays of a point two have their hit's direct light evaluated
 # (``_regather``): the change's cost at a fraction of the shadow rays.
-_HIT_STRIDE = 4
+_HIT_STRIDE = 8
+# Levels of short hits the near-contact check traces beyond the rule's (``_regather``).
+_DEEPER = 2
 # A gather ray's hit counts as everything-short for the patch-mean check (``_regather``):
 # every front hit then comes to ``radiance_at``, which sorts out the truly short ones.
 _EVERY_HIT = 1e30
@@ -495,7 +498,9 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
     At each hit y of a ray that is not short, the patch mean's direct part (lamps and
     emitters, ``shadow_rayed``) is replaced by the direct light at y itself, one shadow
     sample (the final gather with direct light recomputed at the hit, cf. Wallace,
-    Cohen and Greenberg, "A two-pass solution to the rendering equation"). The change
+    Cohen and Greenberg, "A two-pass solution to the rendering equation"). At a short
+    hit, which takes the near-contact rule's light already, the rule is evaluated again
+    ``_DEEPER`` levels deeper: what its stop costs. The change
     is estimated twice, from the rays k = 0 and k = 1 modulo ``_HIT_STRIDE`` of each
     point (the rays are spread over the hemisphere, so each set is): two independent
     estimates of the same change, whose product is free of their sampling noise.
@@ -517,6 +522,7 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
         if not far.all():
             close = ~far
             L[close] = rule.radiance_at(points[close], normals[close], patch[close], ray[close])
+            deeper(points, patch, ray, close & (ray % _HIT_STRIDE < 2), L)
         far &= ray % _HIT_STRIDE < 2
         x, nx, j, r = points[far], normals[far], patch[far], ray[far]
         E = np.zeros((len(x), 3))
@@ -524,11 +530,25 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
             E += irradiance_at(x, nx, caster, light.lamps, samples=1, seed=seed + 11)
         if patches.emission.any():
             E += emitter_irradiance_at(x, nx, patches, caster, samples=1, seed=seed + 13)
-        dL = patches.rho[j] * (E - shadow_rayed[j]) / np.pi * (_HIT_STRIDE * np.pi / K)
+        add(r, patches.rho[j] * (E - shadow_rayed[j]) / np.pi)
+        return L
+
+    def add(r, dL):
         for h in (0, 1):
             sel = r % _HIT_STRIDE == h
-            np.add.at(halves[h], r[sel] // K, dL[sel])
-        return L
+            np.add.at(halves[h], r[sel] // K, dL[sel] * (_HIT_STRIDE * np.pi / K))
+
+    def deeper(points, patch, ray, sel, L):
+        # The rule stops BOUNCES levels deep; the same rule _DEEPER levels further
+        # (other rays) measures what the stop costs.
+        if not sel.any():
+            return
+        cp = near_rule.contact_points(patches, caster, ray[sel], K, points[sel], patch[sel],
+                                      bounces=near_rule.BOUNCES + _DEEPER, seed=seed + 17,
+                                      reach=rule.reach)
+        direct = (near_rule.emitter_light(cp, patches, caster, seed=seed + 19)
+                  + near_rule.lamp_light(cp, patches, caster, light.lamps, seed=seed + 19))
+        add(ray[sel], near_rule.radiance(cp, patches, reflected, world, direct) - L[sel])
 
     near = NearContact(radiance_at, rule.size, _EVERY_HIT)
     H = gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K, seed=seed,
