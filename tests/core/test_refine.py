@@ -13,7 +13,7 @@ from radiosity_addon.core import pipeline, refine
 from radiosity_addon.core.lamps import Lamp
 from radiosity_addon.core.settings import BakeSettings, SettingsError
 from tools.lab import cornell
-from tools.lab.refine_scenes import bake, floor_and_box, scene, uniform
+from tools.lab.refine_scenes import bake, floor_and_box, reference, scene, uniform
 
 
 LAMP = Lamp("POINT", (1.0, 1.0, 1.0), 400.0, position=(1.2, 0.4, 1.4), radius=0.05)
@@ -78,17 +78,10 @@ def test_gather_near_contact_keeps_the_box_bottom_dark():
     assert refine.corner_error(C, R, w) < 0.6 * refine.corner_error(leaky, R, w)
 
 
-# Missed on the Cornell box: both changes between levels fall within the half-budget
-# noise and the patch means' cost at the gather's hits (``pipeline._hit_discretisation``)
-# is 0.1%, so the estimate (1.9%, its noise) is 0.58 of the measured 3.3%. What is
-# missing is not measured by either part (the solution's own noise: both halves gather
-# from one solve).
-@pytest.mark.parametrize("name", [
-    pytest.param("cornell", marks=pytest.mark.xfail(
-        strict=True, reason="estimate 0.58x the measured error: the changes between "
-        "levels are within the noise, the patch means' cost at the hits is 0.1%")),
-    "floor_and_box"])
+@pytest.mark.parametrize("name", ["cornell", "floor_and_box"])
 def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name):
+    """The measured error is against the mean of 4 fine bakes, less that reference's own
+    noise in quadrature (one fine bake's noise is most of the Cornell box's error)."""
     if name == "cornell":
         objects, light = cornell.cornell_box(0.14), pipeline.Light()
     else:
@@ -97,13 +90,13 @@ def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name
     settings = replace(SETTINGS, error_target=0.03)
     out = pipeline.adaptive(patches, meshes, light, settings)
     est = out.estimate
-    ref_patches, ref_meshes = uniform(patches, meshes, 3 if name == "floor_and_box" else 2)
-    R, w = bake(ref_patches, ref_meshes, light, replace(SETTINGS, rays_per_patch=1024))
+    R, w, ref_noise = reference(patches, meshes, light, replace(SETTINGS, rays_per_patch=1024),
+                                3 if name == "floor_and_box" else 2)
     C, _ = pipeline.written_corners(out.colours)
-    measured = refine.corner_error(C, R, w)
+    measured = np.sqrt(max(refine.corner_error(C, R, w) ** 2 - ref_noise ** 2, 0.0))
     assert est["levels"] >= 2 and est["discretisation"] is not None
     assert est["history"][-1]["estimated_error"] == est["total"]
-    assert measured / 1.5 <= est["total"] <= 1.5 * measured, (est, measured)
+    assert measured / 1.5 <= est["total"] <= 1.5 * measured, (est, measured, ref_noise)
 
 
 def test_settings_refuse_a_target_out_of_range():

@@ -6,6 +6,8 @@ quad and per-object ranges with their corner mapping (``ObjectPatches``).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from radiosity_addon.core import pipeline, refine
@@ -67,3 +69,16 @@ def bake(patches, meshes, light, settings, *, estimate=False):
         return (*out, pipeline.one_level_estimate(patches, vl, g, light, sol, settings, em,
                                                   meshes))
     return out
+
+
+
+def reference(patches, meshes, light, settings, levels, seeds=(0, 5, 10, 15)):
+    """A fine reference: the mean of bakes with every patch split ``levels`` times, one
+    per seed of ``seeds``. Returns its corner values, their weights and its own noise
+    (the bakes' spread over the square root of their number, ``refine.corner_error``)."""
+    p, m = uniform(patches, meshes, levels)
+    bakes = [bake(p, m, light, replace(settings, seed=s)) for s in seeds]
+    R, w, k = np.mean([c for c, _ in bakes], axis=0), bakes[0][1], len(bakes)
+    spread = np.sqrt(np.mean([refine.corner_error(c, R, w) ** 2 for c, _ in bakes])
+                     * k / (k - 1))
+    return R, w, float(spread / np.sqrt(k))
