@@ -11,7 +11,9 @@ patch 0, 1, 2 times; the adaptive side runs ``pipeline.adaptive`` at several err
 targets. Then, at the last target, per scene: the adaptive bake with and without reuse
 between levels (best of ``--ab-runs`` each, alternating), the noise half of the estimate
 against the spread of the same last level baked with another seed, and the
-discretisation half against the change to every final patch split once more. Writes
+discretisation half against the change to every final patch split once more; and the
+uniform bakes' own one-level estimate (``pipeline.one_level_estimate``) against their
+field error over the vertex means (the accuracy benchmark's measure). Writes
 ``refine.json`` to ``--out`` and prints the tables of docs/refinement.md.
 
 Run: ``nice python benchmarks/bench_refine.py --out out/bench``.
@@ -34,7 +36,8 @@ from radiosity_addon.core import pipeline, refine  # noqa: E402
 from radiosity_addon.core.lamps import Lamp  # noqa: E402
 from radiosity_addon.core.settings import BakeSettings  # noqa: E402
 from tools.lab import cornell  # noqa: E402
-from tools.lab.refine_scenes import bake, floor_and_box, scene, uniform  # noqa: E402
+from tools.lab.refine_scenes import (bake, floor_and_box, scene, uniform,  # noqa: E402
+                                     vertex_field)
 
 LAMP = Lamp("POINT", (1.0, 1.0, 1.0), 400.0, position=(1.2, 0.4, 1.4), radius=0.05)
 SCENES = {"cornell": lambda: (cornell.cornell_box(0.14), pipeline.Light()),
@@ -46,14 +49,18 @@ REFERENCE_SEEDS = (0, 5, 10, 15)
 
 
 def reference(patches, meshes, light):
-    """(corners, 3) mean of the reference bakes, their weights and the mean's noise."""
+    """(corners, 3) mean of the reference bakes, their weights and the mean's noise (in
+    ``refine.corner_error`` and in ``refine.field_error`` over the vertex means)."""
     p, m = uniform(patches, meshes, 3)
     bakes = [bake(p, m, light, replace(SETTINGS, rays_per_patch=1024, seed=s))
              for s in REFERENCE_SEEDS]
     R, w = np.mean([c for c, _ in bakes], axis=0), bakes[0][1]
     k = len(bakes)
     spread = np.sqrt(np.mean([refine.corner_error(c, R, w) ** 2 for c, _ in bakes]) * k / (k - 1))
-    return R, w, float(spread / np.sqrt(k))
+    RV, W = vertex_field(R, w, patches, meshes)
+    field = np.sqrt(np.mean([refine.field_error(vertex_field(c, w, patches, meshes)[0], RV, W)
+                             ** 2 for c, _ in bakes]) * k / (k - 1))
+    return R, w, float(spread / np.sqrt(k)), float(field / np.sqrt(k))
 
 
 def scored(C, R, w, ref_noise):
@@ -65,16 +72,26 @@ def scored(C, R, w, ref_noise):
 def run(name, targets, ab_runs):
     objects, light = SCENES[name]()
     patches, meshes = scene(objects)
-    R, w, ref_noise = reference(patches, meshes, light)
+    R, w, ref_noise, ref_field_noise = reference(patches, meshes, light)
     print(f"{name}: reference noise {100 * ref_noise:.1f}%", file=sys.stderr, flush=True)
-    rows = []
+    rows, one_level = [], []
+    # The one-level estimate is a field error over the vertex means (the accuracy
+    # benchmark's measure): the uniform bakes are scored so too.
+    RV, W = vertex_field(R, w, patches, meshes)
     for levels in (0, 1, 2):
         p, m = uniform(patches, meshes, levels)
         t = time.perf_counter()
-        C, _ = bake(p, m, light, SETTINGS)
+        C, _, est = bake(p, m, light, SETTINGS, estimate=True)
+        seconds = time.perf_counter() - t
         rows.append({"bake": f"uniform, split {levels}x", "patches": p.n,
-                     "seconds": time.perf_counter() - t, **scored(C, R, w, ref_noise),
-                     "estimated": None})
+                     "seconds": seconds, **scored(C, R, w, ref_noise), "estimated": None})
+        field = refine.field_error(vertex_field(C, w, patches, meshes)[0], RV, W)
+        one_level.append({"bake": f"uniform, split {levels}x", "patches": p.n,
+                          "seconds": seconds, "field_error": field,
+                          "field_error_less_reference_noise": float(np.sqrt(max(
+                              field ** 2 - ref_field_noise ** 2, 0.0))),
+                          **{k: est[k] for k in ("total", "noise", "discretisation",
+                                                 "estimate_seconds")}})
     for target in targets:
         settings = replace(SETTINGS, error_target=target)
         t = time.perf_counter()
@@ -106,7 +123,7 @@ def run(name, targets, ab_runs):
               "noise": out.estimate["noise"], "seed_spread": float(spread),
               "discretisation": out.estimate["discretisation"],
               "change_to_finer": refine.corner_error(C, finer, w, R), "finer_patches": pf.n}
-    return {"rows": rows, "checks": checks}
+    return {"rows": rows, "one_level": one_level, "checks": checks}
 
 
 def main(argv=None):
@@ -132,6 +149,17 @@ def main(argv=None):
             print(f"| {name} | {r['bake']} | {r['patches']} | {r['seconds']:.2f} | "
                   f"{pc(r['error'])} | {pc(r['error_less_reference_noise'])} | "
                   f"{pc(r['estimated'])} | {r.get('stopped', '-')} |")
+    print("\n| scene | bake | patches | seconds | field error | less the reference's noise | "
+          "estimated (noise, patches) | estimated / error less noise | estimate s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, res in result.items():
+        for r in res["one_level"]:
+            net = r["field_error_less_reference_noise"]
+            print(f"| {name} | {r['bake']} | {r['patches']} | {r['seconds']:.2f} | "
+                  f"{pc(r['field_error'])} | {pc(net)} | {pc(r['total'])} "
+                  f"({pc(r['noise'])}, {pc(r['discretisation'])}) | "
+                  f"{r['total'] / net if net else float('nan'):.2f} | "
+                  f"{r['estimate_seconds']:.2f} |")
     print("\n| scene | target | level | patches | level seconds | predicted |")
     print("|---|---|---|---|---|---|")
     for name, res in result.items():

@@ -82,3 +82,25 @@ def reference(patches, meshes, light, settings, levels, seeds=(0, 5, 10, 15)):
     spread = np.sqrt(np.mean([refine.corner_error(c, R, w) ** 2 for c, _ in bakes])
                      * k / (k - 1))
     return R, w, float(spread / np.sqrt(k))
+
+
+def vertex_field(C, w, patches, meshes):
+    """Corner values ``C`` (corners, 3) as written to a POINT attribute: per vertex (the
+    corners at one position of one object) the weighted mean, with its weight; vertices
+    of emitting faces get weight 0 (the accuracy benchmark compares their reflected part
+    only, and these scenes' emitters reflect nothing). For ``refine.field_error``."""
+    V, W, first = [], [], 0
+    for o in meshes:
+        nl = len(o.corner_points)
+        c, wc = C[first:first + nl], w[first:first + nl]
+        loops, patch, _ = o.mapping
+        emits = np.bincount(loops, patches.emission[o.first_patch + patch].any(axis=1),
+                            minlength=nl) > 0
+        _, vert = np.unique(o.corner_points, axis=0, return_inverse=True)
+        vert = vert.ravel()
+        wv = np.bincount(vert, wc)
+        V.append(np.stack([np.bincount(vert, wc * c[:, k]) for k in range(3)], 1)
+                 / np.where(wv > 0, wv, 1.0)[:, None])
+        W.append(np.where(np.bincount(vert, emits) > 0, 0.0, wv))
+        first += nl
+    return np.concatenate(V), np.concatenate(W)
