@@ -582,9 +582,11 @@ def _corner_scales(patches, objects, vl, domain):
     W = np.bincount(vertex, w)
     a = w / np.where(W > 0, W, 1.0)[vertex]
     V = np.stack([np.bincount(vertex, a * C[:, k], minlength=len(W)) for k in range(3)], 1)
-    spread = np.bincount(vertex, a * a * np.einsum("ij,ij->i", C, C), minlength=len(W))
-    whole = float(np.sum(W * np.einsum("ij,ij->i", V, V)))
-    return w, rho, float(np.sum(W * spread) / whole) if whole > 0 else 1.0
+    with np.errstate(invalid="ignore", over="ignore"):  # light too large: NaN, refused
+        spread = np.bincount(vertex, a * a * np.einsum("ij,ij->i", C, C), minlength=len(W))
+        whole = float(np.sum(W * np.einsum("ij,ij->i", V, V)))
+        factor = float(np.sum(W * spread) / whole) if whole > 0 else 1.0
+    return w, rho, factor
 
 
 def _field_error(diff_sq, reference, weights):
