@@ -502,8 +502,10 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
     hit, which takes the near-contact rule's light already, the rule is evaluated again
     ``_DEEPER`` levels deeper: what its stop costs. The change
     is estimated twice, from the rays k = 0 and k = 1 modulo ``_HIT_STRIDE`` of each
-    point (the rays are spread over the hemisphere, so each set is): two independent
-    estimates of the same change, whose product is free of their sampling noise.
+    point (each set spread over the hemisphere): the product of the two is free of the
+    noise they do not share (the shadow samples, most of where the rays land). The two
+    sets are neighbours on one point's lattice, so part of their error is shared and
+    raises the product (docs/refinement.md, "Limits").
 
     Returns (H (m, 3), the change from the first set of rays, from the second),
     irradiance.
@@ -609,10 +611,11 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
     samples and rays). Two independent estimates of equal variance
     differ by sqrt(2) times the error of either: the noise is the field error of the
     difference over sqrt(2). The gather taken again sees patch means; at each hit not
-    short (a short one takes the light at the hit point already, ``core.contact``) the
-    direct part of the hit patch's mean is replaced by the direct light at the hit
-    (``_regather``); the change, free of its own noise (the product of its even-ray and
-    odd-ray halves), is the discretisation. Both are field errors over those corners'
+    short the direct part of the hit patch's mean is replaced by the direct light at the
+    hit, and at a short one (which takes the light at the hit point already,
+    ``core.contact``) the near-contact rule is run deeper (``_regather``); the change,
+    largely free of its own noise (the product of two sets of rays), is the
+    discretisation. Both are field errors over those corners'
     reflected light, sqrt(sum w |change|^2 / sum w |C|^2) (the accuracy benchmark's
     headline measure); with ``objects`` (the scene's per-object ranges) w is each
     corner's share of the faces' area and C its colour, and a POINT bake's noise is
