@@ -696,7 +696,8 @@ def _hit_discretisation(patches, objects, vl, geometry, light, solution, emissio
     C, w = written_corners(colour_list)
     w_c, rho, _ = _corner_scales(patches, objects, vl, "CORNER")
     step = max(1, min(share, len(index) // _CHECKED_CORNERS))
-    K = vl.sources.get("vertex_gather_rays") or settings.gather_rays
+    # The rays of one half of the level's vertex light (``_level``): half the cost.
+    K = (vl.sources.get("vertex_gather_rays") or 2 * settings.gather_rays) // 2
     _, even, odd = _regather(patches, vl.points[::step], vl.normals[::step], geometry, light,
                              np.maximum(solution.reflected, 0.0), emission_.shadow_rayed,
                              rays=K, seed=settings.seed + 2)
@@ -980,9 +981,9 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             disc = change * q / (1.0 - q)
         # The patch means' cost at the hits of this level's gather: it sees error the
         # change between levels misses (a change within the noise, patches never split).
-        at_hits = _hit_discretisation(patches, objects, vl, geometry, light, sol, em, cols,
-                                      settings)
-        if at_hits is not None and prev is not None:
+        at_hits = None if prev is None else _hit_discretisation(
+            patches, objects, vl, geometry, light, sol, em, cols, settings)
+        if at_hits is not None:
             disc = max(disc, at_hits)
         total = float(np.hypot(noise, disc or 0.0))
         est = {"total": total, "noise": noise, "discretisation": disc}
