@@ -103,6 +103,7 @@ def run(name, targets, ab_runs):
         rows.append({"bake": f"adaptive, target {target:g}", "patches": out.patches.n,
                      "seconds": seconds, **scored(C, R, w, ref_noise),
                      "estimated": out.estimate["total"], "levels": out.estimate["levels"],
+                     "estimate_seconds": out.estimate["estimate_seconds"],
                      "stopped": out.estimate["stopped"], "history": out.estimate["history"]})
     # What reuse between levels saves: the same bake with and without, alternating.
     times = {True: [], False: []}
@@ -126,13 +127,45 @@ def run(name, targets, ab_runs):
     return {"rows": rows, "one_level": one_level, "checks": checks}
 
 
+def seed_sweep(names, target, seeds):
+    """The adaptive estimate at ``target`` over ``seeds``, each against the reference of
+    ``tests/core/test_refine.py`` (4 bakes split 2 (Cornell) or 3 (floor) times, 1024
+    rays), less that reference's noise: (scene, seed, patches, error, estimate) rows."""
+    from tools.lab.refine_scenes import reference as fine
+
+    rows = []
+    for name in names:
+        objects, light = SCENES[name]()
+        patches, meshes = scene(objects)
+        R, w, noise = fine(patches, meshes, light, replace(SETTINGS, rays_per_patch=1024),
+                           2 if name == "cornell" else 3)
+        for seed in seeds:
+            out = pipeline.adaptive(patches, meshes, light,
+                                    replace(SETTINGS, error_target=target, seed=seed))
+            C, _ = pipeline.written_corners(out.colours)
+            error = float(np.sqrt(max(refine.corner_error(C, R, w) ** 2 - noise ** 2, 0.0)))
+            rows.append((name, seed, out.patches.n, error, out.estimate["total"]))
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/bench")
     ap.add_argument("--targets", default="0.1,0.05,0.03")
     ap.add_argument("--ab-runs", type=int, default=3)
+    ap.add_argument("--seeds", default="",
+                    help="only the estimate's spread over these seeds (e.g. 0,1,2,3) at "
+                         "the last target")
     args = ap.parse_args(argv)
     targets = [float(t) for t in args.targets.split(",")]
+    if args.seeds:
+        print("| scene | seed | patches | error less the reference's noise | estimated | "
+              "ratio |\n|---|---|---|---|---|---|")
+        for name, seed, n, error, est in seed_sweep(
+                SCENES, targets[-1], [int(x) for x in args.seeds.split(",")]):
+            print(f"| {name} | {seed} | {n} | {100 * error:.2f}% | {100 * est:.2f}% | "
+                  f"{est / error:.2f} |")
+        return
     result = {name: run(name, targets, args.ab_runs) for name in SCENES}
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "refine.json"), "w") as f:
@@ -142,13 +175,15 @@ def main(argv=None):
         return "-" if x is None else f"{100 * x:.1f}%"
 
     print("| scene | bake | patches | seconds | error | error less the reference's noise | "
-          "estimated | stopped |")
-    print("|---|---|---|---|---|---|---|---|")
+          "estimated | stopped | patch-mean check s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, res in result.items():
         for r in res["rows"]:
+            check = r.get("estimate_seconds")
             print(f"| {name} | {r['bake']} | {r['patches']} | {r['seconds']:.2f} | "
                   f"{pc(r['error'])} | {pc(r['error_less_reference_noise'])} | "
-                  f"{pc(r['estimated'])} | {r.get('stopped', '-')} |")
+                  f"{pc(r['estimated'])} | {r.get('stopped', '-')} | "
+                  f"{'-' if check is None else f'{check:.2f}'} |")
     print("\n| scene | bake | patches | seconds | field error | less the reference's noise | "
           "estimated (noise, patches) | estimated / error less noise | estimate s |")
     print("|---|---|---|---|---|---|---|---|---|")

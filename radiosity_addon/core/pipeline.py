@@ -957,7 +957,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     budget = settings.time_budget
     say = progress or (lambda phase, f: None)
     boost, level, prev, records, stopped = 1, 0, None, [], None
-    costs, predicted, kept, carried = [], None, None, None
+    costs, predicted, kept, carried, check_seconds = [], None, None, None, 0.0
     while True:
         t = time.perf_counter()
         say(f"level {level}", 0.0)
@@ -981,8 +981,10 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             disc = change * q / (1.0 - q)
         # The patch means' cost at the hits of this level's gather: it sees error the
         # change between levels misses (a change within the noise, patches never split).
+        t_check = time.perf_counter()
         at_hits = None if prev is None else _hit_discretisation(
             patches, objects, vl, geometry, light, sol, em, cols, settings)
+        check_seconds += time.perf_counter() - t_check
         if at_hits is not None:
             disc = max(disc, at_hits)
         total = float(np.hypot(noise, disc or 0.0))
@@ -1058,7 +1060,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     estimate = {**est, "target": settings.error_target, "time_budget": budget,
                 "met": bool(settings.error_target and total <= settings.error_target),
                 "levels": level + 1, "stopped": stopped,
-                "seconds": time.perf_counter() - start,
+                "seconds": time.perf_counter() - start, "estimate_seconds": check_seconds,
                 "next_level": {"patches": n_next, "seconds": float(next_seconds)},
                 "history": records}
     return Refined(patches, objects, geometry, em, sys_, sol, vl, cols, estimate)
