@@ -206,3 +206,28 @@ def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
     assert full["discretisation"] is not None and full["discretisation"] >= 0
     assert full["total"] == pytest.approx(np.hypot(full["noise"], full["discretisation"]))
     assert 0 < full["noise"] < est["noise"]  # vertex means average their corners' noise
+
+
+def test_the_patch_mean_check_gathers_as_the_bake_does():
+    """``pipeline._regather`` returns the bake's own gather (same rays, same near-contact
+    rule) besides its two estimates of what the patch means cost, which are finite and
+    not all zero under a lamp whose shadow crosses 1 m floor faces."""
+    from radiosity_addon.core.contact import near_contact
+    from radiosity_addon.core.gather import gather_irradiance
+
+    light = pipeline.Light([LAMP])
+    patches, meshes = scene(floor_and_box(face=1.0))
+    g = pipeline.form_factors(patches, SETTINGS)
+    P = g.patches
+    em = pipeline.emission(P, g.form_factors, g.caster, light, samples=SETTINGS.lamp_samples())
+    sol = pipeline.solve(pipeline.system(P, g.form_factors, em), em.Le, SETTINGS)
+    vl = pipeline.vertex_direct(P, meshes, g, light, SETTINGS)
+    B1 = np.maximum(sol.reflected, 0.0)
+    H, a, b = pipeline._regather(P, vl.points, vl.normals, g, light, B1, em.shadow_rayed,
+                                 rays=64, seed=3)
+    rule = near_contact(P, g.caster, light.lamps, B1, None, rays=64, seed=3)
+    plain = gather_irradiance(vl.points, vl.normals, P, g.caster, B1, None, rays=64, seed=3,
+                              near=rule)
+    np.testing.assert_allclose(H, plain, rtol=1e-6, atol=1e-9)
+    assert np.isfinite(a).all() and np.isfinite(b).all() and np.abs(a).max() > 0
+    assert not np.array_equal(a, b)  # two sets of rays, not one
