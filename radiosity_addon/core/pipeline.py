@@ -658,7 +658,9 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
             disc_sq = np.einsum("ij,ij->i", rho * even, rho * odd)
     elif emission_ is not None:
         disc_sq = np.zeros(len(pts))
-    stopped = "one level: the patches' error estimated from the direct light at the hits"
+    stopped = ("one level: the patches' error estimated from the light at the gather's hits"
+               if disc_sq is not None else
+               "one level: the patches' error is not estimated (no patch light given)")
     with np.errstate(invalid="ignore", over="ignore"):
         noise = np.sqrt(spread) * _field_error(
             np.sum((rho * (first - again)) ** 2, axis=1) / 2.0, rho * first, w)
