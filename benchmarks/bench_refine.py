@@ -11,7 +11,9 @@ patch 0, 1, 2 times; the adaptive side runs ``pipeline.adaptive`` at several err
 targets. Then, at the last target, per scene: the adaptive bake with and without reuse
 between levels (best of ``--ab-runs`` each, alternating), the noise half of the estimate
 against the spread of the same last level baked with another seed, and the
-discretisation half against the change to every final patch split once more. Writes
+discretisation half against the change to every final patch split once more; and the
+uniform bakes' own one-level estimate (``pipeline.one_level_estimate``) against their
+field error over the vertex means (the accuracy benchmark's measure). Writes
 ``refine.json`` to ``--out`` and prints the tables of docs/refinement.md.
 
 Run: ``nice python benchmarks/bench_refine.py --out out/bench``.
@@ -34,7 +36,8 @@ from radiosity_addon.core import pipeline, refine  # noqa: E402
 from radiosity_addon.core.lamps import Lamp  # noqa: E402
 from radiosity_addon.core.settings import BakeSettings  # noqa: E402
 from tools.lab import cornell  # noqa: E402
-from tools.lab.refine_scenes import bake, floor_and_box, scene, uniform  # noqa: E402
+from tools.lab.refine_scenes import (bake, floor_and_box, scene, uniform,  # noqa: E402
+                                     vertex_field)
 
 LAMP = Lamp("POINT", (1.0, 1.0, 1.0), 400.0, position=(1.2, 0.4, 1.4), radius=0.05)
 SCENES = {"cornell": lambda: (cornell.cornell_box(0.14), pipeline.Light()),
@@ -46,14 +49,18 @@ REFERENCE_SEEDS = (0, 5, 10, 15)
 
 
 def reference(patches, meshes, light):
-    """(corners, 3) mean of the reference bakes, their weights and the mean's noise."""
+    """(corners, 3) mean of the reference bakes, their weights and the mean's noise (in
+    ``refine.corner_error`` and in ``refine.field_error`` over the vertex means)."""
     p, m = uniform(patches, meshes, 3)
     bakes = [bake(p, m, light, replace(SETTINGS, rays_per_patch=1024, seed=s))
              for s in REFERENCE_SEEDS]
     R, w = np.mean([c for c, _ in bakes], axis=0), bakes[0][1]
     k = len(bakes)
     spread = np.sqrt(np.mean([refine.corner_error(c, R, w) ** 2 for c, _ in bakes]) * k / (k - 1))
-    return R, w, float(spread / np.sqrt(k))
+    RV, W = vertex_field(R, w, patches, meshes)
+    field = np.sqrt(np.mean([refine.field_error(vertex_field(c, w, patches, meshes)[0], RV, W)
+                             ** 2 for c, _ in bakes]) * k / (k - 1))
+    return R, w, float(spread / np.sqrt(k)), float(field / np.sqrt(k))
 
 
 def scored(C, R, w, ref_noise):
@@ -65,16 +72,26 @@ def scored(C, R, w, ref_noise):
 def run(name, targets, ab_runs):
     objects, light = SCENES[name]()
     patches, meshes = scene(objects)
-    R, w, ref_noise = reference(patches, meshes, light)
+    R, w, ref_noise, ref_field_noise = reference(patches, meshes, light)
     print(f"{name}: reference noise {100 * ref_noise:.1f}%", file=sys.stderr, flush=True)
-    rows = []
+    rows, one_level = [], []
+    # The one-level estimate is a field error over the vertex means (the accuracy
+    # benchmark's measure): the uniform bakes are scored so too.
+    RV, W = vertex_field(R, w, patches, meshes)
     for levels in (0, 1, 2):
         p, m = uniform(patches, meshes, levels)
         t = time.perf_counter()
-        C, _ = bake(p, m, light, SETTINGS)
+        C, _, est = bake(p, m, light, SETTINGS, estimate=True)
+        seconds = time.perf_counter() - t
         rows.append({"bake": f"uniform, split {levels}x", "patches": p.n,
-                     "seconds": time.perf_counter() - t, **scored(C, R, w, ref_noise),
-                     "estimated": None})
+                     "seconds": seconds, **scored(C, R, w, ref_noise), "estimated": None})
+        field = refine.field_error(vertex_field(C, w, patches, meshes)[0], RV, W)
+        one_level.append({"bake": f"uniform, split {levels}x", "patches": p.n,
+                          "seconds": seconds, "field_error": field,
+                          "field_error_less_reference_noise": float(np.sqrt(max(
+                              field ** 2 - ref_field_noise ** 2, 0.0))),
+                          **{k: est[k] for k in ("total", "noise", "discretisation",
+                                                 "estimate_seconds")}})
     for target in targets:
         settings = replace(SETTINGS, error_target=target)
         t = time.perf_counter()
@@ -86,6 +103,7 @@ def run(name, targets, ab_runs):
         rows.append({"bake": f"adaptive, target {target:g}", "patches": out.patches.n,
                      "seconds": seconds, **scored(C, R, w, ref_noise),
                      "estimated": out.estimate["total"], "levels": out.estimate["levels"],
+                     "estimate_seconds": out.estimate["estimate_seconds"],
                      "stopped": out.estimate["stopped"], "history": out.estimate["history"]})
     # What reuse between levels saves: the same bake with and without, alternating.
     times = {True: [], False: []}
@@ -106,7 +124,28 @@ def run(name, targets, ab_runs):
               "noise": out.estimate["noise"], "seed_spread": float(spread),
               "discretisation": out.estimate["discretisation"],
               "change_to_finer": refine.corner_error(C, finer, w, R), "finer_patches": pf.n}
-    return {"rows": rows, "checks": checks}
+    return {"rows": rows, "one_level": one_level, "checks": checks}
+
+
+def seed_sweep(names, target, seeds):
+    """The adaptive estimate at ``target`` over ``seeds``, each against the reference of
+    ``tests/core/test_refine.py`` (4 bakes split 2 (Cornell) or 3 (floor) times, 1024
+    rays), less that reference's noise: (scene, seed, patches, error, estimate) rows."""
+    from tools.lab.refine_scenes import reference as fine
+
+    rows = []
+    for name in names:
+        objects, light = SCENES[name]()
+        patches, meshes = scene(objects)
+        R, w, noise = fine(patches, meshes, light, replace(SETTINGS, rays_per_patch=1024),
+                           2 if name == "cornell" else 3)
+        for seed in seeds:
+            out = pipeline.adaptive(patches, meshes, light,
+                                    replace(SETTINGS, error_target=target, seed=seed))
+            C, _ = pipeline.written_corners(out.colours)
+            error = float(np.sqrt(max(refine.corner_error(C, R, w) ** 2 - noise ** 2, 0.0)))
+            rows.append((name, seed, out.patches.n, error, out.estimate["total"]))
+    return rows
 
 
 def main(argv=None):
@@ -114,8 +153,19 @@ def main(argv=None):
     ap.add_argument("--out", default="out/bench")
     ap.add_argument("--targets", default="0.1,0.05,0.03")
     ap.add_argument("--ab-runs", type=int, default=3)
+    ap.add_argument("--seeds", default="",
+                    help="only the estimate's spread over these seeds (e.g. 0,1,2,3) at "
+                         "the last target")
     args = ap.parse_args(argv)
     targets = [float(t) for t in args.targets.split(",")]
+    if args.seeds:
+        print("| scene | seed | patches | error less the reference's noise | estimated | "
+              "ratio |\n|---|---|---|---|---|---|")
+        for name, seed, n, error, est in seed_sweep(
+                SCENES, targets[-1], [int(x) for x in args.seeds.split(",")]):
+            print(f"| {name} | {seed} | {n} | {100 * error:.2f}% | {100 * est:.2f}% | "
+                  f"{est / error:.2f} |")
+        return
     result = {name: run(name, targets, args.ab_runs) for name in SCENES}
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "refine.json"), "w") as f:
@@ -125,13 +175,26 @@ def main(argv=None):
         return "-" if x is None else f"{100 * x:.1f}%"
 
     print("| scene | bake | patches | seconds | error | error less the reference's noise | "
-          "estimated | stopped |")
-    print("|---|---|---|---|---|---|---|---|")
+          "estimated | stopped | patch-mean check s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, res in result.items():
         for r in res["rows"]:
+            check = r.get("estimate_seconds")
             print(f"| {name} | {r['bake']} | {r['patches']} | {r['seconds']:.2f} | "
                   f"{pc(r['error'])} | {pc(r['error_less_reference_noise'])} | "
-                  f"{pc(r['estimated'])} | {r.get('stopped', '-')} |")
+                  f"{pc(r['estimated'])} | {r.get('stopped', '-')} | "
+                  f"{'-' if check is None else f'{check:.2f}'} |")
+    print("\n| scene | bake | patches | seconds | field error | less the reference's noise | "
+          "estimated (noise, patches) | estimated / error less noise | estimate s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, res in result.items():
+        for r in res["one_level"]:
+            net = r["field_error_less_reference_noise"]
+            print(f"| {name} | {r['bake']} | {r['patches']} | {r['seconds']:.2f} | "
+                  f"{pc(r['field_error'])} | {pc(net)} | {pc(r['total'])} "
+                  f"({pc(r['noise'])}, {pc(r['discretisation'])}) | "
+                  f"{r['total'] / net if net else float('nan'):.2f} | "
+                  f"{r['estimate_seconds']:.2f} |")
     print("\n| scene | target | level | patches | level seconds | predicted |")
     print("|---|---|---|---|---|---|")
     for name, res in result.items():

@@ -26,10 +26,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import backsides, formfactors, probes
+from . import contact as near_rule
 from .contact import FrameLight, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
-from .gather import gather_irradiance
+from .gather import NearContact, gather_irradiance
 from .history import max_unshot_power
 from .lamps import LitPoints, direct_irradiance, irradiance_at
 from .raycast import RayCaster
@@ -476,25 +477,161 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
 
 
 # Every NOISE_SHARE-th corner's light is evaluated again for a one-level bake's own
-# error estimate (``one_level_estimate``).
-NOISE_SHARE = 8
+# error estimate (``one_level_estimate``), or more of them so that at least
+# _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by).
+NOISE_SHARE = 16
+_CHECKED_CORNERS = 128
+# Of every _HIT_STRIDE rays of a point two have their hit's direct light evaluated
+# (``_regather``): the change's cost at a fraction of the shadow rays.
+_HIT_STRIDE = 8
+# Levels of short hits the near-contact check traces beyond the rule's (``_regather``).
+_DEEPER = 2
+# A gather ray's hit counts as everything-short for the patch-mean check (``_regather``):
+# every front hit then comes to ``radiance_at``, which sorts out the truly short ones.
+_EVERY_HIT = 1e30
 
 
-def one_level_estimate(patches, vertex_light, geometry, light, solution, settings, *,
-                       share=NOISE_SHARE):
-    """A bake without refinement's own error estimate (``report["estimated_error"]``),
-    without a reference: its corner light's noise.
+def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, rays, seed):
+    """The gather at ``pts`` as ``vertex_gather`` does it (same rays, same near-contact
+    rule), and what the patch means cost there.
 
-    Every ``share``-th corner's direct and gathered light is evaluated again with other
-    seeds (the same samples and rays); two independent estimates of equal variance
-    differ by sqrt(2) times the error of either, so the noise is the field error
-    sqrt(sum |H1 - H2|^2 / 2 / sum |H1|^2) over those corners. The discretisation (the
-    patch means' own error) needs a second level: a bake with an Error Target or a Time
-    Budget estimates it (``adaptive``). None without light at the corners.
+    At each hit y of a ray that is not short, the patch mean's direct part (lamps and
+    emitters, ``shadow_rayed``) is replaced by the direct light at y itself, one shadow
+    sample (the final gather with direct light recomputed at the hit, cf. Wallace,
+    Cohen and Greenberg, "A two-pass solution to the rendering equation"). At a short
+    hit, which takes the near-contact rule's light already, the rule is evaluated again
+    ``_DEEPER`` levels deeper: what its stop costs. The change
+    is estimated twice, from the rays k = 0 and k = 1 modulo ``_HIT_STRIDE`` of each
+    point (each set spread over the hemisphere): the product of the two is free of the
+    noise they do not share (the shadow samples, most of where the rays land). The two
+    sets are neighbours on one point's lattice, so part of their error is shared and
+    raises the product (docs/refinement.md, "Limits").
+
+    Returns (H (m, 3), the change from the first set of rays, from the second),
+    irradiance.
     """
-    vl = vertex_light
+    m, K, caster = len(pts), max(_HIT_STRIDE, int(rays)), geometry.caster
+    world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+    rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
+    # The gather's table holds float32: a hit not short returns exactly its entry.
+    table = reflected.astype(np.float32).astype(np.float64)
+    origins = pts + caster.offsets(pts)[:, None] * nrms
+    halves = np.zeros((2, m, 3))
+
+    def radiance_at(points, normals, patch, ray):
+        L = table[patch]
+        far = np.linalg.norm(points - origins[ray // K], axis=1) >= rule.reach * rule.size[patch]
+        if not far.all():
+            close = ~far
+            L[close] = rule.radiance_at(points[close], normals[close], patch[close], ray[close])
+            deeper(points, patch, ray, close & (ray % _HIT_STRIDE < 2), L)
+        far &= ray % _HIT_STRIDE < 2
+        x, nx, j, r = points[far], normals[far], patch[far], ray[far]
+        E = np.zeros((len(x), 3))
+        if light.lamps:
+            E += irradiance_at(x, nx, caster, light.lamps, samples=1, seed=seed + 11)
+        if patches.emission.any():
+            E += emitter_irradiance_at(x, nx, patches, caster, samples=1, seed=seed + 13)
+        add(r, patches.rho[j] * (E - shadow_rayed[j]) / np.pi)
+        return L
+
+    def add(r, dL):
+        for h in (0, 1):
+            sel = r % _HIT_STRIDE == h
+            np.add.at(halves[h], r[sel] // K, dL[sel] * (_HIT_STRIDE * np.pi / K))
+
+    def deeper(points, patch, ray, sel, L):
+        # The rule stops BOUNCES levels deep; the same rule _DEEPER levels further
+        # (other rays) measures what the stop costs.
+        if not sel.any():
+            return
+        cp = near_rule.contact_points(patches, caster, ray[sel], K, points[sel], patch[sel],
+                                      bounces=near_rule.BOUNCES + _DEEPER, seed=seed + 17,
+                                      reach=rule.reach)
+        direct = (near_rule.emitter_light(cp, patches, caster, seed=seed + 19)
+                  + near_rule.lamp_light(cp, patches, caster, light.lamps, seed=seed + 19))
+        add(ray[sel], near_rule.radiance(cp, patches, reflected, world, direct) - L[sel])
+
+    near = NearContact(radiance_at, rule.size, _EVERY_HIT)
+    H = gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K, seed=seed,
+                          near=near)
+    return H, halves[0], halves[1]
+
+
+def _corner_scales(patches, objects, vl, domain):
+    """Per corner of ``vl`` (a ``VertexLight`` of ``objects``): its weight (its share of
+    the faces' area), its reflectance (3,), so that errors are taken on the written
+    colours as the accuracy benchmark weighs them; and the factor by which the vertex
+    mean of a POINT bake divides the corners' squared noise (its corners' light is
+    independent: sum_v W_v sum_c a_c^2 |C_c|^2 / sum_v W_v |V_v|^2, a_c a corner's share
+    of its vertex, V_v = sum_c a_c C_c)."""
+    m = len(vl.normals)
+    writable = [o for o in objects if o.writable and o.corner_points is not None]
+    if len(writable) != len(vl.frames):
+        return np.ones(m), np.ones((m, 3)), 1.0
+    w, rho, vertex, base = [], [], [], 0
+    for o, f in zip(writable, vl.frames):
+        sl = slice(o.first_patch, o.first_patch + o.patches)
+        w.append(np.bincount(o.loops, o.weight, minlength=f.corners)[f.index])
+        rho.append(corner_means(patches.rho[sl], o.mapping, f.corners)[f.index])
+        _, inverse = np.unique(o.corner_points[f.index], axis=0, return_inverse=True)
+        vertex.append(base + inverse.ravel())
+        base += int(inverse.max()) + 1 if len(inverse) else 0
+    w, rho, vertex = np.concatenate(w), np.concatenate(rho), np.concatenate(vertex)
+    if domain != "POINT" or not len(w):
+        return w, rho, 1.0
+    C = rho * sum(h for h in (vl.direct, vl.indirect) if h is not None)
+    W = np.bincount(vertex, w)
+    a = w / np.where(W > 0, W, 1.0)[vertex]
+    V = np.stack([np.bincount(vertex, a * C[:, k], minlength=len(W)) for k in range(3)], 1)
+    with np.errstate(invalid="ignore", over="ignore"):  # light too large: NaN, refused
+        spread = np.bincount(vertex, a * a * np.einsum("ij,ij->i", C, C), minlength=len(W))
+        whole = float(np.sum(W * np.einsum("ij,ij->i", V, V)))
+        factor = float(np.sum(W * spread) / whole) if whole > 0 else 1.0
+    return w, rho, factor
+
+
+def _field_error(diff_sq, reference, weights):
+    """sqrt(sum w ``diff_sq`` / sum w |reference|^2) (``diff_sq`` (m,), ``reference``
+    (m, 3)): the field error, the accuracy benchmark's headline measure
+    (docs/accuracy.md)."""
+    total = float(np.sum(weights * np.einsum("ij,ij->i", reference, reference)))
+    return float(np.sqrt(max(float(np.sum(weights * diff_sq)), 0.0) / total)) \
+        if total > 0 else 0.0
+
+
+def one_level_estimate(patches, vertex_light, geometry, light, solution, settings,
+                       emission_=None, objects=None, *, share=NOISE_SHARE):
+    """A bake without refinement's own error estimate (``report["estimated_error"]``),
+    without a reference or a second level: its corner light's noise and what its patch
+    means cost.
+
+    Every ``share``-th corner's direct and gathered light (or more of them, so that at
+    least ``_CHECKED_CORNERS`` are) is evaluated again with other seeds (the same
+    samples and rays). Two independent estimates of equal variance
+    differ by sqrt(2) times the error of either: the noise is the field error of the
+    difference over sqrt(2). The gather taken again sees patch means; at each hit not
+    short the direct part of the hit patch's mean is replaced by the direct light at the
+    hit, and at a short one (which takes the light at the hit point already,
+    ``core.contact``) the near-contact rule is run deeper (``_regather``); the change,
+    largely free of its own noise (the product of two sets of rays), is the
+    discretisation. Both are field errors over those corners'
+    reflected light, sqrt(sum w |change|^2 / sum w |C|^2) (the accuracy benchmark's
+    headline measure); with ``objects`` (the scene's per-object ranges) w is each
+    corner's share of the faces' area and C its colour, and a POINT bake's noise is
+    that of its vertex means (``_corner_scales``); the total is their root sum of
+    squares. ``emission_`` (the bake's ``Emission``) gives the patches' direct light;
+    without it the discretisation is None. ``estimate_seconds`` is what the estimate
+    took. None without light at the corners.
+    """
+    vl, start = vertex_light, time.perf_counter()
     if vl is None or (vl.direct is None and vl.indirect is None):
         return None
+    share = max(1, min(share, len(vl.normals) // _CHECKED_CORNERS))
+    w, rho, spread = ((np.ones(len(vl.normals)), np.ones((len(vl.normals), 3)), 1.0)
+                      if objects is None else
+                      _corner_scales(patches, objects, vl, settings.domain))
+    w, rho = w[::share], rho[::share]
     pts, nrms = vl.points[::share], vl.normals[::share]
     first = sum(h[::share] for h in (vl.direct, vl.indirect) if h is not None)
     seed, caster = settings.seed + 1, geometry.caster
@@ -504,22 +641,78 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
             geometry.form_factors.rays_per_patch)
         again += (irradiance_at(pts, nrms, caster, light.lamps, samples=N, seed=seed)
                   + emitter_irradiance_at(pts, nrms, patches, caster, samples=N, seed=seed))
+    disc_sq = None
     if vl.indirect is not None:
         K = vl.sources.get("vertex_gather_rays") or settings.gather_rays
-        world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
         reflected = np.maximum(solution.reflected, 0.0)
-        rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
-        again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
-                                   seed=seed, near=rule)
-    stopped = ("one level: the patches' own error is not estimated (an Error Target or "
-               "a Time Budget refines and estimates it)")
+        if emission_ is None:
+            world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+            rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K,
+                                seed=seed)
+            again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
+                                       seed=seed, near=rule)
+        else:
+            H, even, odd = _regather(patches, pts, nrms, geometry, light, reflected,
+                                     emission_.shadow_rayed, rays=K, seed=seed)
+            again += H
+            disc_sq = np.einsum("ij,ij->i", rho * even, rho * odd)
+    elif emission_ is not None:
+        disc_sq = np.zeros(len(pts))
+    stopped = ("one level: the patches' error estimated from the light at the gather's hits"
+               if disc_sq is not None else
+               "one level: the patches' error is not estimated (no patch light given)")
     with np.errstate(invalid="ignore", over="ignore"):
-        total = float(np.sum(first * first))
-        noise = float(np.sqrt(np.sum((first - again) ** 2) / 2.0 / total)) if total > 0 else 0.0
-    if not (np.isfinite(noise) and np.isfinite(total)):  # too large for float64 sums
-        noise, stopped = None, "the corner light is too large to estimate its noise"
-    return {"total": noise, "noise": noise, "discretisation": None, "target": None,
-            "levels": 1, "corners_checked": len(pts), "stopped": stopped}
+        noise = np.sqrt(spread) * _field_error(
+            np.sum((rho * (first - again)) ** 2, axis=1) / 2.0, rho * first, w)
+        disc = None if disc_sq is None else _field_error(disc_sq, rho * first, w)
+        total = float(np.hypot(noise, disc or 0.0))
+    if not all(np.isfinite(x) for x in (noise, disc or 0.0, total, float(np.sum(first)))):
+        noise = disc = total = None  # too large for float64 sums
+        stopped = "the corner light is too large to estimate its error"
+    return {"total": total, "noise": noise, "discretisation": disc, "target": None,
+            "levels": 1, "corners_checked": len(pts), "stopped": stopped,
+            "estimate_seconds": time.perf_counter() - start}
+
+
+def _hit_discretisation(patches, objects, vl, geometry, light, solution, emission_, colour_list,
+                        settings, *, share=NOISE_SHARE):
+    """An adaptive level's patch-mean check (``one_level_estimate``'s rule, ``_regather``)
+    as a relative RMS over the written corners (``refine.corner_error``'s measure: each
+    corner relative to its colour, at least ``refine.DARK`` of the mean), or None
+    without gathered light at the corners."""
+    from .refine import DARK
+
+    if vl is None or vl.indirect is None:
+        return None
+    frames = {f.name: f for f in vl.frames}
+    index, first = [], 0
+    for o, c in zip([o for o in objects if o.writable], colour_list):
+        loops = c.mapping[0]
+        corners = len(c.extra) if c.extra is not None else int(loops.max()) + 1
+        if o.name in frames:
+            index.append(first + frames[o.name].index)
+        first += corners
+    index = np.concatenate(index) if index else np.zeros(0, np.int64)
+    if len(index) != len(vl.normals):
+        return None
+    C, w = written_corners(colour_list)
+    w_c, rho, _ = _corner_scales(patches, objects, vl, "CORNER")
+    step = max(1, min(share, len(index) // _CHECKED_CORNERS))
+    # The rays of one half of the level's vertex light (``_level``): half the cost.
+    K = (vl.sources.get("vertex_gather_rays") or 2 * settings.gather_rays) // 2
+    _, even, odd = _regather(patches, vl.points[::step], vl.normals[::step], geometry, light,
+                             np.maximum(solution.reflected, 0.0), emission_.shadow_rayed,
+                             rays=K, seed=settings.seed + 2)
+    size = np.linalg.norm(C, axis=1)
+    floor = DARK * float(np.average(size, weights=w)) if w.sum() > 0 else 0.0
+    if floor <= 0:
+        return 0.0
+    r = rho[::step]
+    d2 = np.einsum("ij,ij->i", r * even, r * odd) / np.pi ** 2
+    rel = d2 / np.maximum(size[index[::step]], floor) ** 2
+    wk = w_c[::step]
+    return float(np.sqrt(max(float(np.sum(wk * rel) / np.sum(wk)), 0.0))) if wk.sum() > 0 \
+        else 0.0
 
 
 # -- colours -----------------------------------------------------------------------
@@ -766,7 +959,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     budget = settings.time_budget
     say = progress or (lambda phase, f: None)
     boost, level, prev, records, stopped = 1, 0, None, [], None
-    costs, predicted, kept, carried = [], None, None, None
+    costs, predicted, kept, carried, check_seconds = [], None, None, None, 0.0
     while True:
         t = time.perf_counter()
         say(f"level {level}", 0.0)
@@ -788,6 +981,14 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             if prev.get("change"):
                 q = float(np.clip(change / prev["change"], 0.25, 0.75))
             disc = change * q / (1.0 - q)
+        # The patch means' cost at the hits of this level's gather: it sees error the
+        # change between levels misses (a change within the noise, patches never split).
+        t_check = time.perf_counter()
+        at_hits = None if prev is None else _hit_discretisation(
+            patches, objects, vl, geometry, light, sol, em, cols, settings)
+        check_seconds += time.perf_counter() - t_check
+        if at_hits is not None:
+            disc = max(disc, at_hits)
         total = float(np.hypot(noise, disc or 0.0))
         est = {"total": total, "noise": noise, "discretisation": disc}
         records.append(level_record(level, time.perf_counter() - start, patches.n, est,
@@ -861,7 +1062,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     estimate = {**est, "target": settings.error_target, "time_budget": budget,
                 "met": bool(settings.error_target and total <= settings.error_target),
                 "levels": level + 1, "stopped": stopped,
-                "seconds": time.perf_counter() - start,
+                "seconds": time.perf_counter() - start, "estimate_seconds": check_seconds,
                 "next_level": {"patches": n_next, "seconds": float(next_seconds)},
                 "history": records}
     return Refined(patches, objects, geometry, em, sys_, sol, vl, cols, estimate)

@@ -13,7 +13,7 @@ from radiosity_addon.core import pipeline, refine
 from radiosity_addon.core.lamps import Lamp
 from radiosity_addon.core.settings import BakeSettings, SettingsError
 from tools.lab import cornell
-from tools.lab.refine_scenes import bake, floor_and_box, scene, uniform
+from tools.lab.refine_scenes import bake, floor_and_box, reference, scene, uniform
 
 
 LAMP = Lamp("POINT", (1.0, 1.0, 1.0), 400.0, position=(1.2, 0.4, 1.4), radius=0.05)
@@ -78,15 +78,10 @@ def test_gather_near_contact_keeps_the_box_bottom_dark():
     assert refine.corner_error(C, R, w) < 0.6 * refine.corner_error(leaky, R, w)
 
 
-# Missed on the Cornell box since the near-contact rule (core/contact.py) is on in
-# every level: both changes between levels fall within the half-budget noise, the
-# discretisation half comes out 0 and the estimate (1.9%) is 0.58 of the measured 3.3%.
-@pytest.mark.parametrize("name", [
-    pytest.param("cornell", marks=pytest.mark.xfail(
-        strict=True, reason="estimate 0.58x the measured error: the changes between "
-        "levels are within the noise")),
-    "floor_and_box"])
+@pytest.mark.parametrize("name", ["cornell", "floor_and_box"])
 def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name):
+    """The measured error is against the mean of 4 fine bakes, less that reference's own
+    noise in quadrature (one fine bake's noise is most of the Cornell box's error)."""
     if name == "cornell":
         objects, light = cornell.cornell_box(0.14), pipeline.Light()
     else:
@@ -95,13 +90,13 @@ def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name
     settings = replace(SETTINGS, error_target=0.03)
     out = pipeline.adaptive(patches, meshes, light, settings)
     est = out.estimate
-    ref_patches, ref_meshes = uniform(patches, meshes, 3 if name == "floor_and_box" else 2)
-    R, w = bake(ref_patches, ref_meshes, light, replace(SETTINGS, rays_per_patch=1024))
+    R, w, ref_noise = reference(patches, meshes, light, replace(SETTINGS, rays_per_patch=1024),
+                                3 if name == "floor_and_box" else 2)
     C, _ = pipeline.written_corners(out.colours)
-    measured = refine.corner_error(C, R, w)
+    measured = np.sqrt(max(refine.corner_error(C, R, w) ** 2 - ref_noise ** 2, 0.0))
     assert est["levels"] >= 2 and est["discretisation"] is not None
     assert est["history"][-1]["estimated_error"] == est["total"]
-    assert measured / 1.5 <= est["total"] <= 1.5 * measured, (est, measured)
+    assert measured / 1.5 <= est["total"] <= 1.5 * measured, (est, measured, ref_noise)
 
 
 def test_settings_refuse_a_target_out_of_range():
@@ -206,3 +201,33 @@ def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
     assert est["levels"] == 1 and est["discretisation"] is None
     assert est["total"] == est["noise"] > 0
     assert measured / 1.5 <= est["noise"] <= 1.5 * measured, (est, measured)
+    # With the emission and the objects: the patch means' cost too, on the colours.
+    full = pipeline.one_level_estimate(g.patches, vl, g, light, sol, SETTINGS, em, meshes)
+    assert full["discretisation"] is not None and full["discretisation"] >= 0
+    assert full["total"] == pytest.approx(np.hypot(full["noise"], full["discretisation"]))
+    assert 0 < full["noise"] < est["noise"]  # vertex means average their corners' noise
+
+
+def test_the_patch_mean_check_gathers_as_the_bake_does():
+    """``pipeline._regather`` returns the bake's own gather (same rays, same near-contact
+    rule) besides its two estimates of what the patch means cost, which are finite and
+    not all zero under a lamp whose shadow crosses 1 m floor faces."""
+    from radiosity_addon.core.contact import near_contact
+    from radiosity_addon.core.gather import gather_irradiance
+
+    light = pipeline.Light([LAMP])
+    patches, meshes = scene(floor_and_box(face=1.0))
+    g = pipeline.form_factors(patches, SETTINGS)
+    P = g.patches
+    em = pipeline.emission(P, g.form_factors, g.caster, light, samples=SETTINGS.lamp_samples())
+    sol = pipeline.solve(pipeline.system(P, g.form_factors, em), em.Le, SETTINGS)
+    vl = pipeline.vertex_direct(P, meshes, g, light, SETTINGS)
+    B1 = np.maximum(sol.reflected, 0.0)
+    H, a, b = pipeline._regather(P, vl.points, vl.normals, g, light, B1, em.shadow_rayed,
+                                 rays=64, seed=3)
+    rule = near_contact(P, g.caster, light.lamps, B1, None, rays=64, seed=3)
+    plain = gather_irradiance(vl.points, vl.normals, P, g.caster, B1, None, rays=64, seed=3,
+                              near=rule)
+    np.testing.assert_allclose(H, plain, rtol=1e-6, atol=1e-9)
+    assert np.isfinite(a).all() and np.isfinite(b).all() and np.abs(a).max() > 0
+    assert not np.array_equal(a, b)  # two sets of rays, not one

@@ -6,6 +6,8 @@ quad and per-object ranges with their corner mapping (``ObjectPatches``).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from radiosity_addon.core import pipeline, refine
@@ -50,8 +52,9 @@ def floor_and_box(face=0.5, gap=0.01):
     return objects
 
 
-def bake(patches, meshes, light, settings):
-    """Written corner values and weights of one bake on ``patches`` (no refinement)."""
+def bake(patches, meshes, light, settings, *, estimate=False):
+    """Written corner values and weights of one bake on ``patches`` (no refinement), and
+    with ``estimate`` its own error estimate (``pipeline.one_level_estimate``) third."""
     g = pipeline.form_factors(patches, settings)
     patches = g.patches  # back sides included
     em = pipeline.emission(patches, g.form_factors, g.caster, light,
@@ -60,5 +63,44 @@ def bake(patches, meshes, light, settings):
     sol = pipeline.solve(sys_, em.Le, settings)
     vl = pipeline.vertex_direct(patches, meshes, g, light, settings)
     vl = pipeline.vertex_gather(patches, vl, g, light, sol, settings)
-    return pipeline.written_corners(
+    out = pipeline.written_corners(
         pipeline.colours(patches, meshes, g, sys_, em, sol, vl, settings))
+    if estimate:
+        return (*out, pipeline.one_level_estimate(patches, vl, g, light, sol, settings, em,
+                                                  meshes))
+    return out
+
+
+
+def reference(patches, meshes, light, settings, levels, seeds=(0, 5, 10, 15)):
+    """A fine reference: the mean of bakes with every patch split ``levels`` times, one
+    per seed of ``seeds``. Returns its corner values, their weights and its own noise
+    (the bakes' spread over the square root of their number, ``refine.corner_error``)."""
+    p, m = uniform(patches, meshes, levels)
+    bakes = [bake(p, m, light, replace(settings, seed=s)) for s in seeds]
+    R, w, k = np.mean([c for c, _ in bakes], axis=0), bakes[0][1], len(bakes)
+    spread = np.sqrt(np.mean([refine.corner_error(c, R, w) ** 2 for c, _ in bakes])
+                     * k / (k - 1))
+    return R, w, float(spread / np.sqrt(k))
+
+
+def vertex_field(C, w, patches, meshes):
+    """Corner values ``C`` (corners, 3) as written to a POINT attribute: per vertex (the
+    corners at one position of one object) the weighted mean, with its weight; vertices
+    of emitting faces get weight 0 (the accuracy benchmark compares their reflected part
+    only, and these scenes' emitters reflect nothing). For ``refine.field_error``."""
+    V, W, first = [], [], 0
+    for o in meshes:
+        nl = len(o.corner_points)
+        c, wc = C[first:first + nl], w[first:first + nl]
+        loops, patch, _ = o.mapping
+        emits = np.bincount(loops, patches.emission[o.first_patch + patch].any(axis=1),
+                            minlength=nl) > 0
+        _, vert = np.unique(o.corner_points, axis=0, return_inverse=True)
+        vert = vert.ravel()
+        wv = np.bincount(vert, wc)
+        V.append(np.stack([np.bincount(vert, wc * c[:, k]) for k in range(3)], 1)
+                 / np.where(wv > 0, wv, 1.0)[:, None])
+        W.append(np.where(np.bincount(vert, emits) > 0, 0.0, wv))
+        first += nl
+    return np.concatenate(V), np.concatenate(W)
