@@ -670,49 +670,8 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
         noise = disc = total = None  # too large for float64 sums
         stopped = "the corner light is too large to estimate its error"
     return {"total": total, "noise": noise, "discretisation": disc, "target": None,
-            "levels": 1, "corners_checked": len(pts), "stopped": stopped,
+            "measure": "field", "levels": 1, "corners_checked": len(pts), "stopped": stopped,
             "estimate_seconds": time.perf_counter() - start}
-
-
-def _hit_discretisation(patches, objects, vl, geometry, light, solution, emission_, colour_list,
-                        settings, *, share=NOISE_SHARE):
-    """An adaptive level's patch-mean check (``one_level_estimate``'s rule, ``_regather``)
-    as a relative RMS over the written corners (``refine.corner_error``'s measure: each
-    corner relative to its colour, at least ``refine.DARK`` of the mean), or None
-    without gathered light at the corners."""
-    from .refine import DARK
-
-    if vl is None or vl.indirect is None:
-        return None
-    frames = {f.name: f for f in vl.frames}
-    index, first = [], 0
-    for o, c in zip([o for o in objects if o.writable], colour_list):
-        loops = c.mapping[0]
-        corners = len(c.extra) if c.extra is not None else int(loops.max()) + 1
-        if o.name in frames:
-            index.append(first + frames[o.name].index)
-        first += corners
-    index = np.concatenate(index) if index else np.zeros(0, np.int64)
-    if len(index) != len(vl.normals):
-        return None
-    C, w = written_corners(colour_list)
-    w_c, rho, _ = _corner_scales(patches, objects, vl, "CORNER")
-    step = max(1, min(share, len(index) // _CHECKED_CORNERS))
-    # The rays of one half of the level's vertex light (``_level``): half the cost.
-    K = (vl.sources.get("vertex_gather_rays") or 2 * settings.gather_rays) // 2
-    _, even, odd = _regather(patches, vl.points[::step], vl.normals[::step], geometry, light,
-                             np.maximum(solution.reflected, 0.0), emission_.shadow_rayed,
-                             rays=K, seed=settings.seed + 2)
-    size = np.linalg.norm(C, axis=1)
-    floor = DARK * float(np.average(size, weights=w)) if w.sum() > 0 else 0.0
-    if floor <= 0:
-        return 0.0
-    r = rho[::step]
-    d2 = np.einsum("ij,ij->i", r * even, r * odd) / np.pi ** 2
-    rel = d2 / np.maximum(size[index[::step]], floor) ** 2
-    wk = w_c[::step]
-    return float(np.sqrt(max(float(np.sum(wk * rel) / np.sum(wk)), 0.0))) if wk.sum() > 0 \
-        else 0.0
 
 
 # -- colours -----------------------------------------------------------------------
@@ -938,8 +897,10 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     patches; the vertex light is two independent half-budget estimates (other seeds),
     whose difference measures the noise, and the change of the written corner colours
     from the previous level measures the discretisation error (the error roughly halves
-    with each split, so what remains is about the last change). When the noise is the
-    larger part the next level doubles the vertex samples instead of only splitting.
+    with each split, so what remains is about the last change). With an Error Target
+    the first level also takes a one-level bake's own estimate (``one_level_estimate``)
+    and stops there if it meets the target. When the noise is the larger part the next
+    level doubles the vertex samples instead of only splitting.
 
     A refined level reuses what the split did not change (``reuse``; False recomputes
     everything, to measure what that saves): the direct light of the patches not split
@@ -981,16 +942,19 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             if prev.get("change"):
                 q = float(np.clip(change / prev["change"], 0.25, 0.75))
             disc = change * q / (1.0 - q)
-        # The patch means' cost at the hits of this level's gather: it sees error the
-        # change between levels misses (a change within the noise, patches never split).
-        t_check = time.perf_counter()
-        at_hits = None if prev is None else _hit_discretisation(
-            patches, objects, vl, geometry, light, sol, em, cols, settings)
-        check_seconds += time.perf_counter() - t_check
-        if at_hits is not None:
-            disc = max(disc, at_hits)
         total = float(np.hypot(noise, disc or 0.0))
         est = {"total": total, "noise": noise, "discretisation": disc}
+        # The first level's own estimate, in the accuracy benchmark's field measure
+        # (``one_level_estimate``: the noise and the patch means' cost at the gather's
+        # hits): where it meets the target there is nothing to refine for.
+        first = None
+        if prev is None and settings.error_target:
+            first = one_level_estimate(patches, vl, geometry, light, sol, settings, em,
+                                       objects)
+            check_seconds += (first or {}).get("estimate_seconds") or 0.0
+            if first and first["total"] is not None and first["discretisation"] is not None:
+                est = {k: first[k] for k in ("total", "noise", "discretisation")}
+                total = est["total"]
         records.append(level_record(level, time.perf_counter() - start, patches.n, est,
                                     level_seconds=costs[-1][1], predicted_seconds=predicted))
         # What the next level would be.
@@ -1026,9 +990,12 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         n_next = refine.grown(patches, chosen)
         next_seconds = cost(n_next)
         noisy = noise > 0.5 * target and noise >= (disc or 0.0)
-        # The target counts as met once two changes are known: a single change between
-        # two levels can fall below the noise by chance while the error is still large.
-        if settings.error_target and prev is not None and prev.get("change") is not None \
+        # Past the first level the target counts as met once two changes are known: a
+        # single change between two levels can fall below the noise by chance while the
+        # error is still large.
+        if first and total <= target and est["discretisation"] is not None:
+            stopped = "error target met on the first level (its noise and patch-mean check)"
+        elif settings.error_target and prev is not None and prev.get("change") is not None \
                 and total <= target:
             stopped = "error target met"
         elif wanted == patches.n and not (noisy and boost < _MAX_BOOST):
@@ -1060,6 +1027,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             carried = (variation[prev["parent"]], fresh)
         level += 1
     estimate = {**est, "target": settings.error_target, "time_budget": budget,
+                "measure": "field" if level == 0 and first else "corners",
                 "met": bool(settings.error_target and total <= settings.error_target),
                 "levels": level + 1, "stopped": stopped,
                 "seconds": time.perf_counter() - start, "estimate_seconds": check_seconds,

@@ -27,7 +27,11 @@ def test_error_target_refines_and_reports_its_estimate(empty_scene, build):
     own = plain["estimated_error"]  # a bake without refinement: noise and patch means
     assert own["levels"] == 1 and own["noise"] > 0 and own["discretisation"] >= 0
     assert own["total"] >= own["noise"]
-    s.error_target = 0.05
+    s.error_target = 0.05  # the first level's own estimate meets it: no refinement
+    first = bake(bpy.context, objects, s)["estimated_error"]
+    assert first["levels"] == 1 and first["total"] <= 0.05, first
+    assert first["stopped"].startswith("error target met on the first level")
+    s.error_target = max(0.005, round(0.5 * first["total"], 3))  # one it does not meet
     report = bake(bpy.context, objects, s)
     est = report["estimated_error"]
     assert report["patches"] > plain["patches"]
