@@ -7,9 +7,10 @@ SciPy, hence this small implementation.
 Products run on a padded copy (sliced ELL): the rows of a range of rows are grouped
 by length, each group padded to one width w, so that a group's product is one
 gather of x and one batched ``matmul`` of (m, 1, w) by (m, w, c). Gathering x once
-for every column (the columns packed into 16-byte words) and summing by ``matmul``
-is what makes c columns cost about 1.5 single columns instead of 25 (a reduction
-along axis 0 of an (nnz, c) array); figures in docs/solvers.md. The copy is built on
+for every column (a row of x packed into one word of up to 32 bytes: three float32
+columns in 16, three float64 ones in 32) and summing by ``matmul`` is what makes c
+columns cost about 1.5 single columns instead of 25 (a reduction along axis 0 of an
+(nnz, c) array); figures in docs/solvers.md and docs/scale.md. The copy is built on
 the first product and kept (one at a time); the matrix must not be modified after.
 Its size, bounded by ``padded_copy_bytes``, is not in ``nbytes``: memory plans add it.
 """
@@ -24,8 +25,9 @@ import numpy as np
 _RANGE_ENTRIES = 1 << 17
 # Padding of a row group: widths are rounded up to 4 steps per power of two (<= 25 %).
 _STEPS_PER_OCTAVE = 4
-# Bytes of one gathered word: the columns of x are packed this many bytes at a time.
-_WORD = 16
+# Most bytes of one gathered word: the columns of a row of x are packed into a word
+# of a power of two bytes up to this, wider rows into several such words.
+_WORD = 32
 
 
 def padded_copy_bytes(nnz, dtype=np.float32) -> int:
@@ -114,14 +116,14 @@ class CSRMatrix:
 
     @property
     def word_columns(self) -> int:
-        """Columns that one 16-byte gather reads (4 in float32): a row-block operand of
+        """Columns that one gathered word holds (8 in float32): a row-block operand of
         at most this many columns is gathered without repacking."""
         size = self.dtype.itemsize
         return 1 if _WORD % size else _WORD // size
 
     def padded_columns(self, c) -> int:
         """Columns of an operand that ``matmul`` gathers without repacking: c rounded
-        up to whole 16-byte words (1 stays 1)."""
+        up to a word of a power of two bytes, or to whole 32-byte words (1 stays 1)."""
         return _width(c, self.dtype)
 
     def matmul(self, x):
@@ -172,18 +174,22 @@ class CSRMatrix:
         step = 2 ** np.maximum(0, np.floor(np.log2(np.maximum(lengths, 1))).astype(np.int64)
                                - int(np.log2(_STEPS_PER_OCTAVE)))
         width = -(-lengths // step) * step
+        # Positions as int32 where they fit: half the bytes of the (m, w) index.
+        itype = np.int32 if self.nnz + self._shape[1] < 2 ** 31 else np.int64
         pieces = []
         for w in np.unique(width[width > 0]):
             group = np.flatnonzero(width == w)
+            k = np.arange(w, dtype=itype)
             # Pieces of at most _RANGE_ENTRIES padded entries bound the temporaries.
             for rows in np.array_split(group, -(-len(group) * w // _RANGE_ENTRIES)):
                 # Padding repeats a row's last entry (its column, a zero value): two
-                # gathers and no select pass.
-                first, last = self.indptr[s + rows], self.indptr[s + rows + 1] - 1
-                at = np.minimum(first[:, None] + np.arange(w), last[:, None])
-                data = self.data[at]
-                data[np.arange(w) >= lengths[rows, None]] = 0
-                pieces.append((s + rows, data[:, None, :], self.indices[at]))
+                # gathers, every pass in place.
+                first, length = self.indptr[s + rows].astype(itype), lengths[rows].astype(itype)
+                at = np.add.outer(first, k)
+                np.minimum(at, (first + length - 1)[:, None], out=at)
+                data = np.take(self.data, at)
+                np.multiply(data, k < length[:, None], out=data)
+                pieces.append((s + rows, data[:, None, :], np.take(self.indices, at)))
         return pieces
 
     def _product(self, X, blocks, dtype):
@@ -214,12 +220,20 @@ class CSRMatrix:
         return d
 
     def row_sums(self):
-        """Sums of the rows in float64 (one reduction per row: 3-4x a weighted bincount
-        of the row ids)."""
-        starts, out = self.indptr[:-1], np.zeros(self._shape[0])
-        full = starts < self.indptr[1:]
-        if full.any():
-            out[full] = np.add.reduceat(self.data, starts[full], dtype=np.float64)
+        """Sums of the rows in float64 (one reduction per row: 3-4x faster than a
+        weighted bincount of the row ids)."""
+        out = np.zeros(self._shape[0])
+        # By ranges of rows, each cast to float64 whole: reduceat's own casting of
+        # float32 to a float64 sum runs in small buffers and costs about twice.
+        cuts = np.searchsorted(self.indptr, np.arange(_RANGE_ENTRIES, self.nnz, _RANGE_ENTRIES))
+        bounds = np.unique(np.r_[0, cuts, self._shape[0]])
+        for s, e in zip(bounds[:-1], bounds[1:]):
+            starts = self.indptr[s:e]
+            full = starts < self.indptr[s + 1:e + 1]
+            if full.any():
+                a, b = self.indptr[s], self.indptr[e]
+                out[s:e][full] = np.add.reduceat(self.data[a:b].astype(np.float64),
+                                                 starts[full] - a)
         return out
 
     def to_dense(self):
@@ -263,31 +277,40 @@ class _RowBlock:
 
 
 def _width(c, dtype):
-    """c rounded up to whole 16-byte words of ``dtype`` (1 stays 1)."""
+    """c rounded up so that a row is one word of a power of two bytes up to ``_WORD``,
+    or whole ``_WORD``-byte words (1 stays 1)."""
     size = np.dtype(dtype).itemsize
-    return c if c == 1 or _WORD % size else -(-c // (_WORD // size)) * (_WORD // size)
+    if c == 1 or _WORD % size:
+        return c
+    if c * size >= _WORD:
+        return -(-c * size // _WORD) * _WORD // size
+    return (1 << (c * size - 1).bit_length()) // size
 
 
 def _operand(X, width):
-    """X (cols, c) as the arrays one gather per entry reads: one column, or groups of
-    columns packed into 16-byte words (X padded to ``width`` columns, no copy if it
-    is already so); see ``_piece_product``."""
+    """X (cols, c) as the arrays one gather per entry reads: one column, or the
+    columns packed into words of up to ``_WORD`` bytes (X padded to ``width``
+    columns, no copy if it is already so); see ``_piece_product``."""
     if X.shape[1] == 1:
         return [np.ascontiguousarray(X[:, 0])]
     if X.shape[1] != width or not X.flags.c_contiguous:
         P = np.zeros((len(X), width), dtype=X.dtype)
         P[:, :X.shape[1]] = X
         X = P
-    if (width * X.dtype.itemsize) % _WORD:
+    row = width * X.dtype.itemsize
+    word = min(row, _WORD)
+    if row % word or word & (word - 1):
         return [np.ascontiguousarray(col) for col in X.T]
-    words = X.view(np.complex128)
+    # np.take of a void word: one copy per entry, whatever the columns' dtype.
+    words = X.view(f"V{word}")
     return [np.ascontiguousarray(words[:, g]) for g in range(words.shape[1])] \
         if words.shape[1] > 1 else [words[:, 0]]
 
 
 def _piece_product(D, op, I, dtype):
     """(m, width) products of padded rows D (m, 1, w) with the gathered operand: per
-    word, one 1-D gather and one batched (m, 1, w) @ (m, w, per) product."""
+    word, one gather and one batched (m, 1, w) @ (m, w, per) product. ``np.take``,
+    not ``g[I]``, which converts the int32 columns to intp before it gathers."""
     m, w = I.shape
-    parts = [np.matmul(D, g[I].view(dtype).reshape(m, w, -1))[:, 0] for g in op]
+    parts = [np.matmul(D, np.take(g, I).view(dtype).reshape(m, w, -1))[:, 0] for g in op]
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)

@@ -30,8 +30,12 @@ INFO_TEXT = {CONVERGED: "converged", MAXITER: "reached the iteration limit",
 
 # A residual this many times above the smallest one seen means the iteration diverges.
 _DIVERGENCE_FACTOR = 1e6
-# An updated residual this far below the one last computed precisely is refreshed.
+# An updated residual this far below the one last computed precisely is refreshed,
+# or sooner after few iterations: float32 products add about _DRIFT of the base
+# residual per iteration to the updated one (float32 rounding times a row's terms),
+# so after k iterations it can be trusted down to about k * _DRIFT of the base.
 _REBASE = 1e-3
+_DRIFT = 1e-5
 # No new best residual over this many records means stagnation.
 _PATIENCE = 200
 # Iteration limit of the general methods unless a method or the caller sets one.
@@ -94,8 +98,9 @@ class Monitor:
     computed from B, or ``track(iterate, steps)`` when its residual is an estimate
     (updated, or computed against a base iterate, in float32 products). ``iterate``
     has ``B`` and ``r`` (n, c) and ``rebase(B, r)``. The monitor computes E - G B in
-    float64 to confirm a residual below the target, each time r has fallen 1000-fold
-    since the last such check, and once before it declares stagnation, and hands it
+    float64 to confirm a residual below the target, each time r has fallen below
+    1e-3 of the last such check's (k * 1e-5 of it when only k < 100 iterations have
+    passed since), and once before it declares stagnation, and hands it
     to ``iterate.rebase``; ``refreshed`` then tells the method (CG restarts its
     directions). Each call may stand for ``advance`` iterations (batches of shots).
     """
@@ -122,6 +127,7 @@ class Monitor:
         self.best_B = None
         self.since_gain = 0
         self.base_err = None
+        self.base_iteration = 0
         self.rebased = False
         self.refreshed = False
         self.info = None
@@ -151,12 +157,14 @@ class Monitor:
         if self.base_err is None:
             self.base_err = err
         stalled = self.since_gain >= self.patience
-        if iterate is not None and (err <= self.threshold or err < _REBASE * self.base_err
+        drift = min(_REBASE, _DRIFT * (self.iteration - self.base_iteration))
+        if iterate is not None and (err <= self.threshold or err < drift * self.base_err
                                     or (stalled and not self.rebased)):
             # Confirm, or refresh the method's residual: float32 products have
             # drifted from E - G B, or limit it.
             precise = self.system.residual(B, precise=True)
             err = self.base_err = max_unshot_power(precise, self.system.area)
+            self.base_iteration = self.iteration
             self.history.last()["max_rA_exact"] = err
             iterate.rebase(B, precise)
             self.refreshed = True
