@@ -17,6 +17,10 @@ Its size, bounded by ``padded_copy_bytes``, is not in ``nbytes``: memory plans a
 
 from __future__ import annotations
 
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 # Stored entries per row range of a product: bounds the gathered temporaries
@@ -25,6 +29,13 @@ import numpy as np
 _RANGE_ENTRIES = 1 << 17
 # Padding of a row group: widths are rounded up to 4 steps per power of two (<= 25 %).
 _STEPS_PER_OCTAVE = 4
+# Products and padded copies of at least this many entries run on ``_THREADS``
+# threads, each on its own rows (``np.take`` and ``matmul`` release the GIL); below,
+# starting the work on a pool costs more than it saves.
+_THREAD_ENTRIES = 1 << 18
+_THREADS = os.cpu_count() or 1
+_POOL = []
+_POOL_LOCK = threading.Lock()
 # Most bytes of one gathered word: the columns of a row of x are packed into a word
 # of a power of two bytes up to this, wider rows into several such words.
 _WORD = 32
@@ -163,8 +174,10 @@ class CSRMatrix:
             cuts = np.arange(rows, n, rows)
         bounds = np.unique(np.r_[0, cuts, n])
         self._ell = None  # one copy at a time
-        blocks = [(int(s), int(e), self._pieces(int(s), int(e)))
-                  for s, e in zip(bounds[:-1], bounds[1:])]
+        ranges = [(int(s), int(e)) for s, e in zip(bounds[:-1], bounds[1:])]
+        parts = _in_parallel(lambda part: [(s, e, self._pieces(s, e)) for s, e in part],
+                             _split(ranges, self.indptr[bounds[1:]] - self.indptr[bounds[:-1]]))
+        blocks = [block for part in parts for block in part]
         self._ell = (rows, blocks)
         return blocks
 
@@ -197,9 +210,13 @@ class CSRMatrix:
         c = X.shape[1]
         op = _operand(X, _width(c, dtype))
         out = np.zeros((self._shape[0], c), dtype=dtype)
-        for _, _, pieces in blocks:
-            for rows, D, I in pieces:
+
+        def run(part):
+            for rows, D, I in part:
                 out[rows] = _piece_product(D.astype(dtype, copy=False), op, I, dtype)[:, :c]
+
+        pieces = [piece for _, _, block in blocks for piece in block]
+        _in_parallel(run, _split(pieces, [piece[2].size for piece in pieces]))
         return out
 
     def rows(self, s, e):
@@ -274,6 +291,29 @@ class _RowBlock:
         for rows, D, I in self.pieces:
             out[rows] = _piece_product(D, op, I, X.dtype)
         return out
+
+
+def _split(items, entries):
+    """``items`` in consecutive parts of about equal ``entries``: one part per thread
+    when they hold at least ``_THREAD_ENTRIES`` in all, else one."""
+    ends = np.cumsum(entries)
+    total = int(ends[-1]) if len(ends) else 0
+    parts = _THREADS if total >= _THREAD_ENTRIES else 1
+    cuts = np.searchsorted(ends, total * np.arange(1, parts) / parts)
+    bounds = [0, *(int(i) + 1 for i in cuts), len(items)]
+    return [items[a:b] for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
+def _in_parallel(run, parts):
+    """[run(part) for part in parts], the parts after the first on the pool's threads."""
+    if len(parts) <= 1:
+        return [run(part) for part in parts]
+    with _POOL_LOCK:
+        if not _POOL:
+            _POOL.append(ThreadPoolExecutor(_THREADS, thread_name_prefix="sparse"))
+    futures = [_POOL[0].submit(run, part) for part in parts[1:]]
+    first = run(parts[0])
+    return [first, *(f.result() for f in futures)]
 
 
 def _width(c, dtype):
