@@ -31,9 +31,9 @@ INFO_TEXT = {CONVERGED: "converged", MAXITER: "reached the iteration limit",
 # A residual this many times above the smallest one seen means the iteration diverges.
 _DIVERGENCE_FACTOR = 1e6
 # An updated residual this far below the one last computed precisely is refreshed,
-# or sooner after few iterations: float32 products add about _DRIFT of the base
-# residual per iteration to the updated one (float32 rounding times a row's terms),
-# so after k iterations it can be trusted down to about k * _DRIFT of the base.
+# or sooner after few iterations: float32 products move the updated residual from
+# the true one by at most about _DRIFT of the base per iteration (float32 rounding
+# times a row's terms), so after k iterations it holds down to k * _DRIFT of it.
 _REBASE = 1e-3
 _DRIFT = 1e-5
 # No new best residual over this many records means stagnation.
