@@ -269,3 +269,16 @@ def test_matrix_methods_keep_sparse_storage_sparse(method):
     res = solve(system, method, fallback=None)
     assert res.converged, res.message
     assert_meets(system, res.B, threshold(system))
+
+
+def test_a_short_cg_solve_is_confirmed_once_at_the_end():
+    """Within its first iterations the updated residual is not refreshed in float64 at
+    1000-fold less (a restart of CG's directions just before it ends): the one float64
+    product is the final confirmation. Longer solves are still refreshed."""
+    system = SOLVER_CASES["rho 0.9 (colour)"][0]()
+    res = solve(system, "cg", tol=1e-4)
+    assert res.converged
+    assert [h["iteration"] for h in res.history if "max_rA_exact" in h] == [res.iterations]
+    res = solve(system, "cg", tol=1e-6)
+    checks = [h["iteration"] for h in res.history if "max_rA_exact" in h]
+    assert res.converged and len(checks) == 2 and checks[-1] == res.iterations

@@ -104,3 +104,43 @@ def test_padded_copy_pads_at_most_a_quarter():
     assert csr.nnz <= stored <= 1.25 * csr.nnz
     # What the memory plan counts for the copy bounds the copy itself.
     assert 8 * csr.nnz <= csr.padded_nbytes <= padded_copy_bytes(csr.nnz, csr.dtype)
+
+
+def test_threaded_products_and_row_sums_equal_serial(monkeypatch):
+    """Past ``_THREAD_ENTRIES`` the padded copy and the products run on threads, each
+    on its own rows: the same copy and the same bits as on one thread."""
+    from radiosity_addon.core import sparse
+
+    n, per = 4000, 200
+    rng = np.random.default_rng(8)
+    lengths = rng.integers(0, per, n)
+    lengths[::9] = 0
+    indptr = np.r_[0, np.cumsum(lengths)]
+    cols = np.concatenate([np.sort(rng.choice(n, k, replace=False)) for k in lengths])
+    data = rng.random(len(cols)).astype(np.float32)
+    assert len(cols) >= sparse._THREAD_ENTRIES
+    X = rng.random((n, 3))
+    results = []
+    for threads in (1, 2):
+        monkeypatch.setattr(sparse, "_THREADS", threads)
+        csr = CSRMatrix(indptr, cols, data, (n, n))
+        results.append((csr.matmul(X), csr.matmul_precise(X), csr.matmul(X[:, 0]),
+                        csr.row_sums()))
+    for one, two in zip(*results):
+        np.testing.assert_array_equal(one, two)
+    sums = np.zeros(n)
+    full = lengths > 0
+    sums[full] = np.add.reduceat(data.astype(np.float64), indptr[:-1][full])
+    np.testing.assert_array_equal(results[0][3], sums)
+    dense = np.zeros((n, n))
+    dense[np.repeat(np.arange(n), lengths), cols] = data
+    np.testing.assert_allclose(results[1][1], dense @ X, rtol=1e-13, atol=1e-13)
+
+
+def test_a_row_of_x_is_one_gathered_word():
+    """Three columns are gathered as one word: 16 bytes in float32, 32 in float64."""
+    _, csr = _random_csr(10, 10, np.float32)
+    assert csr.padded_columns(3) == 4 and csr.padded_columns(1) == 1
+    assert csr.padded_columns(5) == 8 and csr.padded_columns(12) == 16
+    _, csr64 = _random_csr(10, 10, np.float64)
+    assert csr64.padded_columns(3) == 4 and csr64.padded_columns(5) == 8
