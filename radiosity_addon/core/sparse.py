@@ -17,11 +17,8 @@ Its size, bounded by ``padded_copy_bytes``, is not in ``nbytes``: memory plans a
 
 from __future__ import annotations
 
-import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 # Stored entries per row range of a product: bounds the gathered temporaries
 # (16 bytes an entry) to a few MB, about the size of the caches. The ranges are
@@ -29,13 +26,6 @@ import numpy as np
 _RANGE_ENTRIES = 1 << 17
 # Padding of a row group: widths are rounded up to 4 steps per power of two (<= 25 %).
 _STEPS_PER_OCTAVE = 4
-# Products and padded copies of at least this many entries run on ``_THREADS``
-# threads, each on its own rows (``np.take`` and ``matmul`` release the GIL); below,
-# starting the work on a pool costs more than it saves.
-_THREAD_ENTRIES = 1 << 18
-_THREADS = os.cpu_count() or 1
-_POOL = []
-_POOL_LOCK = threading.Lock()
 # Most bytes of one gathered word: the columns of a row of x are packed into a word
 # of a power of two bytes up to this, wider rows into several such words.
 _WORD = 32
@@ -174,10 +164,8 @@ class CSRMatrix:
             cuts = np.arange(rows, n, rows)
         bounds = np.unique(np.r_[0, cuts, n])
         self._ell = None  # one copy at a time
-        ranges = [(int(s), int(e)) for s, e in zip(bounds[:-1], bounds[1:])]
-        parts = _in_parallel(lambda part: [(s, e, self._pieces(s, e)) for s, e in part],
-                             _split(ranges, self.indptr[bounds[1:]] - self.indptr[bounds[:-1]]))
-        blocks = [block for part in parts for block in part]
+        blocks = [(int(s), int(e), self._pieces(int(s), int(e)))
+                  for s, e in zip(bounds[:-1], bounds[1:])]
         self._ell = (rows, blocks)
         return blocks
 
@@ -187,22 +175,18 @@ class CSRMatrix:
         step = 2 ** np.maximum(0, np.floor(np.log2(np.maximum(lengths, 1))).astype(np.int64)
                                - int(np.log2(_STEPS_PER_OCTAVE)))
         width = -(-lengths // step) * step
-        # Positions as int32 where they fit: half the bytes of the (m, w) index.
-        itype = np.int32 if self.nnz + self._shape[1] < 2 ** 31 else np.int64
         pieces = []
         for w in np.unique(width[width > 0]):
             group = np.flatnonzero(width == w)
-            k = np.arange(w, dtype=itype)
+            k = np.arange(w)
             # Pieces of at most _RANGE_ENTRIES padded entries bound the temporaries.
             for rows in np.array_split(group, -(-len(group) * w // _RANGE_ENTRIES)):
-                # Padding repeats a row's last entry (its column, a zero value): two
-                # gathers, every pass in place.
-                first, length = self.indptr[s + rows].astype(itype), lengths[rows].astype(itype)
-                at = np.add.outer(first, k)
-                np.minimum(at, (first + length - 1)[:, None], out=at)
-                data = np.take(self.data, at)
-                np.multiply(data, k < length[:, None], out=data)
-                pieces.append((s + rows, data[:, None, :], np.take(self.indices, at)))
+                # A row's padded entries are the w stored from its first on: past its
+                # length (the next rows' entries) a zero value and a valid column.
+                first = self.indptr[s + rows]
+                data = _windows(self.data, first, w)
+                np.multiply(data, k < lengths[rows, None], out=data)
+                pieces.append((s + rows, data[:, None, :], _windows(self.indices, first, w)))
         return pieces
 
     def _product(self, X, blocks, dtype):
@@ -210,13 +194,9 @@ class CSRMatrix:
         c = X.shape[1]
         op = _operand(X, _width(c, dtype))
         out = np.zeros((self._shape[0], c), dtype=dtype)
-
-        def run(part):
-            for rows, D, I in part:
+        for _, _, pieces in blocks:
+            for rows, D, I in pieces:
                 out[rows] = _piece_product(D.astype(dtype, copy=False), op, I, dtype)[:, :c]
-
-        pieces = [piece for _, _, block in blocks for piece in block]
-        _in_parallel(run, _split(pieces, [piece[2].size for piece in pieces]))
         return out
 
     def rows(self, s, e):
@@ -293,27 +273,19 @@ class _RowBlock:
         return out
 
 
-def _split(items, entries):
-    """``items`` in consecutive parts of about equal ``entries``: one part per thread
-    when they hold at least ``_THREAD_ENTRIES`` in all, else one."""
-    ends = np.cumsum(entries)
-    total = int(ends[-1]) if len(ends) else 0
-    parts = _THREADS if total >= _THREAD_ENTRIES else 1
-    cuts = np.searchsorted(ends, total * np.arange(1, parts) / parts)
-    bounds = [0, *(int(i) + 1 for i in cuts), len(items)]
-    return [items[a:b] for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-
-
-def _in_parallel(run, parts):
-    """[run(part) for part in parts], the parts after the first on the pool's threads."""
-    if len(parts) <= 1:
-        return [run(part) for part in parts]
-    with _POOL_LOCK:
-        if not _POOL:
-            _POOL.append(ThreadPoolExecutor(_THREADS, thread_name_prefix="sparse"))
-    futures = [_POOL[0].submit(run, part) for part in parts[1:]]
-    first = run(parts[0])
-    return [first, *(f.result() for f in futures)]
+def _windows(values, first, w):
+    """(m, w) copy of values[f:f + w] for each f of ``first``: one gather of the rows
+    of a sliding-window view (a row copied whole, no index per entry); a window that
+    runs past the end repeats the last value there."""
+    n = len(values)
+    inside = first <= n - w
+    if inside.all():
+        return as_strided(values, (n - w + 1, w), (values.itemsize,) * 2,
+                          writeable=False)[first]
+    out = np.take(values, np.minimum(first[:, None] + np.arange(w), n - 1))
+    if inside.any():
+        out[inside] = _windows(values, first[inside], w)
+    return out
 
 
 def _width(c, dtype):

@@ -106,9 +106,9 @@ def test_padded_copy_pads_at_most_a_quarter():
     assert 8 * csr.nnz <= csr.padded_nbytes <= padded_copy_bytes(csr.nnz, csr.dtype)
 
 
-def test_threaded_products_and_row_sums_equal_serial(monkeypatch):
-    """Past ``_THREAD_ENTRIES`` the padded copy and the products run on threads, each
-    on its own rows: the same copy and the same bits as on one thread."""
+def test_row_sums_by_ranges_and_products_of_a_large_matrix():
+    """Past one range of ``_RANGE_ENTRIES`` the row sums are cast and summed range by
+    range: the same bits as one float64 reduction per row; products as dense ones."""
     from radiosity_addon.core import sparse
 
     n, per = 4000, 200
@@ -118,23 +118,17 @@ def test_threaded_products_and_row_sums_equal_serial(monkeypatch):
     indptr = np.r_[0, np.cumsum(lengths)]
     cols = np.concatenate([np.sort(rng.choice(n, k, replace=False)) for k in lengths])
     data = rng.random(len(cols)).astype(np.float32)
-    assert len(cols) >= sparse._THREAD_ENTRIES
-    X = rng.random((n, 3))
-    results = []
-    for threads in (1, 2):
-        monkeypatch.setattr(sparse, "_THREADS", threads)
-        csr = CSRMatrix(indptr, cols, data, (n, n))
-        results.append((csr.matmul(X), csr.matmul_precise(X), csr.matmul(X[:, 0]),
-                        csr.row_sums()))
-    for one, two in zip(*results):
-        np.testing.assert_array_equal(one, two)
+    assert len(cols) >= 2 * sparse._RANGE_ENTRIES
+    csr = CSRMatrix(indptr, cols, data, (n, n))
     sums = np.zeros(n)
     full = lengths > 0
     sums[full] = np.add.reduceat(data.astype(np.float64), indptr[:-1][full])
-    np.testing.assert_array_equal(results[0][3], sums)
+    np.testing.assert_array_equal(csr.row_sums(), sums)
     dense = np.zeros((n, n))
     dense[np.repeat(np.arange(n), lengths), cols] = data
-    np.testing.assert_allclose(results[1][1], dense @ X, rtol=1e-13, atol=1e-13)
+    X = rng.random((n, 3))
+    np.testing.assert_allclose(csr.matmul_precise(X), dense @ X, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(csr.matmul(X), dense @ X, rtol=2e-5)
 
 
 def test_a_row_of_x_is_one_gathered_word():
