@@ -13,7 +13,8 @@ peak resident memory (``resource.getrusage``) of one size does not mix with anot
 - the emission's seconds against raw embreex tracing its shadow rays (a sample of its
   batches, pre-built, OCCLUDED on the same threads);
 - the solve's seconds per iteration against one three-column product with F and one
-  pass over its values (``data.sum()``); other methods on the same system (``--methods``);
+  pass over its values (``data.sum()``), its float64 product (``matmul_precise``) and
+  the first product of a CSR matrix, which builds the padded copy; other methods on the same system (``--methods``);
 - the fitted exponent of each stage's time against patches (log-log least squares), and
   of the total times the raw rate measured in the same process (``total_x_raw_rate``:
   the time in units of the machine's speed at that moment, which a shared machine's
@@ -190,6 +191,15 @@ def child(k, rays_per_patch, order, method, methods, budget_mb):
     out["product_seconds"] = _best(lambda: F.matmul(X))
     data = getattr(F, "data", None)
     out["pass_seconds"] = _best(lambda: (data if data is not None else F.array).sum())
+    # The solve's other costs: its float64 confirmation, and for CSR the first product,
+    # which builds the padded copy (a fresh matrix on the same arrays, copy dropped after).
+    out["precise_seconds"] = _best(lambda: F.matmul_precise(system.E))
+    if data is not None:
+        fresh = type(F)(F.indptr, F.indices, data, F.shape)
+        t = time.perf_counter()
+        fresh.matmul(X)
+        out["first_product_seconds"] = time.perf_counter() - t
+        del fresh
     if r.iterations:
         out["seconds_per_iteration"] = r.seconds / r.iterations
         out["iteration_per_product"] = out["seconds_per_iteration"] / out["product_seconds"]
