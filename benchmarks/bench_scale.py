@@ -14,7 +14,8 @@ peak resident memory (``resource.getrusage``) of one size does not mix with anot
   batches, pre-built, OCCLUDED on the same threads);
 - the solve's seconds per iteration against one three-column product with F and one
   pass over its values (``data.sum()``), its float64 product (``matmul_precise``) and
-  the first product of a CSR matrix, which builds the padded copy; other methods on the same system (``--methods``);
+  the first product of a CSR matrix, which builds the padded copy; other methods on
+  the same system (``--methods``);
 - the fitted exponent of each stage's time against patches (log-log least squares), and
   of the total times the raw rate measured in the same process (``total_x_raw_rate``:
   the time in units of the machine's speed at that moment, which a shared machine's

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
 # Stored entries per row range of a product: bounds the gathered temporaries
-# (16 bytes an entry) to a few MB, about the size of the caches. The ranges are
+# (16 or 32 bytes an entry) to a few MB, about the size of the caches. The ranges are
 # also Gauss-Seidel's blocks, hence at most n // 8 rows (``_blocks``).
 _RANGE_ENTRIES = 1 << 17
 # Padding of a row group: widths are rounded up to 4 steps per power of two (<= 25 %).
@@ -221,8 +221,9 @@ class CSRMatrix:
         weighted bincount of the row ids)."""
         out = np.zeros(self._shape[0])
         # By ranges of rows, each cast to float64 whole: reduceat's own casting of
-        # float32 to a float64 sum runs in small buffers and costs about twice.
-        cuts = np.searchsorted(self.indptr, np.arange(_RANGE_ENTRIES, self.nnz, _RANGE_ENTRIES))
+        # float32 to a float64 sum runs in small buffers, which is slower.
+        cuts = np.searchsorted(self.indptr,
+                               np.arange(_RANGE_ENTRIES, self.nnz, _RANGE_ENTRIES))
         bounds = np.unique(np.r_[0, cuts, self._shape[0]])
         for s, e in zip(bounds[:-1], bounds[1:]):
             starts = self.indptr[s:e]
