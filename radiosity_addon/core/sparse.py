@@ -178,14 +178,18 @@ class CSRMatrix:
         pieces = []
         for w in np.unique(width[width > 0]):
             group = np.flatnonzero(width == w)
-            k = np.arange(w)
             # Pieces of at most _RANGE_ENTRIES padded entries bound the temporaries.
             for rows in np.array_split(group, -(-len(group) * w // _RANGE_ENTRIES)):
                 # A row's padded entries are the w stored from its first on: past its
                 # length (the next rows' entries) a zero value and a valid column.
-                first = self.indptr[s + rows]
+                first, length = self.indptr[s + rows], lengths[rows]
                 data = _windows(self.data, first, w)
-                np.multiply(data, k < lengths[rows, None], out=data)
+                # Only the padding is zeroed (a few % of the entries): its flat
+                # positions row by row, j * w + length_j + t for t < w - length_j.
+                pad = w - length
+                start = np.repeat(np.arange(len(rows)) * w + length - (np.cumsum(pad) - pad),
+                                  pad)
+                data.reshape(-1)[start + np.arange(len(start))] = 0
                 pieces.append((s + rows, data[:, None, :], _windows(self.indices, first, w)))
         return pieces
 
