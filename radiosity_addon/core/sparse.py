@@ -20,10 +20,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
-# Stored entries per row range of a product: bounds the gathered temporaries
-# (16 or 32 bytes an entry) to a few MB, about the size of the caches. The ranges are
-# also Gauss-Seidel's blocks, hence at most n // 8 rows (``_blocks``).
+# Padded entries per piece of a product: bounds the gathered temporaries (16 or 32
+# bytes an entry) to a few MB, about the size of the caches. Also the stored entries
+# of Gauss-Seidel's blocks (``row_blocks``), at most n // 8 rows each.
 _RANGE_ENTRIES = 1 << 17
+# Stored entries per row range of a product's own copy: rows of one width in a range
+# make one piece (or a few), so larger ranges mean fewer pieces, each a few NumPy
+# calls; the rows of a piece still lie close together, and so do their columns.
+_PRODUCT_RANGE_ENTRIES = 1 << 20
 # Padding of a row group: widths are rounded up to 4 steps per power of two (<= 25 %).
 _STEPS_PER_OCTAVE = 4
 # Most bytes of one gathered word: the columns of a row of x are packed into a word
@@ -130,13 +134,13 @@ class CSRMatrix:
     def matmul(self, x):
         """F @ x for x (cols,) or (cols, c), computed and returned in F's precision."""
         x = np.asarray(x, dtype=self.dtype)
-        out = self._product(x.reshape(len(x), -1), self._blocks(cached_any=True), self.dtype)
+        out = self._product(x.reshape(len(x), -1), self._blocks(product=True), self.dtype)
         return out.reshape((self._shape[0],) + x.shape[1:])
 
     def matmul_precise(self, x):
         """F @ x in float64: the stored values multiplied and summed in float64."""
         x = np.asarray(x, dtype=np.float64)
-        out = self._product(x.reshape(len(x), -1), self._blocks(cached_any=True), np.float64)
+        out = self._product(x.reshape(len(x), -1), self._blocks(product=True), np.float64)
         return out.reshape((self._shape[0],) + x.shape[1:])
 
     def row_blocks(self, rows=None):
@@ -149,14 +153,19 @@ class CSRMatrix:
         blocks = self._blocks(None if rows is None else int(rows))
         return [(s, e, _RowBlock(s, pieces)) for s, e, pieces in blocks]
 
-    def _blocks(self, rows=None, *, cached_any=False):
+    def _blocks(self, rows=None, *, product=False):
         """The padded copy, by ranges of ``rows`` rows (default: see ``row_blocks``);
-        ``cached_any``: whatever partition is cached (any serves a whole product)."""
+        ``product``: whatever partition is cached (any serves a whole product), else
+        ranges of about ``_PRODUCT_RANGE_ENTRIES`` entries."""
         cached = getattr(self, "_ell", None)
-        if cached is not None and (cached_any or cached[0] == rows):
+        if cached is not None and (product or cached[0] == rows):
             return cached[1]
         n, nnz = self._shape[0], self.nnz
-        if rows is None:
+        key = "product" if product else rows
+        if product:
+            cuts = np.searchsorted(self.indptr, np.arange(_PRODUCT_RANGE_ENTRIES, nnz,
+                                                          _PRODUCT_RANGE_ENTRIES))
+        elif rows is None:
             cuts = np.r_[np.searchsorted(self.indptr, np.arange(_RANGE_ENTRIES, nnz,
                                                                 _RANGE_ENTRIES)),
                          np.arange(max(8, n // 8), n, max(8, n // 8))]
@@ -166,7 +175,7 @@ class CSRMatrix:
         self._ell = None  # one copy at a time
         blocks = [(int(s), int(e), self._pieces(int(s), int(e)))
                   for s, e in zip(bounds[:-1], bounds[1:])]
-        self._ell = (rows, blocks)
+        self._ell = (key, blocks)
         return blocks
 
     def _pieces(self, s, e):
