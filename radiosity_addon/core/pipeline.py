@@ -670,7 +670,7 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
         noise = disc = total = None  # too large for float64 sums
         stopped = "the corner light is too large to estimate its error"
     return {"total": total, "noise": noise, "discretisation": disc, "target": None,
-            "measure": "field", "levels": 1, "corners_checked": len(pts), "stopped": stopped,
+            "levels": 1, "corners_checked": len(pts), "stopped": stopped,
             "estimate_seconds": time.perf_counter() - start}
 
 
@@ -928,10 +928,11 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             patches, objects, light, settings, geometry, boost, progress, kept)
         costs.append((patches.n, time.perf_counter() - t))
         C, w = written_corners(cols)
-        noise = 0.5 * refine.corner_error(written_corners(ca)[0], written_corners(cb)[0], w, C)
+        # In the accuracy benchmark's field measure, as the one-level estimate.
+        noise = 0.5 * refine.field_error(written_corners(ca)[0], written_corners(cb)[0], w)
         disc = change = None
         if prev is not None:
-            change = refine.corner_error(C, prev["corners"], w)
+            change = refine.field_error(C, prev["corners"], w)
             change = float(np.sqrt(max(change ** 2 - noise ** 2 - prev["noise"] ** 2, 0.0)))
             # What remains after a change d, if each level shrinks the error by q, is
             # d q / (1 - q). q is measured from the last two changes, within [1/4, 3/4]:
@@ -1027,7 +1028,6 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             carried = (variation[prev["parent"]], fresh)
         level += 1
     estimate = {**est, "target": settings.error_target, "time_budget": budget,
-                "measure": "field" if level == 0 and first else "corners",
                 "met": bool(settings.error_target and total <= settings.error_target),
                 "levels": level + 1, "stopped": stopped,
                 "seconds": time.perf_counter() - start, "estimate_seconds": check_seconds,

@@ -83,8 +83,8 @@ def test_gather_near_contact_keeps_the_box_bottom_dark():
     strict=True, reason="met on the first level, whose own estimate is 0.2x the measured "
     "error here (0.17% against 0.89%): its patch-mean check finds nothing"))])
 def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name):
-    """The measured error is against the mean of 4 fine bakes, less that reference's own
-    noise in quadrature (one fine bake's noise is most of the Cornell box's error)."""
+    """The measured error is against the mean of 4 fine bakes (one fine bake's noise is
+    most of the Cornell box's error)."""
     if name == "cornell":
         objects, light = cornell.cornell_box(0.14), pipeline.Light()
     else:
@@ -93,18 +93,15 @@ def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name
     settings = replace(SETTINGS, error_target=0.03)
     out = pipeline.adaptive(patches, meshes, light, settings)
     est = out.estimate
-    R, w, ref_noise = reference(patches, meshes, light, replace(SETTINGS, rays_per_patch=1024),
-                                3 if name == "floor_and_box" else 2)
+    R, w, _ = reference(patches, meshes, light, replace(SETTINGS, rays_per_patch=1024),
+                        3 if name == "floor_and_box" else 2)
     C, _ = pipeline.written_corners(out.colours)
-    if est["levels"] == 1:  # met on the first level, by its own estimate's field measure
-        (V, W), (Rv, _) = vertex_field(C, w, patches, meshes), vertex_field(R, w, patches, meshes)
-        measured = refine.field_error(V, Rv, W)
-        assert est["stopped"].startswith("error target met on the first level")
-    else:
-        measured = np.sqrt(max(refine.corner_error(C, R, w) ** 2 - ref_noise ** 2, 0.0))
+    # The estimate's measure: the field error over the vertex means.
+    (V, W), (Rv, _) = vertex_field(C, w, patches, meshes), vertex_field(R, w, patches, meshes)
+    measured = refine.field_error(V, Rv, W)
     assert est["discretisation"] is not None
     assert est["history"][-1]["estimated_error"] == est["total"]
-    assert measured / 1.5 <= est["total"] <= 1.5 * measured, (est, measured, ref_noise)
+    assert measured / 1.5 <= est["total"] <= 1.5 * measured, (est, measured)
 
 
 def test_settings_refuse_a_target_out_of_range():
