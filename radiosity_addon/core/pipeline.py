@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import backsides, formfactors, probes
+from . import backsides, formfactors, probes, refine
 from . import contact as near_rule
 from .contact import FrameLight, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
@@ -161,6 +161,12 @@ class Light:
 
     lamps: list = field(default_factory=list)
     sky: np.ndarray = None
+
+    @property
+    def world(self):
+        """The sky as one uniform radiance (3,) (a world colour), or None: what the
+        gather's escaping rays take."""
+        return self.sky if self.sky is not None and np.ndim(self.sky) == 1 else None
 
 
 @dataclass(frozen=True)
@@ -466,7 +472,7 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
         return vertex_light
     K = rays or settings.gather_rays
     seed = settings.seed if seed is None else seed
-    world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+    world = light.world
     reflected = np.maximum(solution.reflected, 0.0)
     rule = (near_contact(patches, geometry.caster, light.lamps, reflected, world, rays=K,
                          seed=seed) if near else None)
@@ -511,7 +517,7 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
     irradiance.
     """
     m, K, caster = len(pts), max(_HIT_STRIDE, int(rays)), geometry.caster
-    world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+    world = light.world
     rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K, seed=seed)
     # The gather's table holds float32: a hit not short returns exactly its entry.
     table = reflected.astype(np.float32).astype(np.float64)
@@ -591,15 +597,6 @@ def _corner_scales(patches, objects, vl, domain):
     return w, rho, factor
 
 
-def _field_error(diff_sq, reference, weights):
-    """sqrt(sum w ``diff_sq`` / sum w |reference|^2) (``diff_sq`` (m,), ``reference``
-    (m, 3)): the field error, the accuracy benchmark's headline measure
-    (docs/accuracy.md)."""
-    total = float(np.sum(weights * np.einsum("ij,ij->i", reference, reference)))
-    return float(np.sqrt(max(float(np.sum(weights * diff_sq)), 0.0) / total)) \
-        if total > 0 else 0.0
-
-
 def one_level_estimate(patches, vertex_light, geometry, light, solution, settings,
                        emission_=None, objects=None, *, share=NOISE_SHARE):
     """A bake without refinement's own error estimate (``report["estimated_error"]``),
@@ -646,7 +643,7 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
         K = vl.sources.get("vertex_gather_rays") or settings.gather_rays
         reflected = np.maximum(solution.reflected, 0.0)
         if emission_ is None:
-            world = light.sky if light.sky is not None and np.ndim(light.sky) == 1 else None
+            world = light.world
             rule = near_contact(patches, caster, light.lamps, reflected, world, rays=K,
                                 seed=seed)
             again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
@@ -662,9 +659,9 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
                if disc_sq is not None else
                "one level: the patches' error is not estimated (no patch light given)")
     with np.errstate(invalid="ignore", over="ignore"):
-        noise = np.sqrt(spread) * _field_error(
+        noise = np.sqrt(spread) * refine.squared_field_error(
             np.sum((rho * (first - again)) ** 2, axis=1) / 2.0, rho * first, w)
-        disc = None if disc_sq is None else _field_error(disc_sq, rho * first, w)
+        disc = None if disc_sq is None else refine.squared_field_error(disc_sq, rho * first, w)
         total = float(np.hypot(noise, disc or 0.0))
     if not all(np.isfinite(x) for x in (noise, disc or 0.0, total, float(np.sum(first)))):
         noise = disc = total = None  # too large for float64 sums
@@ -912,7 +909,6 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     seconds the bake spent before (counted against the time budget); ``progress(phase,
     fraction)`` may raise ``Cancelled``.
     """
-    from . import refine
     from .history import level_record
 
     start = time.perf_counter() - spent

@@ -253,7 +253,13 @@ def field_error(a, b, weights):
     """sqrt(sum w |a - b|^2 / sum w |b|^2) over the corners (RGB vectors): the field
     error, the accuracy benchmark's headline measure, in which a one-level bake
     estimates its own error (``pipeline.one_level_estimate``)."""
+    return squared_field_error(np.einsum("ij,ij->i", a - b, a - b), b, weights)
+
+
+def squared_field_error(diff_sq, reference, weights):
+    """``field_error`` from per-corner squared differences ``diff_sq`` (m,), which may
+    be an estimate below zero (a product of two independent changes): sqrt(max(sum w
+    diff_sq, 0) / sum w |reference|^2)."""
     w = np.asarray(weights, dtype=np.float64)
-    d = np.einsum("ij,ij->i", a - b, a - b)
-    total = float(np.sum(w * np.einsum("ij,ij->i", b, b)))
-    return float(np.sqrt(np.sum(w * d) / total)) if total > 0 else 0.0
+    total = float(np.sum(w * np.einsum("ij,ij->i", reference, reference)))
+    return float(np.sqrt(max(float(np.sum(w * diff_sq)), 0.0) / total)) if total > 0 else 0.0
