@@ -283,12 +283,13 @@ class SunRays:
     angular size zero sends every ray of a patch along one line (the patch is flat:
     one cosine); a disc sun's rays take the still bake's directions in its cone (each
     point's fixed offset in the disc, rotated to the sun's direction), so a lone sun
-    gets ``direct_irradiance``'s estimate from the same rays. Rays are traced only
-    where they leave a patch's front.
+    gets ``direct_irradiance``'s estimate from the same rays, over each patch's exposed
+    part (``covers=COVER_REACH``, the still bake's). Rays are traced only where they
+    leave a patch's front.
     """
 
     def __init__(self, patches, caster, samples, seed=0):
-        from .lamps import _light_points
+        from .lamps import COVER_REACH, _light_points, exposure_weights
         from .sampling import RaySampler
 
         n, N = patches.n, max(1, int(samples))
@@ -299,11 +300,16 @@ class SunRays:
         self.template = _light_points(N)
         sampler = RaySampler(patches, N, caster.shift, caster.tri_offset)
         self.origins = np.empty((n, N, 3), np.float32)  # in the caster's coordinates
+        self.weight = np.ones((n, N), np.float32)
         step = max(1, (1 << 18) // N)
         for p0 in range(0, n, step):
             p1 = min(n, p0 + step)
             o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
             self.origins[p0:p1] = o.reshape(p1 - p0, N, 3)
+            if N > 1:
+                self.weight[p0:p1] = exposure_weights(
+                    caster, o, np.repeat(patches.normal[p0:p1], N, axis=0),
+                    COVER_REACH * np.sqrt(patches.area[p0:p1]), N).reshape(p1 - p0, N)
 
     @staticmethod
     def serves(lamp):
@@ -336,7 +342,7 @@ class SunRays:
             idx = facing[k0:k0 + step]
             o = self.origins[idx].reshape(-1, 3)
             hit = caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
-            return (hit == -1).reshape(len(idx), N).mean(axis=1)
+            return ((hit == -1).reshape(len(idx), N) * self.weight[idx]).mean(axis=1)
 
         return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
 
@@ -370,7 +376,7 @@ class SunRays:
                 o = self.origins[idx].reshape(-1, 3)
                 seen = caster.visible_local(o[live], w[live], np.full(len(live), 1e30))
                 contrib[live[seen]] = solid * cos_x[live[seen]]
-            return contrib.reshape(len(idx), N).mean(axis=1)
+            return (contrib.reshape(len(idx), N) * self.weight[idx]).mean(axis=1)
 
         return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
 

@@ -34,6 +34,10 @@ from .sampling import RaySampler, row_spans, tangent_frames
 
 KINDS = ("POINT", "SPOT", "AREA", "SUN")
 SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
+# A patch's point whose normal meets the front of a surface closer than this times the
+# square root of the patch's area is covered (``exposure_weights``): the bake's
+# ``direct_irradiance(covers=COVER_REACH)``.
+COVER_REACH = 1.0
 # Points per batch of patches (each lamp's shadow rays from them): bounded working
 # memory, and batches small enough to share out over the ray caster's threads.
 _BATCH_RAYS = 1 << 15
@@ -138,7 +142,7 @@ class Lamp:
         return self.color * self.power * inv_area * scale
 
 
-def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0, rows=None):
+def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0, rows=None, covers=None):
     """Irradiance (W/m^2) straight from ``lamps`` on each patch, shadows included.
 
     Parameters
@@ -154,6 +158,11 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0, rows=None):
     rows : (n,) bool, optional
         At least these patches (a refined bake's new ones): others between them may be
         computed too, the rest are zero.
+    covers : float, optional
+        Average over the patch's exposed part only: a point whose normal meets the front
+        of a surface closer than ``covers`` times the square root of the patch's area
+        (the floor under a bench standing 1 cm above it) is left out (``exposure_weights``),
+        unless every point of the patch is.
 
     Returns
     -------
@@ -178,11 +187,35 @@ def direct_irradiance(patches, caster, lamps, *, samples=16, seed=0, rows=None):
         p0, p1 = span
         o, _ = sampler.rays(p0, p1, pos_shift[p0:p1])
         nrm = np.repeat(patches.normal[p0:p1], N, axis=0)
-        return _estimate(o, nrm, caster, lamps, light_shift[:, p0:p1], N, local=True)
+        weight = None if covers is None or N == 1 else exposure_weights(
+            caster, o, nrm, covers * np.sqrt(patches.area[p0:p1]), N)
+        return _estimate(o, nrm, caster, lamps, light_shift[:, p0:p1], N, local=True,
+                         point_weight=weight)
 
     for (p0, p1), h in zip(spans, caster.map(batch, spans)):
         H[p0:p1] = h
     return H
+
+
+def exposure_weights(caster, origins, normals, reach, N):
+    """(P N,) weights of consecutive groups of N points (lifted ``origins`` in the
+    caster's coordinates, unit ``normals``), each group's mean 1: 0 where the point's
+    normal meets the front of a surface closer than ``reach`` (P,) of its group.
+
+    The rest of the scene sees a patch where it is exposed: a ray from the room hits the
+    open floor, not the floor under a bench 1 cm above it, which is in the bench's
+    shadow and whose light the room never sees (the gather's near-contact rule takes
+    the light at such hits from the hit point itself). A patch's mean over all its
+    points then makes the whole patch as dark as its covered part for every viewer. A
+    group with every point covered keeps equal weights."""
+    d = np.asarray(normals, dtype=np.float32)
+    prim, dist = caster.hit_local(origins, d)
+    front = np.einsum("ij,ij->i", np.take(caster.tri_normal, prim, axis=0), d) < 0.0
+    covered = (prim >= 0) & front & (dist < np.repeat(reach, N))
+    w = (~covered).reshape(-1, N).astype(np.float64)
+    count = w.sum(axis=1, keepdims=True)
+    w = np.where(count > 0, w * (N / np.maximum(count, 1.0)), 1.0)
+    return w.reshape(-1)
 
 
 def irradiance_at(points, normals, caster, lamps, *, samples=16, seed=0):
@@ -348,7 +381,7 @@ def _lit(lamps):
 
 
 def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origins=None,
-              sparse=False):
+              sparse=False, point_weight=None):
     """(len(x) / N, 3) mean irradiance of consecutive groups of N points ``x``.
 
     ``light_shift`` (lamps, groups, 2) shifts each group's stratified light samples.
@@ -358,7 +391,8 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
     positions component-major, ``origins`` the float32 ones in the caster's coordinates
     (then traced on its threads), when the caller has them. ``sparse`` (N = 1): only the
     lit points, (index (k,), irradiance (k, 3)), a point lit by several lamps once for
-    each.
+    each. ``point_weight`` (len(x),), N > 1: the weights of each group's points (mean
+    1).
     """
     H, parts = (None if sparse else np.zeros((len(x) // N, 3))), []
     template = _light_points(N).T
@@ -396,7 +430,7 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
         value = weight[live] * cos_x[live]
         if N > 1:
             contrib = np.zeros(len(x))
-            contrib[live] = value
+            contrib[live] = value if point_weight is None else value * point_weight[live]
             H += _times(contrib.reshape(-1, N).mean(axis=1), lamp.radiance())
         elif sparse:
             parts.append((live, _times(value, lamp.radiance())))

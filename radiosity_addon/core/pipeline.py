@@ -32,7 +32,7 @@ from .emitters import emitter_irradiance, emitter_irradiance_at
 from .ffcache import cached_form_factors
 from .gather import NearContact, gather_irradiance
 from .history import max_unshot_power
-from .lamps import LitPoints, direct_irradiance, irradiance_at
+from .lamps import COVER_REACH, LitPoints, direct_irradiance, irradiance_at
 from .raycast import RayCaster
 from .solvers import SolveError, choose_method
 from .solvers import solve as solve_system
@@ -221,12 +221,14 @@ def emitter_light(patches, ff, caster, *, samples, seed=0) -> np.ndarray:
 
 
 def emission(patches, ff, caster, light, *, samples, seed=0, emitters=None,
-             lamp_light=None) -> Emission:
+             lamp_light=None, covers=COVER_REACH) -> Emission:
     """The direct light of ``light`` (a ``Light``) and of the emissive patches.
 
     ``samples`` shadow-ray points per patch for the lamps (and the emitters unless
     ``emitters``, their ``emitter_light``, is given: it is the same for every frame;
     ``lamp_light``, the lamps' irradiance over the open parts, may be given likewise).
+    The lamps' light is the mean over each patch's exposed part (``covers``:
+    ``lamps.direct_irradiance``): what the rest of the scene sees of it.
     """
     n = patches.n
     sources = {"emissive_patches": int((patches.emission > 0).any(axis=1).sum())}
@@ -236,7 +238,8 @@ def emission(patches, ff, caster, light, *, samples, seed=0, emitters=None,
     H_lamps = np.zeros((n, 3))
     if light.lamps:
         H_lamps = lamp_light if lamp_light is not None else ff.open_mean(
-            direct_irradiance(patches, caster, light.lamps, samples=samples, seed=seed))
+            direct_irradiance(patches, caster, light.lamps, samples=samples, seed=seed,
+                              covers=covers))
         sources.update(lamps=len(light.lamps), lamp_samples=samples,
                        lamp_kinds=sorted({lp.kind for lp in light.lamps}),
                        lamp_irradiance_max=float(H_lamps.max()))
@@ -839,7 +842,7 @@ def _level(patches, objects, light, settings, geometry, boost, progress, kept=No
         if not light.lamps:
             return np.zeros((patches.n, 3))
         return direct_irradiance(patches, caster, light.lamps, samples=samples,
-                                 seed=settings.seed, rows=rows)
+                                 seed=settings.seed, rows=rows, covers=COVER_REACH)
 
     def emitters_at(rows=None):
         if not patches.emission.any():

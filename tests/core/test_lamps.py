@@ -122,6 +122,38 @@ def test_shadow_and_use_shadow_off():
     assert H[centre].min() > 0
 
 
+def _half_covered(height):
+    """One 1 m floor patch whose x < 0 half lies under a one-sided plate (facing down)
+    ``height`` above it."""
+    plate = ([[-0.5, -0.5, height], [-0.5, 0.5, height], [0.0, 0.5, height],
+              [0.0, -0.5, height]], 1, 1)
+    p = _patches([([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]], 1, 1),
+                  plate])
+    return p, RayCaster(p.vertices, p.triangles)
+
+
+def test_covers_average_over_the_exposed_part():
+    """With ``covers`` a patch's light is the mean over its part not under a surface
+    close in front of it (what the rest of the scene sees), the whole patch's otherwise,
+    and when the cover is farther than ``covers`` patch sizes."""
+    sun = Lamp("SUN", (1, 1, 1), 2.0, direction=(0, 0, -1))
+    p, caster = _half_covered(0.01)
+    whole = direct_irradiance(p, caster, [sun], samples=64)[0, 0]
+    exposed = direct_irradiance(p, caster, [sun], samples=64, covers=1.0)[0, 0]
+    assert whole == pytest.approx(1.0, rel=0.05)
+    assert exposed == pytest.approx(2.0, rel=1e-6)
+    p, caster = _half_covered(2.0)
+    np.testing.assert_array_equal(direct_irradiance(p, caster, [sun], samples=64, covers=1.0),
+                                  direct_irradiance(p, caster, [sun], samples=64))
+    # Every point covered: the plain mean.
+    cover = ([[-0.5, -0.5, 0.01], [-0.5, 0.5, 0.01], [0.5, 0.5, 0.01], [0.5, -0.5, 0.01]], 1, 1)
+    q = _patches([FLOOR, cover])
+    c = RayCaster(q.vertices, q.triangles)
+    lamp = Lamp("POINT", (1, 1, 1), 100.0, (0, 0, 2))
+    np.testing.assert_array_equal(direct_irradiance(q, c, [lamp], samples=16, covers=1.0),
+                                  direct_irradiance(q, c, [lamp], samples=16))
+
+
 def test_back_faces_and_empty_lamp_list(floor):
     p, caster = floor
     below = Lamp("POINT", (1, 1, 1), 100.0, (0, 0, -1))
