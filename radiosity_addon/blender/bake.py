@@ -228,12 +228,10 @@ class BakeJob(Stepped):
             return
         if self.vertex_light is not None and self.settings.indirect_at_vertices:
             self.progress("gather at vertices", 0.0)
-        self.vertex_light = pipeline.vertex_gather(
+        self.vertex_light, self.own_estimate = pipeline.gather_with_estimate(
             self.patches, self.vertex_light, self.geometry, self.light, self.solution,
-            self.settings, self._reporter("gather at vertices"))
-        self.own_estimate = pipeline.one_level_estimate(
-            self.patches, self.vertex_light, self.geometry, self.light, self.solution,
-            self.settings, self.emission, self.scene.objects)
+            self.settings, self.emission, self.scene.objects,
+            self._reporter("gather at vertices"))
         self.colours = pipeline.colours(self.patches, self.scene.objects, self.geometry,
                                         self.system, self.emission, self.solution,
                                         self.vertex_light, self.settings)

@@ -127,7 +127,7 @@ def _secondary(patches, caster, points, patch, S, seed, short, tangent):
         return np.zeros(0, np.int64), (np.zeros((0, 3)), np.zeros(0, np.int64))
     # Rows by np.take: several times faster than fancy indexing of (m, 3) rows.
     bundle = GatherRays(patches, points, np.take(patches.normal, patch, axis=0), caster, S,
-                        seed, tangent=np.take(tangent, patch, axis=0))
+                        seed, tangent=(tangent, patch))
 
     def batch(p0):
         traced = bundle.trace(p0)

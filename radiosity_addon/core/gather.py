@@ -95,37 +95,36 @@ class ShortHits:
 class GatherRays:
     """The rays of a final gather from ``points`` (m, 3) with unit ``normals``, ``rays``
     per point (the module docstring's lattice, shifts and turns), traced by batches of
-    points: ``trace(p0)`` for each of ``starts()``, on the caster's threads. ``tangent``
-    (m, 3, 3), optional: ``sampling.tangent_frames(normals)``, when the caller has them.
+    points: ``trace(p0)`` for each of ``starts()``, on the caster's threads. ``tangent``,
+    optional: ``sampling.tangent_frames(normals)`` when the caller has them, (m, 3, 3) or
+    a pair (frames (n, 3, 3), index (m,)) of the points' frames among n.
 
     Per ray only the shifted elevation varies; the azimuth shift turns each point's
-    frame, so the lattice's cosines and sines are computed once.
+    frame, so the lattice's cosines and sines are computed once. A point's frame and
+    lifted origin are made in its batch (on the caster's threads, from random numbers
+    drawn here for every point: the same rays however the points are batched).
     """
 
     def __init__(self, patches, points, normals, caster, rays, seed, tangent=None):
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-        self.m, self.K, self.caster = len(points), max(1, int(rays)), caster
+        self.points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        self.normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        self.m, self.K, self.caster = len(self.points), max(1, int(rays)), caster
         lattice = padded_points(self.K)[:, 2:]
         self.elevation = lattice[:, 0].astype(np.float32)
         phi = 2.0 * np.pi * lattice[:, 1]
         self.cos_sin = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
         rng = np.random.default_rng(seed)
         self.shift = rng.random(self.m).astype(np.float32)
+        self.turn = 2.0 * np.pi * rng.random(self.m)
         # ``tangent``: the normals' ``tangent_frames`` when the caller has them (one per
         # patch, picked for points on patches, costs far less).
-        self.frames = _turned(tangent_frames(normals) if tangent is None else tangent,
-                              2.0 * np.pi * rng.random(self.m))
+        self.tangent = tangent
         # Per triangle its normal and the rows it shows from the front and from the
         # back; a miss takes the last.
         v = patches.vertices[patches.triangles]
         self.hits = hit_table(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]),
                               patches.tri_patch, patches.n + 1,
                               backsides.back_rows(patches, patches.n))
-        # Origins lifted off the surfaces, in world coordinates (float64: short hits'
-        # points) and in the caster's recentred float32 ones (Embree's).
-        self.world = along(points, caster.offsets(points), normals)
-        self.lifted = (self.world - caster.shift).astype(np.float32)
         # At least two batches per thread, or a small gather runs on one core.
         self.step = max(1, min(_BATCH_RAYS // self.K, -(-self.m // (2 * caster.threads))))
 
@@ -133,21 +132,38 @@ class GatherRays:
         """The first point of each batch."""
         return range(0, self.m, self.step)
 
+    def _frames(self, p0, p1):
+        """The turned frames of points p0..p1-1 (float32)."""
+        t = self.tangent
+        if t is None:
+            t = tangent_frames(self.normals[p0:p1])
+        elif isinstance(t, tuple):
+            t = np.take(t[0], t[1][p0:p1], axis=0)
+        else:
+            t = t[p0:p1]
+        return _turned(t, self.turn[p0:p1])
+
     def trace(self, p0):
         """The rays of the batch starting at point ``p0``, traced on the calling thread:
         (its end p1, directions (P K, 3), origins (P K, 3) (both float32, the caster's
-        coordinates), triangle hit (P K,), row seen (P K,): ``_row_seen``)."""
+        coordinates), triangle hit (P K,), row seen (P K,): ``_row_seen``, the batch's
+        origins in world coordinates (P, 3) float64)."""
         p1 = min(self.m, p0 + self.step)
-        dirs = _directions(self.elevation, self.cos_sin, self.shift[p0:p1], self.frames[p0:p1])
-        origins = np.repeat(self.lifted[p0:p1], self.K, axis=0)
+        dirs = _directions(self.elevation, self.cos_sin, self.shift[p0:p1],
+                           self._frames(p0, p1))
+        # Origins lifted off the surfaces, in world coordinates (float64: short hits'
+        # points) and in the caster's recentred float32 ones (Embree's).
+        x = self.points[p0:p1]
+        world = along(x, self.caster.offsets(x), self.normals[p0:p1])
+        origins = np.repeat((world - self.caster.shift).astype(np.float32), self.K, axis=0)
         prim = self.caster.trace_local(origins, dirs)
-        return p1, dirs, origins, prim, _row_seen(prim, dirs, self.hits)
+        return p1, dirs, origins, prim, _row_seen(prim, dirs, self.hits), world
 
     def short(self, finder, p0, traced):
         """``finder.find`` (a ``ShortHits``) on the batch at ``p0`` (``trace``'s result):
         (index of the ray in the batch, hit point in world coordinates, patch)."""
-        p1, dirs, origins, prim, row = traced
-        return finder.find(prim, row, origins, dirs, self.world[p0:p1], self.K)
+        p1, dirs, origins, prim, row, world = traced
+        return finder.find(prim, row, origins, dirs, world, self.K)
 
 
 def gather_irradiance(points, normals, patches, caster, radiance, world=None, *,

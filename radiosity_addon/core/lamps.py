@@ -302,28 +302,43 @@ def _one_ray(points, lamps, light_shift, pick):
     techniques for direct lighting calculations" (Shirley, Wang, Zimmerman) choose a
     light by its estimated contribution; the noise it adds is the visibility's where
     lamps are shadowed differently, and the guess's error."""
-    count = len(lamps)
-    guess = np.stack([_guess(lamp, points.xt, points.normal) for lamp in lamps])
-    total = guess.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = np.where(total > 0, guess / total, 1.0 / count)
-    p = (1.0 - _UNIFORM_SHARE) * share + _UNIFORM_SHARE / count
-    chosen = np.minimum((np.cumsum(p, axis=0) <= pick).sum(axis=0), count - 1)
+    count, caster = len(lamps), points.caster
+
+    def part(a):
+        # Points a..b-1, on a worker thread: every step is per point (the random numbers
+        # are drawn for all of them), so the batches give the whole set's answer.
+        b = min(points.m, a + _BATCH_RAYS)
+        xt, normal = points.xt[:, a:b], points.normal[a:b]
+        guess = np.stack([_guess(lamp, xt, normal) for lamp in lamps])
+        total = guess.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share = np.where(total > 0, guess / total, 1.0 / count)
+        p = (1.0 - _UNIFORM_SHARE) * share + _UNIFORM_SHARE / count
+        chosen = np.minimum((np.cumsum(p, axis=0) <= pick[a:b]).sum(axis=0), count - 1)
+        index, values = [], []
+        for j, lamp in enumerate(lamps):
+            k = np.flatnonzero(chosen == j)
+            if len(k) == 0:
+                continue
+            u, trig = _uniforms(lamp, light_shift[j, a + k])
+            w, dist, weight, cos_x = _sample(lamp, np.take(xt, k, axis=1),
+                                             np.take(normal, k, axis=0), u, trig)
+            live = np.flatnonzero((weight > 0) & (cos_x > 0))
+            if lamp.cast_shadow and len(live):
+                seen = caster.visible_local(np.take(points.origins, a + k[live], axis=0),
+                                            _rows(w, live) if w.strides[0] else
+                                            np.broadcast_to(w[:1], (len(live), 3)),
+                                            dist[live])
+                live = live[seen]
+            index.append(a + k[live])
+            values.append(_times(weight[live] * cos_x[live] / p[j, k[live]],
+                                 lamp.radiance()))
+        return index, values
+
     index, values = [], []
-    for j, lamp in enumerate(lamps):
-        k = np.flatnonzero(chosen == j)
-        if len(k) == 0:
-            continue
-        u, trig = _uniforms(lamp, light_shift[j, k])
-        w, dist, weight, cos_x = _sample(lamp, np.take(points.xt, k, axis=1),
-                                         np.take(points.normal, k, axis=0), u, trig)
-        live = np.flatnonzero((weight > 0) & (cos_x > 0))
-        if lamp.cast_shadow and len(live):
-            live = live[_visible(points.caster, np.take(points.origins, k[live], axis=0),
-                                 _rows(w, live) if w.strides[0] else w[:len(live)],
-                                 dist[live])]
-        index.append(k[live])
-        values.append(_times(weight[live] * cos_x[live] / p[j, k[live]], lamp.radiance()))
+    for i, v in caster.map(part, range(0, points.m, _BATCH_RAYS)):
+        index += i
+        values += v
     if not index:
         return np.zeros(0, np.int64), np.zeros((0, 3))
     return np.concatenate(index), np.concatenate(values)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 
@@ -627,22 +628,52 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
     vl, start = vertex_light, time.perf_counter()
     if vl is None or (vl.direct is None and vl.indirect is None):
         return None
+    checked = _checked_light(patches, vl, geometry, light, solution, settings, emission_,
+                             share, vl.indirect is not None)
+    return _estimate(patches, vl, settings, objects, checked, time.perf_counter() - start)
+
+
+def gather_with_estimate(patches, vertex_light, geometry, light, solution, settings,
+                         emission_, objects, progress=None):
+    """(``vertex_gather``'s ``VertexLight``, ``one_level_estimate``'s dict), the same
+    as the two one after the other, the estimate's rays traced on a thread of its own
+    while the gather's are: both spend much of their time in NumPy on one core."""
+    vl = vertex_light
+    if vl is None or not settings.indirect_at_vertices:
+        vl = vertex_gather(patches, vl, geometry, light, solution, settings, progress)
+        return vl, one_level_estimate(patches, vl, geometry, light, solution, settings,
+                                      emission_, objects)
+    geometry.caster.commit()  # before two threads trace
+
+    def checked():
+        start = time.perf_counter()
+        return (_checked_light(patches, vl, geometry, light, solution, settings, emission_,
+                               NOISE_SHARE, True), time.perf_counter() - start)
+
+    with ThreadPoolExecutor(max_workers=1) as side:
+        again = side.submit(checked)
+        gathered = vertex_gather(patches, vl, geometry, light, solution, settings, progress)
+        light_again, seconds = again.result()
+    return gathered, _estimate(patches, gathered, settings, objects, light_again, seconds)
+
+
+def _checked_light(patches, vl, geometry, light, solution, settings, emission_, share,
+                   gathered):
+    """``one_level_estimate``'s corners (every ``share``-th of ``vl``'s) and their light
+    evaluated again: (share, again (c, 3), the discretisation's two halves (c, 3) each or
+    None), ``gathered`` whether ``vl`` has (or is to have) gathered light. Only the
+    corners' points and normals and ``vl.sources`` are read."""
     share = max(1, min(share, len(vl.normals) // _CHECKED_CORNERS))
-    w, rho, spread = ((np.ones(len(vl.normals)), np.ones((len(vl.normals), 3)), 1.0)
-                      if objects is None else
-                      _corner_scales(patches, objects, vl, settings.domain))
-    w, rho = w[::share], rho[::share]
     pts, nrms = vl.points[::share], vl.normals[::share]
-    first = sum(h[::share] for h in (vl.direct, vl.indirect) if h is not None)
     seed, caster = settings.seed + 1, geometry.caster
-    again = np.zeros_like(first)
+    again = np.zeros((len(pts), 3))
     if vl.direct is not None:
         N = vl.sources.get("vertex_light_samples") or settings.vertex_samples(
             geometry.form_factors.rays_per_patch)
         again += (irradiance_at(pts, nrms, caster, light.lamps, samples=N, seed=seed)
                   + emitter_irradiance_at(pts, nrms, patches, caster, samples=N, seed=seed))
-    disc_sq = None
-    if vl.indirect is not None:
+    halves = None
+    if gathered:
         K = vl.sources.get("vertex_gather_rays") or settings.gather_rays
         reflected = np.maximum(solution.reflected, 0.0)
         if emission_ is None:
@@ -655,9 +686,24 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
             H, even, odd = _regather(patches, pts, nrms, geometry, light, reflected,
                                      emission_.shadow_rayed, rays=K, seed=seed)
             again += H
-            disc_sq = np.einsum("ij,ij->i", rho * even, rho * odd)
+            halves = (even, odd)
     elif emission_ is not None:
-        disc_sq = np.zeros(len(pts))
+        halves = (np.zeros((len(pts), 3)), np.zeros((len(pts), 3)))
+    return share, again, halves
+
+
+def _estimate(patches, vl, settings, objects, checked, seconds):
+    """``one_level_estimate``'s dict from ``checked`` (``_checked_light``) and the
+    corner light ``vl``; ``seconds`` what the checked light took."""
+    start = time.perf_counter()
+    share, again, halves = checked
+    w, rho, spread = ((np.ones(len(vl.normals)), np.ones((len(vl.normals), 3)), 1.0)
+                      if objects is None else
+                      _corner_scales(patches, objects, vl, settings.domain))
+    w, rho = w[::share], rho[::share]
+    first = sum(h[::share] for h in (vl.direct, vl.indirect) if h is not None)
+    disc_sq = None if halves is None else np.einsum("ij,ij->i", rho * halves[0],
+                                                    rho * halves[1])
     stopped = ("one level: the patches' error estimated from the light at the gather's hits"
                if disc_sq is not None else
                "one level: the patches' error is not estimated (no patch light given)")
@@ -670,8 +716,8 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
         noise = disc = total = None  # too large for float64 sums
         stopped = "the corner light is too large to estimate its error"
     return {"total": total, "noise": noise, "discretisation": disc, "target": None,
-            "levels": 1, "corners_checked": len(pts), "stopped": stopped,
-            "estimate_seconds": time.perf_counter() - start}
+            "levels": 1, "corners_checked": len(again), "stopped": stopped,
+            "estimate_seconds": seconds + time.perf_counter() - start}
 
 
 # -- colours -----------------------------------------------------------------------

@@ -213,6 +213,26 @@ def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
     assert 0 < full["noise"] < est["noise"]  # vertex means average their corners' noise
 
 
+def test_gather_with_estimate_is_the_gather_then_the_estimate():
+    """``pipeline.gather_with_estimate`` traces the estimate's rays beside the gather's:
+    the same corner light and the same estimate as the two one after the other."""
+    patches, meshes = scene(floor_and_box())
+    light = pipeline.Light([LAMP])
+    g = pipeline.form_factors(patches, SETTINGS)
+    em = pipeline.emission(g.patches, g.form_factors, g.caster, light,
+                           samples=SETTINGS.lamp_samples())
+    sol = pipeline.solve(pipeline.system(g.patches, g.form_factors, em), em.Le, SETTINGS)
+    vl = pipeline.vertex_direct(g.patches, meshes, g, light, SETTINGS)
+    gathered = pipeline.vertex_gather(g.patches, vl, g, light, sol, SETTINGS)
+    est = pipeline.one_level_estimate(g.patches, gathered, g, light, sol, SETTINGS, em, meshes)
+    both, both_est = pipeline.gather_with_estimate(g.patches, vl, g, light, sol, SETTINGS, em,
+                                                   meshes)
+    np.testing.assert_array_equal(both.indirect, gathered.indirect)
+    np.testing.assert_array_equal(both.direct, gathered.direct)
+    assert {k: v for k, v in both_est.items() if k != "estimate_seconds"} == {
+        k: v for k, v in est.items() if k != "estimate_seconds"}
+
+
 def test_the_patch_mean_check_gathers_as_the_bake_does():
     """``pipeline._regather`` returns the bake's own gather (same rays, same near-contact
     rule) besides its two estimates of what the patch means cost, which are finite and
