@@ -125,6 +125,10 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
         total = (run.get("estimated_error") or {}).get("total")
         run["estimate_over_measured"] = (total / run[cc.HEADLINE] if total is not None
                                          and run[cc.HEADLINE] > 0 else None)
+        # The measured error holds the reference's own noise, which no bake can see:
+        # against the error net of it too.
+        net = run.get(cc.HEADLINE.replace("err_", "err_net_", 1))
+        run["estimate_over_net"] = (total / net if total is not None and net else None)
     result["targets"] = targets(result["addon"])
     return result
 
@@ -170,8 +174,8 @@ def summary(result):
             f"{ref['noise'].get('off_seam', 0):.4f}",
             "| run | seconds | patches | error | every | seams | interior | per-vertex "
             "relative (earlier headline) | Cycles same error | ratio | estimated (noise, "
-            "patches) | estimated / error |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "patches) | estimated / error | estimated / net error |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def cells(r):
         return " | ".join("-" if r.get(k) is None else f"{r[k]:.4f}" for k in (
@@ -180,16 +184,18 @@ def summary(result):
     def estimate(r):
         e = r.get("estimated_error") or {}
         if e.get("total") is None:
-            return "- | -"
+            return "- | - | -"
         parts = ", ".join("-" if e.get(k) is None else f"{e[k]:.4f}"
                           for k in ("noise", "discretisation"))
         cost = ("" if e.get("estimate_seconds") is None else
                 f", {e['estimate_seconds']:.2f} s")
-        return f"{e['total']:.4f} ({parts}{cost}) | {r['estimate_over_measured']:.2f}"
+        net = r.get("estimate_over_net")
+        return (f"{e['total']:.4f} ({parts}{cost}) | {r['estimate_over_measured']:.2f} | "
+                + ("-" if net is None else f"{net:.2f}"))
 
     for r in result["cycles"]:
         rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {cells(r)} | - | - "
-                    "| - | - |")
+                    "| - | - | - |")
     for r in result["addon"]:
         mark = " (extrapolated)" if r["cycles_extrapolated"] else ""
         rows.append(f"| add-on {r['variant']} | {r['seconds']:.2f} | {r['patches']} | "

@@ -287,8 +287,24 @@ class LitPoints:
             H = np.zeros((self.m, 3))
             H[k] = E
             return H
-        return _estimate(self.x, self.normal, self.caster, lamps, self.shifts(len(lamps)),
-                         self.N, xt=self.xt, origins=self.origins, sparse=sparse)
+        # By batches of points on the caster's threads, each tracing its own shadow rays:
+        # every step is per point (the light samples' shifts are drawn for all), so the
+        # batches give the whole set's answer.
+        N, shifts = self.N, self.shifts(len(lamps))
+        step = max(1, _BATCH_RAYS // N)
+
+        def part(g0):
+            a, b = g0 * N, min(self.m, g0 + step) * N
+            return _estimate(self.x[a:b], self.normal[a:b], self.caster, lamps,
+                             shifts[:, g0:g0 + step], N, xt=self.xt[:, a:b],
+                             origins=self.origins[a:b], sparse=sparse, here=True)
+
+        starts = range(0, self.m, step)
+        parts = list(self.caster.map(part, starts))
+        if not sparse:
+            return np.concatenate(parts)
+        return (np.concatenate([k + g0 for g0, (k, _) in zip(starts, parts)]),
+                np.concatenate([E for _, E in parts]))
 
 
 def _one_ray(points, lamps, light_shift, pick):
@@ -396,7 +412,7 @@ def _lit(lamps):
 
 
 def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origins=None,
-              sparse=False, point_weight=None):
+              sparse=False, point_weight=None, here=False):
     """(len(x) / N, 3) mean irradiance of consecutive groups of N points ``x``.
 
     ``light_shift`` (lamps, groups, 2) shifts each group's stratified light samples.
@@ -404,7 +420,8 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
     off their surfaces, and the shadow rays are traced on the calling thread; else ``x``
     are world positions (float64) traced on the caster's threads. ``xt``: the world
     positions component-major, ``origins`` the float32 ones in the caster's coordinates
-    (then traced on its threads), when the caller has them. ``sparse`` (N = 1): only the
+    (then traced on its threads, or with ``here`` on the calling thread), when the caller
+    has them. ``sparse`` (N = 1): only the
     lit points, (index (k,), irradiance (k, 3)), a point lit by several lamps once for
     each. ``point_weight`` (len(x),), N > 1: the weights of each group's points (mean
     1).
@@ -438,7 +455,8 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
         else:
             seen = _rows(w, live)
         if lamp.cast_shadow and origins is not None:
-            live = live[_visible(caster, np.take(origins, live, axis=0), seen, dist[live])]
+            live = live[_visible(caster, np.take(origins, live, axis=0), seen, dist[live],
+                                 here=here)]
         elif lamp.cast_shadow:
             visible = caster.visible_local if local else caster.visible
             live = live[visible(_rows(x, live), seen, dist[live])]
@@ -457,14 +475,16 @@ def _estimate(x, nrm, caster, lamps, light_shift, N, local=False, xt=None, origi
     return H
 
 
-def _visible(caster, origins, directions, dists):
-    """``caster.visible_local`` on the caster's threads, by batches. One direction for
-    every ray (a broadcast, a sun's) goes to Embree as one (1, 3) row and a sun's
-    unbounded length as one scalar, without per-ray copies."""
+def _visible(caster, origins, directions, dists, here=False):
+    """``caster.visible_local`` on the caster's threads, by batches (``here``: on the
+    calling thread, in one call). One direction for every ray (a broadcast, a sun's)
+    goes to Embree as one (1, 3) row and a sun's unbounded length as one scalar,
+    without per-ray copies."""
     one = directions.strides[0] == 0
     sun = one and np.all(dists == 1e30)
     row = np.asarray(directions[:1], dtype=np.float32)
-    step = max(_BATCH_RAYS, -(-len(dists) // (2 * caster.threads)))
+    step = (max(1, len(dists)) if here else
+            max(_BATCH_RAYS, -(-len(dists) // (2 * caster.threads))))
 
     def batch(k):
         if sun:
@@ -474,6 +494,8 @@ def _visible(caster, origins, directions, dists):
                                     np.broadcast_to(row, (len(dists[k:k + step]), 3)) if one
                                     else directions[k:k + step], dists[k:k + step])
 
+    if here:
+        return batch(0) if len(dists) else np.zeros(0, dtype=bool)
     return np.concatenate(list(caster.map(batch, range(0, len(dists), step))))
 
 
