@@ -27,6 +27,11 @@ Cycles and the add-on) to ``--out``.
 Run: ``make bench-accuracy`` or
 ``python benchmarks/bench_accuracy.py --out out/bench [--scenes a,b] [--cycles-samples 16,64]
 [--saved-cycles]``.
+
+``--ab COMMIT`` times instead the default bake of each scene (any ``compare_cycles``
+scene, no reference needed) with the add-on of ``COMMIT`` (``git archive``, imported
+under another name) and with this tree's, alternating ``--ab-runs`` times in one
+process, and prints the medians, their ratio and the largest difference of the colours.
 """
 
 from __future__ import annotations
@@ -204,6 +209,46 @@ def summary(result):
     return "\n".join(rows)
 
 
+def ab(context, scenes, commit, runs, progress=print):
+    """``--ab``: {scene: {"old", "new" (median seconds), "ratio", "colour_change"}}."""
+    import importlib
+    import subprocess
+    import tempfile
+    import time
+
+    from radiosity_addon.core.settings import BakeSettings
+
+    tmp = tempfile.mkdtemp(prefix="bench_ab_")
+    tar = subprocess.run(["git", "-C", ROOT, "archive", commit, "radiosity_addon"],
+                         capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", tmp], input=tar, check=True)
+    os.rename(os.path.join(tmp, "radiosity_addon"), os.path.join(tmp, "radiosity_addon_ab"))
+    sys.path.insert(0, tmp)
+    sides = {"old": importlib.import_module("radiosity_addon_ab.blender.bake"),
+             "new": importlib.import_module("radiosity_addon.blender.bake")}
+    out = {}
+    for scene in scenes:
+        objects = cc.build_scene(context, scene)
+        settings = cc.configure_addon(context.scene.radiosity, BakeSettings().rays_per_patch)
+        seconds, colours = {"old": [], "new": []}, {}
+        for k in range(runs + 1):  # the first round warms up
+            for name in ("old", "new") if k % 2 == 0 else ("new", "old"):
+                sides[name].clear_stored_form_factors()
+                t = time.perf_counter()
+                sides[name].bake(context, objects, settings)
+                if k:
+                    seconds[name].append(time.perf_counter() - t)
+                colours[name] = cc.read_colours(objects, cc.ADDON_ATTR)
+        med = {name: float(np.median(v)) for name, v in seconds.items()}
+        change = float(np.abs(colours["new"] - colours["old"]).max()
+                       / max(np.abs(colours["old"]).max(), 1e-30))
+        out[scene] = {**med, "ratio": med["new"] / med["old"], "colour_change": change}
+        progress(f"{scene}: default bake at {commit} {med['old']:.3f} s, this tree "
+                 f"{med['new']:.3f} s: new / old {med['new'] / med['old']:.3f} (medians of "
+                 f"{runs}); colours' largest change {change:.1e} of their largest value")
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/bench")
@@ -220,7 +265,16 @@ def main(argv=None):
     parser.add_argument("--calibration", action="store_true",
                         help="allow compare_cycles.py's other scenes with a saved side "
                              "(cornell, sun_room, contact_sun): the estimate's calibration")
+    parser.add_argument("--ab", default="", metavar="COMMIT",
+                        help="time the default bake of --scenes with the add-on of COMMIT "
+                             "against this tree's, alternating, in one process")
+    parser.add_argument("--ab-runs", type=int, default=5)
     args = parser.parse_args(argv)
+    if args.ab:
+        import bpy
+
+        ab(bpy.context, [s for s in args.scenes.split(",") if s], args.ab, args.ab_runs)
+        return 0
     if args.saved_cycles:
         args.cycles_samples = None
     scenes = [s for s in args.scenes.split(",") if s]

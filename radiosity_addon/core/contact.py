@@ -159,9 +159,9 @@ def lamp_light(cp, patches, caster, lamps, *, seed=0):
 
 def emitter_light(cp, patches, caster, *, samples=1, seed=0):
     """(s + q, 3) direct irradiance of the emissive patches at the points of ``cp``."""
-    x, normal = cp.lit(patches)
     if not patches.emission.any():
-        return np.zeros((len(x), 3))
+        return np.zeros((sum(len(b.patch) for b in cp.first.levels()), 3))
+    x, normal = cp.lit(patches)
     return emitter_irradiance_at(x, normal, patches, caster, samples=samples, seed=seed)
 
 
