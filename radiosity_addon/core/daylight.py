@@ -300,7 +300,7 @@ class SunRays:
         self.template = _light_points(N)
         sampler = RaySampler(patches, N, caster.shift, caster.tri_offset)
         self.origins = np.empty((n, N, 3), np.float32)  # in the caster's coordinates
-        self.weight = np.ones((n, N), np.float32)
+        self.weight = np.ones((n, N))
         step = max(1, (1 << 18) // N)
         for p0 in range(0, n, step):
             p1 = min(n, p0 + step)

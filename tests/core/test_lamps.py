@@ -154,6 +154,21 @@ def test_covers_average_over_the_exposed_part():
                                   direct_irradiance(q, c, [lamp], samples=16))
 
 
+@pytest.mark.parametrize("angle", [0.0, 0.1])
+def test_daylight_suns_take_the_exposed_part_as_the_still_bake(angle):
+    """A daylight frame's sun (``daylight.SunRays``) is the still bake's
+    ``direct_irradiance(covers=COVER_REACH)`` on a half-covered patch, point and disc sun."""
+    from radiosity_addon.core.daylight import SunRays
+    from radiosity_addon.core.lamps import COVER_REACH
+
+    p, caster = _half_covered(0.01)
+    sun = Lamp("SUN", (1, 1, 1), 2.0, direction=(0.2, 0.1, -1.0), angle=angle)
+    still = direct_irradiance(p, caster, [sun], samples=64, seed=3, covers=COVER_REACH)
+    np.testing.assert_allclose(SunRays(p, caster, 64, seed=3).irradiance(sun), still,
+                               rtol=0, atol=1e-9)
+    assert still[0, 0] > direct_irradiance(p, caster, [sun], samples=64, seed=3)[0, 0]
+
+
 def test_back_faces_and_empty_lamp_list(floor):
     p, caster = floor
     below = Lamp("POINT", (1, 1, 1), 100.0, (0, 0, -1))
