@@ -230,22 +230,27 @@ def ab(context, scenes, commit, runs, progress=print):
     for scene in scenes:
         objects = cc.build_scene(context, scene)
         settings = cc.configure_addon(context.scene.radiosity, BakeSettings().rays_per_patch)
-        seconds, colours = {"old": [], "new": []}, {}
+        seconds, cpu, colours = {"old": [], "new": []}, {"old": [], "new": []}, {}
         for k in range(runs + 1):  # the first round warms up
             for name in ("old", "new") if k % 2 == 0 else ("new", "old"):
                 sides[name].clear_stored_form_factors()
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 sides[name].bake(context, objects, settings)
                 if k:
                     seconds[name].append(time.perf_counter() - t)
+                    cpu[name].append(time.process_time() - c)
                 colours[name] = cc.read_colours(objects, cc.ADDON_ATTR)
         med = {name: float(np.median(v)) for name, v in seconds.items()}
+        used = {name: float(np.median(v)) for name, v in cpu.items()}
         change = float(np.abs(colours["new"] - colours["old"]).max()
                        / max(np.abs(colours["old"]).max(), 1e-30))
-        out[scene] = {**med, "ratio": med["new"] / med["old"], "colour_change": change}
+        out[scene] = {**med, "ratio": med["new"] / med["old"], "cpu_old": used["old"],
+                      "cpu_new": used["new"], "colour_change": change}
         progress(f"{scene}: default bake at {commit} {med['old']:.3f} s, this tree "
-                 f"{med['new']:.3f} s: new / old {med['new'] / med['old']:.3f} (medians of "
-                 f"{runs}); colours' largest change {change:.1e} of their largest value")
+                 f"{med['new']:.3f} s: new / old {med['new'] / med['old']:.3f}; CPU "
+                 f"{used['old']:.3f} / {used['new']:.3f} s: {used['new'] / used['old']:.3f} "
+                 f"(medians of {runs}); colours' largest change {change:.1e} of their "
+                 "largest value")
     return out
 
 
