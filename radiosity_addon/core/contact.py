@@ -15,10 +15,12 @@ averages many short hits), L_s the radiance seen by ``SECONDARY_RAYS``
 cosine-distributed rays from x (one is enough for the same reason): the mean B1 of
 the patch hit, the sky for a ray that escapes, black on a back side, and at a hit y
 that is itself short L(y), by the same rule, ``BOUNCES`` levels deep; at the last
-level a short hit takes only rho / pi * E_direct. Under a table both its bottom and
-the floor under it then see the gap, not the open room, while in a concave corner
-(where a wall meets the ceiling) the second level's rays leave the corner and bring
-back the light bounced into it.
+level a short hit takes only rho / pi * E_direct. Of the short hits the secondary rays
+find, a share ``KEEP`` is followed, each standing for 1 / KEEP (Russian roulette: the
+same mean); most lie in a gap where every level is short again. Under a table both its
+bottom and the floor under it then see the gap, not the open room, while in a concave
+corner (where a wall meets the ceiling) the second level's rays leave the corner and
+bring back the light bounced into it.
 
 Everything after the rays is linear in the patches' B1, the sky and the direct light at
 the points: ``ContactPoints`` keeps the rays' outcomes and ``FrameLight`` that linear
@@ -45,6 +47,10 @@ SECONDARY_RAYS = 1
 # Levels of short hits that trace secondary rays; below them a short hit takes only
 # its direct light.
 BOUNCES = 2
+# Of the short hits found by the secondary rays, this share is followed, each standing
+# for 1 / KEEP (Russian roulette: the same mean). Most of them are in the gaps under
+# objects, where every level is short again and brings little light.
+KEEP = 0.75
 
 
 @dataclass(frozen=True)
@@ -53,12 +59,14 @@ class Bounce:
     ``column`` (p S,) of their ``secondary`` rays (a patch j < n, n + a sky bin,
     n + NBINS + q the q-th short hit of ``next``, -1 black) and ``next``, the
     ``Bounce`` of those short hits; at the last level ``column`` and ``next`` are None
-    (only the direct light is taken)."""
+    (only the direct light is taken). Below the first level ``keep`` is the share of
+    the short hits followed (``KEEP``)."""
 
     points: np.ndarray
     patch: np.ndarray
     column: np.ndarray = None
     next: "Bounce" = None
+    keep: float = 1.0  # each point stands for 1 / keep short hits (``KEEP``)
 
     def levels(self):
         b = self
@@ -96,10 +104,11 @@ def short_hits(patches, caster, reach=REACH):
 
 
 def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECONDARY_RAYS,
-                   bounces=BOUNCES, seed=0, reach=REACH) -> ContactPoints:
+                   bounces=BOUNCES, seed=0, reach=REACH, keep=KEEP) -> ContactPoints:
     """Trace the ``secondary`` rays of the short hits (``ray``, in increasing order,
     ``points``, ``patch``) of a gather of ``rays`` rays per point, ``bounces`` levels
-    deep, and keep their outcomes."""
+    deep, following a share ``keep`` of the short hits they find, and keep their
+    outcomes."""
     ray, patch = np.asarray(ray), np.asarray(patch)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     S = max(1, int(secondary))
@@ -110,12 +119,29 @@ def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECON
     for level in range(bounces):
         column, inner = _secondary(patches, caster, *levels[-1], S, seed + level, short,
                                    tangent)
+        column, inner = _roulette(column, inner, patches.n, keep,
+                                  np.random.default_rng([seed, level, 1]))
         columns.append(column)
         levels.append(inner)
-    first = Bounce(*levels[-1])
-    for (p, j), column in zip(levels[-2::-1], columns[::-1]):
-        first = Bounce(p, j, column, first)
+    first = Bounce(*levels[-1], keep=keep if bounces else 1.0)
+    for k, ((p, j), column) in enumerate(zip(levels[-2::-1], columns[::-1])):
+        first = Bounce(p, j, column, first, keep if k < bounces - 1 else 1.0)
     return ContactPoints(rays, ray, S, first)
+
+
+def _roulette(column, inner, n, keep, rng):
+    """``_secondary``'s answer with each short hit followed with probability ``keep``:
+    the others' columns black (-1), the followed ones' renumbered."""
+    points, patch = inner
+    if keep >= 1.0 or len(patch) == 0:
+        return column, inner
+    kept = rng.random(len(patch)) < keep
+    index = np.cumsum(kept) - 1
+    short = np.flatnonzero(column >= n + NBINS)
+    k = column[short] - (n + NBINS)
+    column = column.copy()
+    column[short] = np.where(kept[k], n + NBINS + index[k], -1)
+    return column, (points[kept], patch[kept])
 
 
 def _secondary(patches, caster, points, patch, S, seed, short, tangent):
@@ -181,14 +207,14 @@ def radiance(cp, patches, reflected, sky, direct):
     for b, end in zip(levels[::-1], ends[::-1]):
         E = direct[end - len(b.patch):end]
         if b.column is None:
-            L = np.take(rho, b.patch, axis=0) * E / np.pi
+            L = np.take(rho, b.patch, axis=0) * E / (np.pi * b.keep)
             continue
         # By column: the patches' B1, the sky bins, the next level's hits, black last.
         table = np.vstack([B1, sky, L, np.zeros((1, 3))])
         seen = np.take(table, b.column, axis=0)
         if cp.secondary > 1:
             seen = seen.reshape(len(b.patch), cp.secondary, 3).mean(axis=1)
-        L = np.maximum(np.take(rho, b.patch, axis=0) * (E / np.pi + seen), 0.0)
+        L = np.maximum(np.take(rho, b.patch, axis=0) * (E / np.pi + seen), 0.0) / b.keep
     return L
 
 
@@ -291,7 +317,7 @@ def _paths(cp, patches):
         nxt = np.empty(len(inner), np.int64)
         nxt[order] = inner
         corner = corner[parent[nxt]]
-        scale = np.take(up, nxt, axis=0) * np.take(rho, b.next.patch, axis=0)
+        scale = np.take(up, nxt, axis=0) * np.take(rho, b.next.patch, axis=0) / b.next.keep
     # The ends by (corner, column), duplicates summed: a corner's rays often end on one
     # patch.
     corner, column, weight = (np.concatenate(a) for a in zip(*ends))

@@ -88,6 +88,31 @@ def test_one_ray_for_all_lamps_is_unbiased(solved):
         x, n, g.caster, coloured, samples=1, seed=2).mean(axis=0), rtol=0.02)
 
 
+def test_following_a_share_of_the_short_hits_keeps_the_mean(solved):
+    """Russian roulette below the first level (``contact.KEEP``): the radiance at short
+    hits near the box's rim, averaged over seeds, is the one that follows every hit."""
+    patches, _, g, reflected, _ = solved
+    x = np.array([[u, 0.0, 0.0] for u in np.linspace(-0.33, -0.27, 12)])
+    patch = np.full(len(x), int(np.argmin(np.linalg.norm(patches.centroid - [-0.3, 0, 0],
+                                                         axis=1))))
+    ray = np.arange(64 * len(x)) * 8
+
+    def radiance(keep):
+        out = []
+        for seed in range(32):
+            cp = contact.contact_points(patches, g.caster, ray, 8, np.repeat(x, 64, axis=0),
+                                        np.repeat(patch, 64), seed=seed, keep=keep)
+            levels = list(cp.first.levels())
+            assert [b.keep for b in levels] == [1.0] + [keep] * (len(levels) - 1)
+            direct = contact.lamp_light(cp, patches, g.caster, [LAMP], seed=seed)
+            out.append(contact.radiance(cp, patches, reflected, None, direct)[:, 0])
+        out = np.concatenate(out)
+        return out.mean(), out.std() / np.sqrt(len(out))
+
+    (every, e1), (share, e2) = radiance(1.0), radiance(contact.KEEP)
+    assert abs(share - every) < 3.0 * np.hypot(e1, e2), (share, every, e1, e2)
+
+
 def test_no_short_hits_change_nothing(solved):
     patches, _, g, reflected, vl = solved
     near = contact.near_contact(patches, g.caster, [LAMP], reflected, None, rays=32, seed=0,
