@@ -341,11 +341,9 @@ def _one_ray(points, lamps, light_shift, pick):
                                              np.take(normal, k, axis=0), u, trig)
             live = np.flatnonzero((weight > 0) & (cos_x > 0))
             if lamp.cast_shadow and len(live):
-                seen = caster.visible_local(np.take(points.origins, a + k[live], axis=0),
-                                            _rows(w, live) if w.strides[0] else
-                                            np.broadcast_to(w[:1], (len(live), 3)),
-                                            dist[live])
-                live = live[seen]
+                live = live[_visible(caster, np.take(points.origins, a + k[live], axis=0),
+                                     _rows(w, live) if w.strides[0] else w[:len(live)],
+                                     dist[live], here=True)]
             index.append(a + k[live])
             values.append(_times(weight[live] * cos_x[live] / p[j, k[live]],
                                  lamp.radiance()))
