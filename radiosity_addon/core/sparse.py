@@ -11,7 +11,8 @@ for every column (a row of x packed into one word of up to 32 bytes: three float
 columns in 16, three float64 ones in 32) and summing by ``matmul`` is what makes c
 columns cost about 1.5 single columns instead of 25 (a reduction along axis 0 of an
 (nnz, c) array); figures in docs/solvers.md and docs/scale.md. The copy is built on
-the first product and kept (one at a time); the matrix must not be modified after.
+the first product and kept (one at a time), and so are the row sums; the matrix must
+not be modified after.
 Its size, bounded by ``padded_copy_bytes``, is not in ``nbytes``: memory plans add it.
 """
 
@@ -231,7 +232,14 @@ class CSRMatrix:
 
     def row_sums(self):
         """Sums of the rows in float64 (one reduction per row: 3-4x faster than a
-        weighted bincount of the row ids)."""
+        weighted bincount of the row ids); kept, as the padded copy is: every solve
+        of a system on this matrix asks for them."""
+        kept = getattr(self, "_row_sums", None)
+        if kept is None:
+            kept = self._row_sums = self._sum_rows()
+        return kept.copy()
+
+    def _sum_rows(self):
         out = np.zeros(self._shape[0])
         # By ranges of rows, each cast to float64 whole: reduceat's own casting of
         # float32 to a float64 sum runs in small buffers, which is slower.

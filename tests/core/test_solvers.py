@@ -132,6 +132,48 @@ def test_proportional_columns_solved_once():
     assert solve(coloured, "cg").columns_solved == 3
 
 
+def test_column_reduction_keeps_the_pairwise_test_with_its_gram_pre_test():
+    """The Gram matrix only skips pairs that cannot pass: the representatives and
+    scales equal those of testing every pair row by row."""
+    from radiosity_addon.core.solvers import columns
+
+    rng = np.random.default_rng(4)
+    n = 500
+    base = rng.random((n, 3))
+    E = np.column_stack([base[:, 0], 0.3 * base[:, 0], base[:, 1], -2.0 * base[:, 1],
+                         base[:, 0] * (1 + 1e-9 * rng.random(n)), np.zeros(n),
+                         base[:, 2], np.zeros(n), 1e-3 * base[:, 2]])
+    system = RadiositySystem(np.zeros((n, n)), np.tile([0.5, 0.5, 0.5, 0.5, 0.5, 0.5,
+                                                       0.4, 0.4, 0.4], (n, 1)), E, np.ones(n))
+
+    def pairwise(system):
+        c = system.channels
+        power = np.abs(system.E * system.area[:, None]).max(axis=0)
+        reps, S = [], np.zeros((c, c))
+        for cols, _ in system.rho_groups():
+            mine = []
+            for j in sorted(cols, key=lambda j: -power[j]):
+                e = system.E[:, j]
+                for k in mine:
+                    ek = system.E[:, k]
+                    s = (e @ ek) / (ek @ ek) if ek.any() else 0.0
+                    if np.abs(e - s * ek).max() <= columns._PROPORTIONAL * np.abs(e).max():
+                        S[len(reps) - len(mine) + mine.index(k), j] = s
+                        break
+                else:
+                    mine.append(j)
+                    reps.append(j)
+                    S[len(reps) - 1, j] = 1.0
+        return np.array(reps), S[:len(reps)]
+
+    reps, S = columns.reduce_columns(system)
+    want_reps, want_S = pairwise(system)
+    assert list(reps) == list(want_reps) and np.array_equal(S, want_S)
+    # 3 (with 2), 0 (with 1), 4 (1e-9 off), 6 (with 8); the zero columns scale by 0
+    assert sorted(reps) == [0, 3, 4, 6]
+    np.testing.assert_allclose(E[:, reps] @ S, E, rtol=0, atol=1e-12)
+
+
 def test_normalise_rows_reports_and_folds_into_rho():
     system = SOLVER_CASES["row sums 1.02, normalised"][0]()
     assert system.rows_normalised == system.n
