@@ -11,7 +11,8 @@ vertices). Then
   frame evaluation included);
 - ``resolve_seconds``: the median time of ``Relighter.relight`` (the panel's preview)
   after the sun lamp was turned to a new hour (what the panel's hour, date or sun
-  fields do): shadow rays, the sky, a warm-started solve, the corners' light by one
+  fields do): shadow rays, the sky, a solve (started from the frames solved
+  before where they fit), the corners' light by one
   product, the colours written; ``resolve_full_seconds`` the same with the bake's
   shadow rays and tolerance;
 - ``frame_cost``: the bake's first frame against its later ones (``frame_seconds``);

@@ -4,8 +4,8 @@ Form factors are computed (or taken from the disk cache) once, by the ordinary b
 pipeline (``bake.BakeJob`` in ``form_factors`` mode). Then, per frame, the scene is
 moved to that frame with ``scene.frame_set`` (keyframes, drivers and other add-ons
 that move the sun are evaluated) and its lamps and sky are read; only the emission
-side changes, by the still bake's rule (``core.pipeline.emission``). All frames are solved as one block, or one after the other with warm
-starts (``core.daylight``), and stored in one results file (``core.frame_cache``) that
+side changes, by the still bake's rule (``core.pipeline.emission``). All frames are solved as one block, or one after the other, each
+started from the frames solved before where they fit (``core.daylight``), and stored in one results file (``core.frame_cache``) that
 the ``frame_change_post`` handler (``handlers``) plays back.
 
 Attributes written (``A`` the bake's attribute name): ``A`` the radiance (as a bake),
@@ -469,8 +469,7 @@ class DaylightBake(Stepped):
         seconds["store"] = time.perf_counter() - t
         seconds["total"] = time.perf_counter() - self._t0
         if done:
-            _relighters[scene.session_uid] = Relighter(self.solver, self.corners, ds, meta,
-                                                       res.radiance[-1] - patches.emission)
+            _relighters[scene.session_uid] = Relighter(self.solver, self.corners, ds, meta)
         self.report = _report(self.job, ds, self.frames, done, self.failed, res, df, seconds,
                               path, self.notes)
 
@@ -485,15 +484,17 @@ class Relighter:
     # that dragging the hour stays interactive.
     PREVIEW_SAMPLES, PREVIEW_CORNER_SAMPLES, PREVIEW_TOLERANCE = 16, 8, 1e-2
 
-    def __init__(self, solver, corners, ds, meta, reflected):
+    def __init__(self, solver, corners, ds, meta):
         self.solver, self.corners, self.ds, self.meta = solver, corners, ds, meta
-        self._start = reflected  # B1 of the last light solved: the next solve's start
         self.preview = core_daylight.FrameSolver(
             solver.patches, solver.ff, solver.caster, method=solver.method,
             tol=max(solver.tol, self.PREVIEW_TOLERANCE), maxiter=solver.maxiter,
             samples=min(solver.samples, self.PREVIEW_SAMPLES),
             emitter_samples=solver.emitter_samples, seed=solver.seed)
         self.preview._emitters = solver._emitters  # the same every light: reused
+        # The bake's frames and every light relit since, preview or not, are solutions
+        # of the one system: all serve the next relight's start.
+        self.preview.solved = solver.solved
 
     def relight(self, context, preview=True):
         """Re-solve under the lamps and sky of the current state and write the colours;
@@ -509,8 +510,7 @@ class Relighter:
                                 "bake daylight again")
         light = frame_light(context, self.ds, [])
         solver = self.preview if preview else self.solver
-        res = solver.solve([light], "sequential", x0=self._start)
-        self._start = res.radiance[0] - solver.patches.emission
+        res = solver.solve([light], "sequential")
         elements, _ = frame_elements(scene, self.corners, res, [light], self.ds.lux_range,
                                      self.PREVIEW_CORNER_SAMPLES if preview else None)
         with handlers.suspended():

@@ -15,8 +15,8 @@ sun for a disc sun (Blender's default, 0.526 degrees). The irradiance is the one
 ``lamps.direct_irradiance`` estimates from the same points and samples.
 
 Frames are solved either as one block (all frames' columns in one system: one
-factorisation or one sweep serves them all) or one after the other, each warm-started
-from the previous frame's radiance. Each column is scaled to unit max |E A| before the
+factorisation or one sweep serves them all) or one after the other, each started from
+the lights solved before it where they fit its emission (``SolvedLights``). Each column is scaled to unit max |E A| before the
 solve (B is linear in E), so the relative tolerance means the same for a dim evening
 frame as for noon.
 
@@ -45,6 +45,10 @@ LUMINOUS_EFFICACY = 683.0
 # every frame.
 _SUN_POINTS_MAX = 1 << 24
 LUMA = np.array([0.2126, 0.7152, 0.0722])
+# Solved lights kept for the starts of later solves (``SolvedLights``): at most this
+# many, in at most this many bytes (float32 E and B1).
+_KEEP_SOLVED = 16
+_KEEP_SOLVED_BYTES = 1 << 26
 
 
 @dataclass
@@ -148,6 +152,7 @@ class FrameSolver:
         self.emitter_samples = samples if emitter_samples is None else emitter_samples
         self._emitters = None
         self._sun_rays = None
+        self.solved = SolvedLights(patches.rho, patches.area)
 
     def emission(self, light) -> pipeline.Emission:
         """The direct light of ``light`` (a ``pipeline.Light``), as the still bake's."""
@@ -172,16 +177,17 @@ class FrameSolver:
         sources["lamp_irradiance_max"] = float(lamps.max())
         return replace(em, lamps=lamps, sources=sources)
 
-    def solve(self, lights, mode="block", *, skip_failed=False, x0=None,
+    def solve(self, lights, mode="block", *, skip_failed=False,
               progress=None) -> SolvedFrames:
-        """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential" (warm-started).
+        """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential".
 
+        Every light solved is kept in ``solved``; in sequential mode each frame starts
+        from the combination of the lights solved before that fits its emission best,
+        when that fits better than the start from the emission (``SolvedLights``).
         With ``skip_failed`` a frame whose light cannot be computed (an exception from
         the lamps or the sky) is left out and reported in ``failed``; the others are solved.
-        ``x0`` (n, 3), sequential only: the first frame's start (e.g. B1 of a frame
-        solved before, when relighting). ``progress(fraction)`` is called after each
-        frame's light and each solver iteration; it may raise ``Cancelled``, which
-        stops the solve.
+        ``progress(fraction)`` is called after each frame's light and each solver
+        iteration; it may raise ``Cancelled``, which stops the solve.
         """
         say = progress or (lambda fraction: None)
         if mode not in ("block", "sequential"):
@@ -207,16 +213,24 @@ class FrameSolver:
             B, res = self._solve(np.concatenate(E, axis=1), None, lambda: say(0.75))
             seconds["block_solve"] = time.perf_counter() - t
             radiance = B.reshape(self.patches.n, len(E), 3).transpose(1, 0, 2)
+            self.solved.cold(res)
+            for e, b in zip(E, radiance):
+                self.solved.add(e, b)
             solves.append(_summary(res))
             histories.append(res.history)
         else:
-            radiance, prev = [], x0
+            radiance = []
             for k, e in enumerate(E):
                 t = time.perf_counter()
-                prev, res = self._solve(e, prev, lambda k=k: say(0.5 + 0.5 * k / len(E)))
+                x0 = self.solved.start(e)
+                B, res = self._solve(e, x0, lambda k=k: say(0.5 + 0.5 * k / len(E)))
                 seconds["solve"].append(time.perf_counter() - t)
-                radiance.append(prev)
-                solves.append(_summary(res))
+                if x0 is None:
+                    self.solved.cold(res)
+                self.solved.add(e, B)
+                radiance.append(B)
+                solves.append({**_summary(res), "start": "emission" if x0 is None
+                               else "solved lights"})
                 histories.append(res.history)
             radiance = np.array(radiance).reshape(len(E), self.patches.n, 3)
         direct = np.array([em.direct for em in emissions]).reshape(radiance.shape)
@@ -273,6 +287,92 @@ class FrameSolver:
         out = np.asarray(self.ff.matmul(flat), dtype=np.float64)
         indirect = np.pi * out.reshape(n, F, 3).transpose(1, 0, 2)
         return np.where(rho > 0, H, direct + indirect)
+
+
+class SolvedLights:
+    """Emissions E and solutions B1 (G B1 = E) of lights solved on one system, and
+    the start they give a new E.
+
+    Since G B_i = E_i, the start x0 = sum c_i B_i has the residual E - sum c_i E_i,
+    known without a product; c minimises it in the norm of the stopping test (area
+    weighted), per column over the columns of every kept light that share its
+    reflectivity (normal equations: one small Gram matrix per reflectivity, kept). A
+    moving sun's patch of light is rarely in the span of the kept lights, so the
+    start is taken only when its residual, relative to the largest |E A|, is below
+    that of a start from E (``E - G E``, as recorded by the first iteration of the
+    solves started from E); otherwise ``start`` returns None (from E, which also lets
+    proportional columns be solved once). The kept lights are the last
+    ``_KEEP_SOLVED`` (fewer above ``_KEEP_SOLVED_BYTES``), in float32.
+    """
+
+    def __init__(self, rho, area):
+        self.area = np.asarray(area, dtype=np.float64)
+        rho = np.asarray(rho, dtype=np.float64).reshape(len(self.area), -1)
+        groups = {}
+        for c in range(rho.shape[1]):
+            groups.setdefault(rho[:, c].tobytes(), []).append(c)
+        self.groups = list(groups.values())  # channels that share one reflectivity
+        self.keep = max(1, min(_KEEP_SOLVED,
+                               _KEEP_SOLVED_BYTES // max(1, 8 * rho.size)))
+        n = len(self.area)
+        # Per group: the kept E and B1 columns side by side (n, lights x channels).
+        self.E = [np.zeros((n, 0), np.float32) for _ in self.groups]
+        self.B = [np.zeros((n, 0), np.float32) for _ in self.groups]
+        self._gram = None
+        self.cold_ratio = None
+
+    def __len__(self):
+        return self.E[0].shape[1] // len(self.groups[0])
+
+    def add(self, E, B):
+        """Keep the emission E (n, c) and its solution B1 (n, c)."""
+        E, B = np.asarray(E), np.asarray(B)
+        for g, cols in enumerate(self.groups):
+            drop = max(0, self.E[g].shape[1] + len(cols) - self.keep * len(cols))
+            self.E[g] = np.concatenate([self.E[g][:, drop:], E[:, cols]], axis=1,
+                                       dtype=np.float32)
+            self.B[g] = np.concatenate([self.B[g][:, drop:], B[:, cols]], axis=1,
+                                       dtype=np.float32)
+        self._gram = None
+
+    def cold(self, result):
+        """Record the first residual of a solve started from E (``result`` of a
+        ``FrameSolver`` column-scaled solve: relative to the largest |E A| already)."""
+        first = result.history[0]["max_rA"] if result.history else 0.0
+        if first > 0:  # 0: a dark light, no measure of the start
+            self.cold_ratio = first if self.cold_ratio is None else min(self.cold_ratio,
+                                                                        first)
+
+    def projection(self, E):
+        """(x0, ratio): the combination of the kept solutions that fits ``E`` (n, c)
+        best, and max over columns of max |r A| / max |E A| of its residual r."""
+        E = np.asarray(E, dtype=np.float64)
+        x0, ratio = np.zeros_like(E), 0.0
+        if not len(self):
+            return x0, np.inf
+        w = self.area[:, None]
+        if self._gram is None:
+            self._gram = []
+            for M in self.E:
+                WM = (w * M).astype(np.float64)
+                self._gram.append(WM.T @ WM)
+        for M, Bk, gram, cols in zip(self.E, self.B, self._gram, self.groups):
+            e = E[:, cols]
+            rhs = M.T.astype(np.float64) @ (w * w * e)
+            c, *_ = np.linalg.lstsq(gram, rhs, rcond=None)
+            x0[:, cols] = Bk @ c
+            top = np.abs(w * e).max(axis=0)
+            r = np.abs(w * (e - M @ c)).max(axis=0)
+            ratio = max(ratio, float(np.max(np.divide(r, top, out=np.zeros_like(r),
+                                                      where=top > 0))))
+        return x0, ratio
+
+    def start(self, E):
+        """The start for ``E`` (n, c) from the kept lights, or None (start from E)."""
+        if self.cold_ratio is None or not len(self) or not np.any(E):
+            return None
+        x0, ratio = self.projection(E)
+        return x0 if ratio < self.cold_ratio else None
 
 
 class SunRays:

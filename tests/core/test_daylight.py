@@ -79,6 +79,61 @@ def test_block_and_sequential_solves_agree(room):
     assert seq.solves[2]["iterations"] <= seq.solves[0]["iterations"]
 
 
+def test_a_light_in_the_span_of_solved_lights_starts_from_them(room):
+    """The projected start: a light that is a combination of lights solved before
+    starts from their solutions (its residual known without a product), converges in
+    fewer iterations than from its emission, to the same solution."""
+    patches, caster, ff = room
+    overcast = sky.cie_overcast(30.0)
+    mixed = pipeline.Light([_sun(30.0, strength=50.0)], sky=2.0 * overcast)
+    solver = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6)
+    res = solver.solve([pipeline.Light([_sun(30.0)]), pipeline.Light(sky=overcast), mixed],
+                       mode="sequential")
+    assert [sv["start"] for sv in res.solves] == ["emission", "emission", "solved lights"]
+    alone = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6).solve(
+        [mixed], mode="sequential")
+    assert alone.solves[0]["start"] == "emission"
+    assert res.solves[2]["iterations"] < alone.solves[0]["iterations"]
+    np.testing.assert_allclose(res.radiance[2], alone.radiance[0], rtol=0,
+                               atol=1e-5 * alone.radiance[0].max())
+    # The start's residual is that of the fit: here (the same sun's rays) nearly 0.
+    E = solver.emission(mixed).rhs(patches.rho)
+    x0, ratio = solver.solved.projection(E)
+    assert ratio < 1e-6 * solver.solved.cold_ratio
+    np.testing.assert_allclose(x0, alone.radiance[0] - patches.emission, rtol=0,
+                               atol=1e-5 * alone.radiance[0].max())
+
+
+def test_a_moving_sun_starts_from_its_emission(room):
+    """A sun patch that moved is not in the span of the frames before: the frame
+    starts from its emission, as it would alone, and needs no more iterations."""
+    patches, caster, ff = room
+    lights = [pipeline.Light([_sun(e, azimuth_deg=a)]) for e, a in ((40.0, 150.0),
+                                                                    (25.0, 210.0))]
+    solver = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6)
+    res = solver.solve(lights, mode="sequential")
+    x0, ratio = solver.solved.projection(solver.emission(lights[1]).rhs(patches.rho))
+    alone = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6).solve(
+        lights[1:], mode="sequential")
+    assert res.solves[1]["start"] == "emission"
+    assert res.solves[1]["iterations"] == alone.solves[0]["iterations"]
+    np.testing.assert_array_equal(res.radiance[1], alone.radiance[0])
+
+
+def test_solved_lights_keep_the_last_ones_by_reflectivity():
+    rng = np.random.default_rng(2)
+    n = 50
+    grey = daylight.SolvedLights(np.full((n, 3), 0.5), np.ones(n))
+    assert grey.groups == [[0, 1, 2]]
+    coloured = daylight.SolvedLights(np.tile([0.5, 0.4, 0.5], (n, 1)), np.ones(n))
+    assert coloured.groups == [[0, 2], [1]]
+    for k in range(daylight._KEEP_SOLVED + 3):
+        coloured.add(np.full((n, 3), k + 1.0), rng.random((n, 3)))
+    assert len(coloured) == daylight._KEEP_SOLVED
+    assert coloured.E[1][0, 0] == 4.0 and coloured.E[0].shape == (n, 2 * daylight._KEEP_SOLVED)
+    assert coloured.start(np.ones((n, 3))) is None  # no solve from E measured yet
+
+
 def test_non_uniform_sky_needs_escape_directions(room):
     patches, caster, ff = room
     bare = formfactors.FormFactors(ff.matrix, ff.sky, ff.rays_per_patch)
