@@ -314,26 +314,19 @@ class SolvedLights:
         self.groups = list(groups.values())  # channels that share one reflectivity
         self.keep = max(1, min(_KEEP_SOLVED,
                                _KEEP_SOLVED_BYTES // max(1, 8 * rho.size)))
-        n = len(self.area)
-        # Per group: the kept E and B1 columns side by side (n, lights x channels).
-        self.E = [np.zeros((n, 0), np.float32) for _ in self.groups]
-        self.B = [np.zeros((n, 0), np.float32) for _ in self.groups]
-        self._gram = None
+        self._E, self._B = [], []  # per light kept: (n, c) float32
+        self._stacked = None  # per group: its columns of every light, and their Gram
         self.cold_ratio = None
 
     def __len__(self):
-        return self.E[0].shape[1] // len(self.groups[0])
+        return len(self._E)
 
     def add(self, E, B):
         """Keep the emission E (n, c) and its solution B1 (n, c)."""
-        E, B = np.asarray(E), np.asarray(B)
-        for g, cols in enumerate(self.groups):
-            drop = max(0, self.E[g].shape[1] + len(cols) - self.keep * len(cols))
-            self.E[g] = np.concatenate([self.E[g][:, drop:], E[:, cols]], axis=1,
-                                       dtype=np.float32)
-            self.B[g] = np.concatenate([self.B[g][:, drop:], B[:, cols]], axis=1,
-                                       dtype=np.float32)
-        self._gram = None
+        self._E.append(np.asarray(E, dtype=np.float32))
+        self._B.append(np.asarray(B, dtype=np.float32))
+        del self._E[:-self.keep], self._B[:-self.keep]
+        self._stacked = None
 
     def cold(self, result):
         """Record the first residual of a solve started from E (``result`` of a
@@ -351,12 +344,14 @@ class SolvedLights:
         if not len(self):
             return x0, np.inf
         w = self.area[:, None]
-        if self._gram is None:
-            self._gram = []
-            for M in self.E:
+        if self._stacked is None:
+            self._stacked = []
+            for cols in self.groups:
+                M = np.concatenate([e[:, cols] for e in self._E], axis=1)
                 WM = (w * M).astype(np.float64)
-                self._gram.append(WM.T @ WM)
-        for M, Bk, gram, cols in zip(self.E, self.B, self._gram, self.groups):
+                self._stacked.append((M, np.concatenate([b[:, cols] for b in self._B],
+                                                        axis=1), WM.T @ WM, cols))
+        for M, Bk, gram, cols in self._stacked:
             e = E[:, cols]
             rhs = M.T.astype(np.float64) @ (w * w * e)
             c, *_ = np.linalg.lstsq(gram, rhs, rcond=None)

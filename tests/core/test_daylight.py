@@ -127,11 +127,15 @@ def test_solved_lights_keep_the_last_ones_by_reflectivity():
     assert grey.groups == [[0, 1, 2]]
     coloured = daylight.SolvedLights(np.tile([0.5, 0.4, 0.5], (n, 1)), np.ones(n))
     assert coloured.groups == [[0, 2], [1]]
-    for k in range(daylight._KEEP_SOLVED + 3):
-        coloured.add(np.full((n, 3), k + 1.0), rng.random((n, 3)))
+    E = rng.random((daylight._KEEP_SOLVED + 3, n, 3))
+    for e in E:
+        coloured.add(e, e)
     assert len(coloured) == daylight._KEEP_SOLVED
-    assert coloured.E[1][0, 0] == 4.0 and coloured.E[0].shape == (n, 2 * daylight._KEEP_SOLVED)
-    assert coloured.start(np.ones((n, 3))) is None  # no solve from E measured yet
+    assert coloured.start(E[-1]) is None  # no solve from E measured yet
+    x0, ratio = coloured.projection(E[-1])  # kept: fitted exactly
+    assert ratio < 1e-5 and np.allclose(x0, E[-1], atol=1e-5)
+    x0, ratio = coloured.projection(E[0])  # dropped: random light, not in the span
+    assert ratio > 0.1
 
 
 def test_non_uniform_sky_needs_escape_directions(room):
