@@ -49,6 +49,11 @@ LUMA = np.array([0.2126, 0.7152, 0.0722])
 # many, in at most this many bytes (float32 E and B1).
 _KEEP_SOLVED = 16
 _KEEP_SOLVED_BYTES = 1 << 26
+# A start from them is taken while its residual (max |r A|) is below this many times
+# that of a start from E: its residual is the few patches a moved patch of sun
+# uncovers, which CG removes in about one step (G is about I there), while E - G E is
+# the smooth first bounce everywhere.
+_START_MARGIN = 2.0
 
 
 @dataclass
@@ -299,8 +304,8 @@ class SolvedLights:
     reflectivity (normal equations: one small Gram matrix per reflectivity, kept). A
     moving sun's patch of light is rarely in the span of the kept lights, so the
     start is taken only when its residual, relative to the largest |E A|, is below
-    that of a start from E (``E - G E``, as recorded by the first iteration of the
-    solves started from E); otherwise ``start`` returns None (from E, which also lets
+    ``_START_MARGIN`` times that of a start from E (``E - G E``, the smallest recorded
+    by the first iteration of the solves started from E); otherwise ``start`` returns None (from E, which also lets
     proportional columns be solved once). The kept lights are the last
     ``_KEEP_SOLVED`` (fewer above ``_KEEP_SOLVED_BYTES``), in float32.
     """
@@ -367,7 +372,7 @@ class SolvedLights:
         if self.cold_ratio is None or not len(self) or not np.any(E):
             return None
         x0, ratio = self.projection(E)
-        return x0 if ratio < self.cold_ratio else None
+        return x0 if ratio < _START_MARGIN * self.cold_ratio else None
 
 
 class SunRays:
