@@ -16,7 +16,7 @@ sun for a disc sun (Blender's default, 0.526 degrees). The irradiance is the one
 
 Frames are solved either as one block (all frames' columns in one system: one
 factorisation or one sweep serves them all) or one after the other, each started from
-the lights solved before it where they fit its emission (``SolvedLights``). Each column is scaled to unit max |E A| before the
+its emission plus the interreflected light of a frame solved before (``SolvedLights``). Each column is scaled to unit max |E A| before the
 solve (B is linear in E), so the relative tolerance means the same for a dim evening
 frame as for noon.
 
@@ -49,11 +49,6 @@ LUMA = np.array([0.2126, 0.7152, 0.0722])
 # many, in at most this many bytes (float32 E and B1).
 _KEEP_SOLVED = 16
 _KEEP_SOLVED_BYTES = 1 << 26
-# A start from them is taken while its residual (max |r A|) is below this many times
-# that of a start from E: its residual is the few patches a moved patch of sun
-# uncovers, which CG removes in about one step (G is about I there), while E - G E is
-# the smooth first bounce everywhere.
-_START_MARGIN = 2.0
 
 
 @dataclass
@@ -157,7 +152,7 @@ class FrameSolver:
         self.emitter_samples = samples if emitter_samples is None else emitter_samples
         self._emitters = None
         self._sun_rays = None
-        self.solved = SolvedLights(patches.rho, patches.area)
+        self.solved = SolvedLights(patches.area)
 
     def emission(self, light) -> pipeline.Emission:
         """The direct light of ``light`` (a ``pipeline.Light``), as the still bake's."""
@@ -187,8 +182,8 @@ class FrameSolver:
         """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential".
 
         Every light solved is kept in ``solved``; in sequential mode each frame starts
-        from the combination of the lights solved before that fits its emission best,
-        when that fits better than the start from the emission (``SolvedLights``).
+        from its emission plus the interreflected light of the kept light that fits it
+        best (``SolvedLights``).
         With ``skip_failed`` a frame whose light cannot be computed (an exception from
         the lamps or the sky) is left out and reported in ``failed``; the others are solved.
         ``progress(fraction)`` is called after each frame's light and each solver
@@ -218,7 +213,6 @@ class FrameSolver:
             B, res = self._solve(np.concatenate(E, axis=1), None, lambda: say(0.75))
             seconds["block_solve"] = time.perf_counter() - t
             radiance = B.reshape(self.patches.n, len(E), 3).transpose(1, 0, 2)
-            self.solved.cold(res)
             for e, b in zip(E, radiance):
                 self.solved.add(e, b)
             solves.append(_summary(res))
@@ -230,8 +224,6 @@ class FrameSolver:
                 x0 = self.solved.start(e)
                 B, res = self._solve(e, x0, lambda k=k: say(0.5 + 0.5 * k / len(E)))
                 seconds["solve"].append(time.perf_counter() - t)
-                if x0 is None:
-                    self.solved.cold(res)
                 self.solved.add(e, B)
                 radiance.append(B)
                 solves.append({**_summary(res), "start": "emission" if x0 is None
@@ -298,81 +290,64 @@ class SolvedLights:
     """Emissions E and solutions B1 (G B1 = E) of lights solved on one system, and
     the start they give a new E.
 
-    Since G B_i = E_i, the start x0 = sum c_i B_i has the residual E - sum c_i E_i,
-    known without a product; c minimises it in the norm of the stopping test (area
-    weighted), per column over the columns of every kept light that share its
-    reflectivity (normal equations: one small Gram matrix per reflectivity, kept). A
-    moving sun's patch of light is rarely in the span of the kept lights, so the
-    start is taken only when its residual, relative to the largest |E A|, is below
-    ``_START_MARGIN`` times that of a start from E (``E - G E``, the smallest recorded
-    by the first iteration of the solves started from E); otherwise ``start`` returns None (from E, which also lets
-    proportional columns be solved once). The kept lights are the last
-    ``_KEEP_SOLVED`` (fewer above ``_KEEP_SOLVED_BYTES``), in float32.
+    The start is x0 = E + c (B1_k - E_k): the new light's own emission plus the
+    interreflected part of the kept light k, scaled per column by the ratio of the
+    two emissions' powers (sum A E), k the kept light whose scaled emission fits E
+    best (area-weighted, least squares). Since G B1_k = E_k, its residual is
+    (I - G)(E - c E_k) = rho F (E - c E_k): the first bounce of what the fit misses,
+    where a start from E leaves rho F E. A moved patch of sun is in the miss, but
+    only its bounce (small and smooth) is in the residual. ``start`` returns None (a
+    start from E) when no kept light fits better than nothing. The kept lights are
+    the last ``_KEEP_SOLVED`` (fewer above ``_KEEP_SOLVED_BYTES``), in float32.
     """
 
-    def __init__(self, rho, area):
+    def __init__(self, area, channels=3):
         self.area = np.asarray(area, dtype=np.float64)
-        rho = np.asarray(rho, dtype=np.float64).reshape(len(self.area), -1)
-        groups = {}
-        for c in range(rho.shape[1]):
-            groups.setdefault(rho[:, c].tobytes(), []).append(c)
-        self.groups = list(groups.values())  # channels that share one reflectivity
         self.keep = max(1, min(_KEEP_SOLVED,
-                               _KEEP_SOLVED_BYTES // max(1, 8 * rho.size)))
-        self._E, self._B = [], []  # per light kept: (n, c) float32
-        self._stacked = None  # per group: its columns of every light, and their Gram
-        self.cold_ratio = None
+                               _KEEP_SOLVED_BYTES // max(1, 8 * len(self.area) * channels)))
+        # Per light kept: E and B1 (n, c) float32, its power A E and |A E|^2 per column.
+        self._E, self._B, self._power, self._norm = [], [], [], []
 
     def __len__(self):
         return len(self._E)
 
     def add(self, E, B):
         """Keep the emission E (n, c) and its solution B1 (n, c)."""
-        self._E.append(np.asarray(E, dtype=np.float32))
-        self._B.append(np.asarray(B, dtype=np.float32))
-        del self._E[:-self.keep], self._B[:-self.keep]
-        self._stacked = None
-
-    def cold(self, result):
-        """Record the first residual of a solve started from E (``result`` of a
-        ``FrameSolver`` column-scaled solve: relative to the largest |E A| already)."""
-        first = result.history[0]["max_rA"] if result.history else 0.0
-        if first > 0:  # 0: a dark light, no measure of the start
-            self.cold_ratio = first if self.cold_ratio is None else min(self.cold_ratio,
-                                                                        first)
-
-    def projection(self, E):
-        """(x0, ratio): the combination of the kept solutions that fits ``E`` (n, c)
-        best, and max over columns of max |r A| / max |E A| of its residual r."""
         E = np.asarray(E, dtype=np.float64)
-        x0, ratio = np.zeros_like(E), 0.0
-        if not len(self):
-            return x0, np.inf
-        w = self.area[:, None]
-        if self._stacked is None:
-            self._stacked = []
-            for cols in self.groups:
-                M = np.concatenate([e[:, cols] for e in self._E], axis=1)
-                WM = (w * M).astype(np.float64)
-                self._stacked.append((M, np.concatenate([b[:, cols] for b in self._B],
-                                                        axis=1), WM.T @ WM, cols))
-        for M, Bk, gram, cols in self._stacked:
-            e = E[:, cols]
-            rhs = M.T.astype(np.float64) @ (w * w * e)
-            c, *_ = np.linalg.lstsq(gram, rhs, rcond=None)
-            x0[:, cols] = Bk @ c
-            top = np.abs(w * e).max(axis=0)
-            r = np.abs(w * (e - M @ c)).max(axis=0)
-            ratio = max(ratio, float(np.max(np.divide(r, top, out=np.zeros_like(r),
-                                                      where=top > 0))))
-        return x0, ratio
+        self._E.append(E.astype(np.float32))
+        self._B.append(np.asarray(B, dtype=np.float32))
+        self._power.append(self.area @ E)
+        self._norm.append(np.sum((self.area[:, None] * E) ** 2, axis=0))
+        for kept in (self._E, self._B, self._power, self._norm):
+            del kept[:-self.keep]
+
+    def fit(self, E):
+        """(k, c, miss): the kept light k whose emission, scaled by c (c,) per column,
+        fits ``E`` (n, c) best, and the fit's area-weighted squared miss relative to
+        E's own; (None, None, inf) with nothing kept."""
+        E = np.asarray(E, dtype=np.float64)
+        AE = self.area[:, None] * E
+        own = np.sum(AE * AE)
+        best = (None, None, np.inf)
+        if not own > 0:
+            return best
+        power, weighted = self.area @ E, (self.area[:, None] * AE).astype(np.float32)
+        for k, (Ek, pk, nk) in enumerate(zip(self._E, self._power, self._norm)):
+            c = np.divide(power, pk, out=np.zeros(len(pk)), where=pk != 0)
+            # |A (E - c E_k)|^2 expanded: one float32 pass over E_k (a choice, not a
+            # result: its rounding does not matter).
+            cross = np.einsum("ij,ij->j", weighted, Ek).astype(np.float64)
+            miss = max(0.0, float(own - 2 * c @ cross + (c * c) @ nk)) / own
+            if miss < best[2]:
+                best = (k, c, miss)
+        return best
 
     def start(self, E):
         """The start for ``E`` (n, c) from the kept lights, or None (start from E)."""
-        if self.cold_ratio is None or not len(self) or not np.any(E):
+        k, c, miss = self.fit(E)
+        if k is None or not miss < 1.0:
             return None
-        x0, ratio = self.projection(E)
-        return x0 if ratio < _START_MARGIN * self.cold_ratio else None
+        return E + c * (self._B[k].astype(np.float64) - self._E[k])
 
 
 class SunRays:

@@ -79,63 +79,76 @@ def test_block_and_sequential_solves_agree(room):
     assert seq.solves[2]["iterations"] <= seq.solves[0]["iterations"]
 
 
-def test_a_light_in_the_span_of_solved_lights_starts_from_them(room):
-    """The projected start: a light that is a combination of lights solved before
-    starts from their solutions (its residual known without a product), converges in
-    fewer iterations than from its emission, to the same solution."""
+def test_a_scaled_light_starts_from_the_solved_one(room):
+    """The start E + c (B1_k - E_k): for a light that is a solved one at half the
+    strength it is that light's solution halved, so CG has nothing left to do; the
+    solution is the one a solve from E finds."""
     patches, caster, ff = room
     overcast = sky.cie_overcast(30.0)
-    mixed = pipeline.Light([_sun(30.0, strength=50.0)], sky=2.0 * overcast)
+    full = pipeline.Light([_sun(30.0, strength=100.0)], sky=overcast)
+    half = pipeline.Light([_sun(30.0, strength=50.0)], sky=0.5 * overcast)
     solver = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6)
-    res = solver.solve([pipeline.Light([_sun(30.0)]), pipeline.Light(sky=overcast), mixed],
-                       mode="sequential")
-    assert [sv["start"] for sv in res.solves] == ["emission", "emission", "solved lights"]
+    res = solver.solve([full, half], mode="sequential")
+    assert [sv["start"] for sv in res.solves] == ["emission", "solved lights"]
     alone = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6).solve(
-        [mixed], mode="sequential")
-    assert alone.solves[0]["start"] == "emission"
-    assert res.solves[2]["iterations"] < alone.solves[0]["iterations"]
-    np.testing.assert_allclose(res.radiance[2], alone.radiance[0], rtol=0,
-                               atol=1e-5 * alone.radiance[0].max())
-    # The start's residual is that of the fit: here (the same sun's rays) nearly 0.
-    E = solver.emission(mixed).rhs(patches.rho)
-    x0, ratio = solver.solved.projection(E)
-    assert ratio < 1e-6 * solver.solved.cold_ratio
-    np.testing.assert_allclose(x0, alone.radiance[0] - patches.emission, rtol=0,
+        [half], mode="sequential")
+    assert alone.solves[0]["start"] == "emission" and alone.solves[0]["iterations"] > 2
+    assert res.solves[1]["iterations"] <= 1
+    np.testing.assert_allclose(res.radiance[1], alone.radiance[0], rtol=0,
                                atol=1e-5 * alone.radiance[0].max())
 
 
-def test_a_moving_sun_starts_from_its_emission(room):
-    """A sun patch that moved is not in the span of the frames before: the frame
-    starts from its emission, as it would alone, and needs no more iterations."""
+def test_a_moving_sun_starts_from_the_frame_before(room):
+    """Frames of a moving sun start from their emission plus the interreflected
+    light of the frame that fits best: fewer iterations than from E, same solution."""
     patches, caster, ff = room
-    lights = [pipeline.Light([_sun(e, azimuth_deg=a)]) for e, a in ((40.0, 150.0),
-                                                                    (25.0, 210.0))]
+    lights = [pipeline.Light([_sun(e, azimuth_deg=a)], sky=sky.cie_clear(
+        -_sun(e, azimuth_deg=a).direction, 20.0)) for e, a in ((30.0, 150.0), (33.0, 160.0),
+                                                               (35.0, 170.0))]
     solver = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6)
     res = solver.solve(lights, mode="sequential")
-    x0, ratio = solver.solved.projection(solver.emission(lights[1]).rhs(patches.rho))
-    alone = daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6).solve(
-        lights[1:], mode="sequential")
-    assert res.solves[1]["start"] == "emission"
-    assert res.solves[1]["iterations"] == alone.solves[0]["iterations"]
-    np.testing.assert_array_equal(res.radiance[1], alone.radiance[0])
+    cold = [daylight.FrameSolver(patches, ff, caster, method="cg", tol=1e-6).solve(
+        [lt], mode="sequential") for lt in lights]
+    assert [sv["start"] for sv in res.solves] == ["emission"] + ["solved lights"] * 2
+    for k in (1, 2):
+        assert res.solves[k]["iterations"] < cold[k].solves[0]["iterations"]
+        np.testing.assert_allclose(res.radiance[k], cold[k].radiance[0], rtol=0,
+                                   atol=1e-5 * cold[k].radiance[0].max())
 
 
-def test_solved_lights_keep_the_last_ones_by_reflectivity():
+def test_solved_lights_start_has_the_bounce_of_the_miss_as_residual():
+    """x0 = E + c (B1_k - E_k) has the residual rho F (E - c E_k), with k the kept
+    light that fits best and c the ratio of the powers; the last ones are kept."""
+    from radiosity_addon.core.system import RadiositySystem
+
     rng = np.random.default_rng(2)
-    n = 50
-    grey = daylight.SolvedLights(np.full((n, 3), 0.5), np.ones(n))
-    assert grey.groups == [[0, 1, 2]]
-    coloured = daylight.SolvedLights(np.tile([0.5, 0.4, 0.5], (n, 1)), np.ones(n))
-    assert coloured.groups == [[0, 2], [1]]
-    E = rng.random((daylight._KEEP_SOLVED + 3, n, 3))
-    for e in E:
-        coloured.add(e, e)
-    assert len(coloured) == daylight._KEEP_SOLVED
-    assert coloured.start(E[-1]) is None  # no solve from E measured yet
-    x0, ratio = coloured.projection(E[-1])  # kept: fitted exactly
-    assert ratio < 1e-5 and np.allclose(x0, E[-1], atol=1e-5)
-    x0, ratio = coloured.projection(E[0])  # dropped: random light, not in the span
-    assert ratio > 0.1
+    n = 60
+    F = rng.random((n, n))
+    F *= 0.9 / F.sum(axis=1, keepdims=True)
+    rho = rng.uniform(0.2, 0.8, (n, 3))
+    area = rng.uniform(0.5, 1.5, n)
+    G = [np.eye(n) - rho[:, c, None] * F for c in range(3)]
+
+    def solved(E):
+        return np.stack([np.linalg.solve(G[c], E[:, c]) for c in range(3)], axis=1)
+
+    kept = daylight.SolvedLights(area)
+    assert kept.start(np.ones((n, 3))) is None  # nothing kept
+    lights = rng.random((daylight._KEEP_SOLVED + 3, n, 3))
+    for E in lights:
+        kept.add(E, solved(E))
+    assert len(kept) == daylight._KEEP_SOLVED
+    E = 2.0 * lights[-2] + 0.01 * rng.random((n, 3))
+    k, c, miss = kept.fit(E)
+    assert k == daylight._KEEP_SOLVED - 2 and miss < 1e-3
+    np.testing.assert_allclose(c, (area @ E) / (area @ lights[-2]))
+    x0 = kept.start(E)
+    system = RadiositySystem(F, rho, E, area)
+    np.testing.assert_allclose(system.residual(x0), rho * (F @ (E - c * lights[-2])),
+                               atol=1e-5)
+    dark = np.zeros((n, 3))  # no power: every c is 0, no fit beats nothing
+    dark[0], dark[1] = area[1], -area[0]
+    assert kept.fit(dark)[2] == 1.0 and kept.start(dark) is None
 
 
 def test_non_uniform_sky_needs_escape_directions(room):
