@@ -11,10 +11,11 @@ vertices). Then
   frame evaluation included);
 - ``resolve_seconds``: the median time of ``Relighter.relight`` (the panel's preview)
   after the sun lamp was turned to a new hour (what the panel's hour, date or sun
-  fields do): shadow rays, the sky, a solve (started from the frames solved
-  before where they fit), the corners' light by one
-  product, the colours written; ``resolve_full_seconds`` the same with the bake's
-  shadow rays and tolerance;
+  fields do): shadow rays, the sky, a solve (started from the interreflected light
+  of the solved light that fits best), the corners' light by one product, the
+  colours written; ``resolve_full_seconds`` the same with the bake's
+  shadow rays and tolerance; ``resolve_iterations`` the solver's iterations of each
+  (preview, full) pair, ``solve_iterations`` those of the bake's solves;
 - ``frame_cost``: the bake's first frame against its later ones (``frame_seconds``);
   ``frame_emission_seconds`` each frame's direct light (the sun's shadow rays, the sky).
 
@@ -89,11 +90,13 @@ def main(argv=None):
 
     relight = daylight.relighter(scene)
     sun.animation_data_clear()  # the panel turns the lamp itself
-    resolve, full = [], []
+    resolve, full, iterations = [], [], []
     for hour in np.linspace(10.0, 16.0, args.hours):
         daylight.turn_sun(sun, LATITUDE, LONGITUDE, DATE, float(hour), utc_offset=UTC_OFFSET)
-        resolve.append(relight.relight(bpy.context)["seconds"])
-        full.append(relight.relight(bpy.context, preview=False)["seconds"])
+        done = [relight.relight(bpy.context), relight.relight(bpy.context, preview=False)]
+        resolve.append(done[0]["seconds"])
+        full.append(done[1]["seconds"])
+        iterations.append([d["iterations"] for d in done])
 
     out = {
         "patches": report["patches"],
@@ -108,6 +111,8 @@ def main(argv=None):
         "resolve_seconds": float(np.median(resolve)),
         "resolve_max_seconds": float(np.max(resolve)),
         "resolve_full_seconds": float(np.median(full)),
+        "resolve_iterations": iterations,
+        "solve_iterations": [sv["iterations"] for sv in report["solves"]],
         "frame_cost": report["frame_seconds"],
         "frame_emission_seconds": [e["emission_seconds"] for e in report["per_frame"]],
         "seconds": report["seconds"],

@@ -4,9 +4,10 @@ Form factors are computed (or taken from the disk cache) once, by the ordinary b
 pipeline (``bake.BakeJob`` in ``form_factors`` mode). Then, per frame, the scene is
 moved to that frame with ``scene.frame_set`` (keyframes, drivers and other add-ons
 that move the sun are evaluated) and its lamps and sky are read; only the emission
-side changes, by the still bake's rule (``core.pipeline.emission``). All frames are solved as one block, or one after the other, each
-started from the frames solved before where they fit (``core.daylight``), and stored in one results file (``core.frame_cache``) that
-the ``frame_change_post`` handler (``handlers``) plays back.
+side changes, by the still bake's rule (``core.pipeline.emission``). All frames are
+solved as one block, or one after the other, each started from a frame solved before
+(``core.daylight``), and stored in one results file (``core.frame_cache``) that the
+``frame_change_post`` handler (``handlers``) plays back.
 
 Attributes written (``A`` the bake's attribute name): ``A`` the radiance (as a bake),
 ``A_lux`` the illuminance in lux (in R, G and B), ``A_lux_fc`` its false colour, and,
@@ -498,7 +499,8 @@ class Relighter:
 
     def relight(self, context, preview=True):
         """Re-solve under the lamps and sky of the current state and write the colours;
-        return {"seconds", "lux"}. ``preview``: with ``PREVIEW_*`` shadow rays and
+        return {"seconds", "lux", "iterations", "start"} (the solver's iterations and
+        where it started: "emission" or "solved lights", ``core.daylight.SolvedLights``). ``preview``: with ``PREVIEW_*`` shadow rays and
         tolerance (else the bake's). Raises ``BakeError`` if the objects changed."""
         t = time.perf_counter()
         scene = context.scene
@@ -516,7 +518,8 @@ class Relighter:
         with handlers.suspended():
             handlers.write_domain(scene, self.meta, {suffix: elements[suffix][0]
                                                      for _, suffix in handlers.PER_FRAME})
-        return {"seconds": time.perf_counter() - t, "lux": res.lux[0]}
+        return {"seconds": time.perf_counter() - t, "lux": res.lux[0],
+                "iterations": res.solves[0]["iterations"], "start": res.solves[0]["start"]}
 
 
 _relighters = {}  # scene's session_uid -> Relighter of its last daylight bake
