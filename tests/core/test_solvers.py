@@ -127,6 +127,13 @@ def test_proportional_columns_solved_once():
     direct = METHODS["direct"](RadiositySystem(F.astype(np.float32), 0.7, E, area)).B
     assert np.allclose(res.B, direct, rtol=1e-4, atol=1e-9)
     assert solve(grey, "cg", reduce=False).columns_solved == 3
+    # A start in the proportions of E keeps the reduction; another does not.
+    start = 0.5 * direct
+    warm = solve(grey, "cg", x0=start)
+    assert warm.columns_solved == 1 and "3 columns solved as 1" in warm.message
+    assert np.allclose(warm.B, direct, rtol=1e-4, atol=1e-9)
+    start[:, 1] *= 1.1
+    assert solve(grey, "cg", x0=start).columns_solved == 3
     coloured = RadiositySystem(F.astype(np.float32),
                                np.broadcast_to([0.7, 0.6, 0.5], E.shape), E, area)
     assert solve(coloured, "cg").columns_solved == 3

@@ -2,9 +2,9 @@
 
 Within a group of columns sharing one rho vector, B is linear in E, so a column
 E_j = s E_k has B_j = s B_k. Grey albedos with one light colour (or frames that only
-scale a light) thus cost one column. Representatives are taken in decreasing
-max |E A|, so |s| <= 1 and the scaled columns meet any tolerance their representative
-meets, in both tolerance modes.
+scale a light) thus cost one column, from a start in the same proportions too.
+Representatives are taken in decreasing max |E A|, so |s| <= 1 and the scaled columns
+meet any tolerance their representative meets, in both tolerance modes.
 """
 
 from __future__ import annotations
@@ -42,6 +42,13 @@ def reduce_columns(system):
                 reps.append(j)
                 S[len(reps) - 1, j] = 1.0
     return np.array(reps), S[:len(reps)]
+
+
+def follows(x, reps, S):
+    """Whether the columns of ``x`` (n, c) are those of ``x[:, reps]`` scaled by ``S``,
+    as ``reduce_columns`` found the columns of E to be (a start for the reduced solve)."""
+    x = np.asarray(x, dtype=np.float64).reshape(-1, S.shape[1])
+    return bool(np.abs(x[:, reps] @ S - x).max() <= _PROPORTIONAL * np.abs(x).max())
 
 
 def _maybe_proportional(E):

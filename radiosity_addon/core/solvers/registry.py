@@ -22,7 +22,7 @@ import numpy as np
 from .auto import choose_method
 from .base import (BREAKDOWN, CONVERGED, DIVERGED, STAGNATED, Monitor, SolveResult,
                    check_solvable)
-from .columns import reduce_columns
+from .columns import follows, reduce_columns
 
 #: name -> Method, in the order of the methods' numbers.
 METHODS = {}
@@ -97,9 +97,9 @@ def solve(system, method="auto", *, tol=1e-6, tol_mode="relative", maxiter=None,
         Method that takes over from the best iterate if this one diverges, breaks down
         or stagnates; ``"default"``: the method's own, None: none.
     reduce : bool
-        With no ``x0``, columns proportional to another column with the same
-        reflectivity are not iterated but scaled from it; ``result.columns_solved``
-        tells how many were.
+        Columns proportional to another column with the same reflectivity are not
+        iterated but scaled from it (with an ``x0`` only if its columns are in the
+        same proportions); ``result.columns_solved`` tells how many were.
     **options
         The method's own options (e.g. ``w`` of SOR, ``block`` of Gauss-Seidel).
     """
@@ -114,12 +114,15 @@ def solve(system, method="auto", *, tol=1e-6, tol_mode="relative", maxiter=None,
     kw = dict(tol=tol, tol_mode=tol_mode, maxiter=maxiter, callback=callback,
               fallback=fallback, options=options)
     reps, S = reduce_columns(system)
-    if not reduce or x0 is not None or len(reps) == system.channels:
+    if (not reduce or len(reps) == system.channels
+            or (x0 is not None and not follows(x0, reps, S))):
         result = _run(chosen, system, x0=x0, reference=reference, **kw)
     else:
         if reference is not None:
             reference = np.asarray(reference)[:, reps]
-        result = _run(chosen, system.subsystem(reps), x0=None, reference=reference, **kw)
+        result = _run(chosen, system.subsystem(reps),
+                      x0=None if x0 is None else np.asarray(x0)[:, reps],
+                      reference=reference, **kw)
         result.B = result.B @ S
         result.message += f" ({system.channels} columns solved as {len(reps)})"
     if reason is not None:
