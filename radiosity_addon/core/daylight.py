@@ -295,10 +295,12 @@ class SolvedLights:
     two emissions' powers (sum A E), k the kept light whose scaled emission fits E
     best (area-weighted, least squares). Since G B1_k = E_k, its residual is
     (I - G)(E - c E_k) = rho F (E - c E_k): the first bounce of what the fit misses,
-    where a start from E leaves rho F E. A moved patch of sun is in the miss, but
-    only its bounce (small and smooth) is in the residual. ``start`` returns None (a
-    start from E) when no kept light fits better than nothing. The kept lights are
-    the last ``_KEEP_SOLVED`` (fewer above ``_KEEP_SOLVED_BYTES``), in float32.
+    where a start from E leaves rho F E. A moved patch of sun is in the miss twice
+    (where it is and where it was), so the miss itself may exceed E, but the bounce
+    of the two, of equal power, largely cancels away from them: the start is taken
+    whenever a kept light has power where E has. ``start`` returns None (a start
+    from E) otherwise. The kept lights are the last ``_KEEP_SOLVED`` (fewer above
+    ``_KEEP_SOLVED_BYTES``), in float32.
     """
 
     def __init__(self, area, channels=3):
@@ -324,7 +326,7 @@ class SolvedLights:
     def fit(self, E):
         """(k, c, miss): the kept light k whose emission, scaled by c (c,) per column,
         fits ``E`` (n, c) best, and the fit's area-weighted squared miss relative to
-        E's own; (None, None, inf) with nothing kept."""
+        E's own; (None, None, inf) with nothing kept or E zero."""
         E = np.asarray(E, dtype=np.float64)
         AE = self.area[:, None] * E
         own = np.sum(AE * AE)
@@ -344,8 +346,8 @@ class SolvedLights:
 
     def start(self, E):
         """The start for ``E`` (n, c) from the kept lights, or None (start from E)."""
-        k, c, miss = self.fit(E)
-        if k is None or not miss < 1.0:
+        k, c, _ = self.fit(E)
+        if k is None or not np.all(c[np.any(E != 0, axis=0)] != 0):
             return None
         return E + c * (self._B[k].astype(np.float64) - self._E[k])
 

@@ -66,3 +66,25 @@ def test_frames_carry_the_light_at_the_vertices(room, tmp_path):
     scene.frame_set(1)
     scene.frame_set(2)
     assert _rms(colour_values(floor), still) > 0.02
+
+
+def test_sequential_frames_and_a_relight_equal_the_still_bake(room, tmp_path):
+    """Frames solved one after the other start from the frame before
+    (``core.daylight.SolvedLights``), and a relight under a stored frame's sun from
+    that frame: both are still the still bake of their sun and sky."""
+    scene, objects = room
+    scene.frame_set(3)
+    bake(bpy.context, objects, scene.radiosity)
+    still = {ob.name: colour_values(ob) for ob in objects}
+    ds = daylight.DaylightSettings(sky="WORLD", daylight_factor=False, solve_mode="sequential",
+                                   results_path=str(tmp_path / "seq.npz"))
+    report = daylight.bake_daylight(bpy.context, objects, scene.radiosity, ds)
+    assert [f["solve"]["start"] for f in report["per_frame"]] == [
+        "emission", "solved lights", "solved lights"]
+    scene.frame_set(3)
+    for ob in objects:
+        assert _rms(colour_values(ob), still[ob.name]) < 1e-3, ob.name
+    out = daylight.relighter(scene).relight(bpy.context, preview=False)
+    assert out["start"] == "solved lights" and out["iterations"] <= 1
+    for ob in objects:
+        assert _rms(colour_values(ob), still[ob.name]) < 1e-3, ob.name

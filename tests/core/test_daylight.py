@@ -146,9 +146,10 @@ def test_solved_lights_start_has_the_bounce_of_the_miss_as_residual():
     system = RadiositySystem(F, rho, E, area)
     np.testing.assert_allclose(system.residual(x0), rho * (F @ (E - c * lights[-2])),
                                atol=1e-5)
-    dark = np.zeros((n, 3))  # no power: every c is 0, no fit beats nothing
+    dark = np.zeros((n, 3))  # no power: every c is 0, nothing to start from
     dark[0], dark[1] = area[1], -area[0]
     assert kept.fit(dark)[2] == 1.0 and kept.start(dark) is None
+    assert kept.start(np.zeros((n, 3))) is None
 
 
 def test_non_uniform_sky_needs_escape_directions(room):
