@@ -500,8 +500,9 @@ class Relighter:
     def relight(self, context, preview=True):
         """Re-solve under the lamps and sky of the current state and write the colours;
         return {"seconds", "lux", "iterations", "start"} (the solver's iterations and
-        where it started: "emission" or "solved lights", ``core.daylight.SolvedLights``). ``preview``: with ``PREVIEW_*`` shadow rays and
-        tolerance (else the bake's). Raises ``BakeError`` if the objects changed."""
+        where it started: "emission" or "solved lights", ``core.daylight.SolvedLights``).
+        ``preview``: with ``PREVIEW_*`` shadow rays and tolerance (else the bake's).
+        Raises ``BakeError`` if the objects changed."""
         t = time.perf_counter()
         scene = context.scene
         for name, _, count in self.meta["elements"]:

@@ -16,9 +16,9 @@ sun for a disc sun (Blender's default, 0.526 degrees). The irradiance is the one
 
 Frames are solved either as one block (all frames' columns in one system: one
 factorisation or one sweep serves them all) or one after the other, each started from
-its emission plus the interreflected light of a frame solved before (``SolvedLights``). Each column is scaled to unit max |E A| before the
-solve (B is linear in E), so the relative tolerance means the same for a dim evening
-frame as for noon.
+its emission plus the interreflected light of a frame solved before (``SolvedLights``).
+Each column is scaled to unit max |E A| before the solve (B is linear in E), so the
+relative tolerance means the same for a dim evening frame as for noon.
 
 Photometry: illuminance (lux) = 683 lm/W x the Rec. 709 luminance of the RGB irradiance
 (Blender's convention: a watt is a watt at 555 nm). Daylight factor = interior
