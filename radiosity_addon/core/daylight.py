@@ -15,10 +15,10 @@ sun for a disc sun (Blender's default, 0.526 degrees). The irradiance is the one
 ``lamps.direct_irradiance`` estimates from the same points and samples.
 
 Frames are solved either as one block (all frames' columns in one system: one
-factorisation or one sweep serves them all) or one after the other, each warm-started
-from the previous frame's radiance. Each column is scaled to unit max |E A| before the
-solve (B is linear in E), so the relative tolerance means the same for a dim evening
-frame as for noon.
+factorisation or one sweep serves them all) or one after the other, each started from
+its emission plus the interreflected light of a frame solved before (``SolvedLights``).
+Each column is scaled to unit max |E A| before the solve (B is linear in E), so the
+relative tolerance means the same for a dim evening frame as for noon.
 
 Photometry: illuminance (lux) = 683 lm/W x the Rec. 709 luminance of the RGB irradiance
 (Blender's convention: a watt is a watt at 555 nm). Daylight factor = interior
@@ -45,6 +45,10 @@ LUMINOUS_EFFICACY = 683.0
 # every frame.
 _SUN_POINTS_MAX = 1 << 24
 LUMA = np.array([0.2126, 0.7152, 0.0722])
+# Solved lights kept for the starts of later solves (``SolvedLights``): at most this
+# many, in at most this many bytes (float32 E and B1).
+_KEEP_SOLVED = 16
+_KEEP_SOLVED_BYTES = 1 << 26
 
 
 @dataclass
@@ -148,6 +152,7 @@ class FrameSolver:
         self.emitter_samples = samples if emitter_samples is None else emitter_samples
         self._emitters = None
         self._sun_rays = None
+        self.solved = SolvedLights(patches.area)
 
     def emission(self, light) -> pipeline.Emission:
         """The direct light of ``light`` (a ``pipeline.Light``), as the still bake's."""
@@ -172,16 +177,17 @@ class FrameSolver:
         sources["lamp_irradiance_max"] = float(lamps.max())
         return replace(em, lamps=lamps, sources=sources)
 
-    def solve(self, lights, mode="block", *, skip_failed=False, x0=None,
+    def solve(self, lights, mode="block", *, skip_failed=False,
               progress=None) -> SolvedFrames:
-        """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential" (warm-started).
+        """Solve every ``pipeline.Light`` in ``lights``; ``mode`` "block" or "sequential".
 
+        Every light solved is kept in ``solved``; in sequential mode each frame starts
+        from its emission plus the interreflected light of the kept light that fits it
+        best (``SolvedLights``).
         With ``skip_failed`` a frame whose light cannot be computed (an exception from
         the lamps or the sky) is left out and reported in ``failed``; the others are solved.
-        ``x0`` (n, 3), sequential only: the first frame's start (e.g. B1 of a frame
-        solved before, when relighting). ``progress(fraction)`` is called after each
-        frame's light and each solver iteration; it may raise ``Cancelled``, which
-        stops the solve.
+        ``progress(fraction)`` is called after each frame's light and each solver
+        iteration; it may raise ``Cancelled``, which stops the solve.
         """
         say = progress or (lambda fraction: None)
         if mode not in ("block", "sequential"):
@@ -207,16 +213,21 @@ class FrameSolver:
             B, res = self._solve(np.concatenate(E, axis=1), None, lambda: say(0.75))
             seconds["block_solve"] = time.perf_counter() - t
             radiance = B.reshape(self.patches.n, len(E), 3).transpose(1, 0, 2)
+            for e, b in zip(E, radiance):
+                self.solved.add(e, b)
             solves.append(_summary(res))
             histories.append(res.history)
         else:
-            radiance, prev = [], x0
+            radiance = []
             for k, e in enumerate(E):
                 t = time.perf_counter()
-                prev, res = self._solve(e, prev, lambda k=k: say(0.5 + 0.5 * k / len(E)))
+                x0 = self.solved.start(e)
+                B, res = self._solve(e, x0, lambda k=k: say(0.5 + 0.5 * k / len(E)))
                 seconds["solve"].append(time.perf_counter() - t)
-                radiance.append(prev)
-                solves.append(_summary(res))
+                self.solved.add(e, B)
+                radiance.append(B)
+                solves.append({**_summary(res), "start": "emission" if x0 is None
+                               else "solved lights"})
                 histories.append(res.history)
             radiance = np.array(radiance).reshape(len(E), self.patches.n, 3)
         direct = np.array([em.direct for em in emissions]).reshape(radiance.shape)
@@ -273,6 +284,72 @@ class FrameSolver:
         out = np.asarray(self.ff.matmul(flat), dtype=np.float64)
         indirect = np.pi * out.reshape(n, F, 3).transpose(1, 0, 2)
         return np.where(rho > 0, H, direct + indirect)
+
+
+class SolvedLights:
+    """Emissions E and solutions B1 (G B1 = E) of lights solved on one system, and
+    the start they give a new E.
+
+    The start is x0 = E + c (B1_k - E_k): the new light's own emission plus the
+    interreflected part of the kept light k, scaled per column by the ratio of the
+    two emissions' powers (sum A E), k the kept light whose scaled emission fits E
+    best (area-weighted, least squares). Since G B1_k = E_k, its residual is
+    (I - G)(E - c E_k) = rho F (E - c E_k): the first bounce of what the fit misses,
+    where a start from E leaves rho F E. A moved patch of sun is in the miss twice
+    (where it is and where it was), so the miss itself may exceed E, but the bounce
+    of the two, of equal power, largely cancels away from them: the start is taken
+    whenever a kept light has power where E has. ``start`` returns None (a start
+    from E) otherwise. The kept lights are the last ``_KEEP_SOLVED`` (fewer above
+    ``_KEEP_SOLVED_BYTES``), in float32.
+    """
+
+    def __init__(self, area, channels=3):
+        self.area = np.asarray(area, dtype=np.float64)
+        self.keep = max(1, min(_KEEP_SOLVED,
+                               _KEEP_SOLVED_BYTES // max(1, 8 * len(self.area) * channels)))
+        # Per light kept: E and B1 (n, c) float32, its power A E and |A E|^2 per column.
+        self._E, self._B, self._power, self._norm = [], [], [], []
+
+    def __len__(self):
+        return len(self._E)
+
+    def add(self, E, B):
+        """Keep the emission E (n, c) and its solution B1 (n, c)."""
+        E = np.asarray(E, dtype=np.float64)
+        self._E.append(E.astype(np.float32))
+        self._B.append(np.asarray(B, dtype=np.float32))
+        self._power.append(self.area @ E)
+        self._norm.append(np.sum((self.area[:, None] * E) ** 2, axis=0))
+        for kept in (self._E, self._B, self._power, self._norm):
+            del kept[:-self.keep]
+
+    def fit(self, E):
+        """(k, c, miss): the kept light k whose emission, scaled by c (c,) per column,
+        fits ``E`` (n, c) best, and the fit's area-weighted squared miss relative to
+        E's own; (None, None, inf) with nothing kept or E zero."""
+        E = np.asarray(E, dtype=np.float64)
+        AE = self.area[:, None] * E
+        own = np.sum(AE * AE)
+        best = (None, None, np.inf)
+        if not own > 0:
+            return best
+        power, weighted = self.area @ E, (self.area[:, None] * AE).astype(np.float32)
+        for k, (Ek, pk, nk) in enumerate(zip(self._E, self._power, self._norm)):
+            c = np.divide(power, pk, out=np.zeros(len(pk)), where=pk != 0)
+            # |A (E - c E_k)|^2 expanded: one float32 pass over E_k (a choice, not a
+            # result: its rounding does not matter).
+            cross = np.einsum("ij,ij->j", weighted, Ek).astype(np.float64)
+            miss = max(0.0, float(own - 2 * c @ cross + (c * c) @ nk)) / own
+            if miss < best[2]:
+                best = (k, c, miss)
+        return best
+
+    def start(self, E):
+        """The start for ``E`` (n, c) from the kept lights, or None (start from E)."""
+        k, c, _ = self.fit(E)
+        if k is None or not np.all(c[np.any(E != 0, axis=0)] != 0):
+            return None
+        return E + c * (self._B[k].astype(np.float64) - self._E[k])
 
 
 class SunRays:
