@@ -348,3 +348,12 @@ def test_the_furnished_room_matrices_are_those_of_the_reference_code(k, storage,
     from tools.lab.scale_scenes import furnished_room
     patches, _, _ = furnished_room(k)
     assert _digest(shoot(patches, 256, storage=storage)) == digest
+
+
+def test_the_ranks_route_gives_the_columns_routes_matrix(monkeypatch):
+    # Beyond 65 533 patches the rows are sorted by the ranks of their columns among the
+    # batch's: forced on the 11 520-patch room, the matrix is the reference's.
+    from tools.lab.scale_scenes import furnished_room
+    monkeypatch.setattr(shooting, "_CODES", 0)
+    patches, _, _ = furnished_room(4)
+    assert _digest(shoot(patches, 256, storage="csr")) == "a51e397510d8528c"

@@ -32,6 +32,9 @@ BYTES_PER_RAY = 256
 # Bytes per ray of the point set every patch shares (``RaySampler``: 96 kept, 192 at
 # the peak while it is built, measured with tracemalloc).
 SAMPLER_BYTES_PER_RAY = 192
+# Distinct 16-bit codes a row's sort can tell apart: the columns themselves while the
+# row width fits, else their ranks among the batch's columns (``_row_entries``).
+_CODES = 1 << 16
 
 
 def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
@@ -345,23 +348,26 @@ class _Shooter:
         M = P * N
         c16 = ws.get("c16", (M,), np.uint16)
         extras = np.array([self.MISS, self.BACK, self.DROPPED])
-        if self.width <= 1 << 16:
+        if self.width <= _CODES:
             np.copyto(c16, col, casting="unsafe")
             if len(back):
                 c16[back] = fate
             labels = None
         else:
-            c32 = ws.get("c32", (M,), np.int32)
-            c32[:] = col
+            # As intp: indexing and ``np.take`` convert other index types to intp first,
+            # a pass and a fresh array each time.
+            ci = ws.get("ci", (M,), np.intp)
+            ci[:] = col
             if len(back):
-                c32[back] = fate
+                ci[back] = fate
             present = ws.get("present", (self.width,), bool)
             present[:] = False
-            present[c32] = True
-            labels = np.flatnonzero(present).astype(np.int32)
+            present[ci] = True
+            labels = np.flatnonzero(present)
             rank = ws.get("rank", (self.width,), np.uint16)
             rank[labels] = np.arange(len(labels), dtype=np.uint16)
-            np.take(rank, c32, out=c16)
+            np.take(rank, ci, out=c16)
+            labels = labels.astype(np.int32)  # gathered by the entries' codes below
             # An extra column absent from the batch gets a code no ray has.
             extras = np.where(present[extras], rank[extras], len(labels))
         grid = c16.reshape(P, N)
@@ -383,7 +389,7 @@ class _Shooter:
                 rows[starts[run] // N, k] = cnt[run]
         per_row = np.count_nonzero(new.reshape(P, N), axis=1) - np.count_nonzero(rows, axis=1)
         c = code[entry]
-        c = c.astype(np.int32) if labels is None else labels[c]
+        c = c.astype(np.int32) if labels is None else np.take(labels, c)
         return per_row, c, cnt[entry], rows
 
     def merge(self, span, part):
