@@ -28,6 +28,9 @@ nothing is done per ray that can be done per patch or per triangle.
 
 from __future__ import annotations
 
+import weakref
+from types import SimpleNamespace
+
 import numpy as np
 
 # Plastic number (root of x^3 = x + 1): the best-spread 2-D Kronecker sequence.
@@ -186,44 +189,8 @@ class RaySampler:
     def __init__(self, patches, rays_per_patch, centre, epsilon, elevation_shift=0.0):
         self.n = patches.n
         self.N = N = int(rays_per_patch)
-        tp = patches.tri_patch
-        # Scene readers emit triangles patch by patch: sort only when they did not.
-        in_order = bool((tp[1:] >= tp[:-1]).all())
-        order = np.arange(len(tp)) if in_order else np.argsort(tp, kind="stable")
-        tris = patches.triangles if in_order else patches.triangles[order]
-        tp = tp[order]
-        self.tri_sorted = order
-        self.tri_first = np.searchsorted(tp, np.arange(self.n + 1))
-        vt = (patches.vertices - np.asarray(centre, dtype=np.float64)).T
-        epsilon = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), tp.shape)[order]
-        v0, v1, v2 = (np.take(vt, tris[:, k], axis=1) for k in range(3))
-        e1, e2 = v1 - v0, v2 - v0
-        normal = triangle_normals(e1, e2)
-        # Unit normal (3, nt) of every triangle in the PatchSet's own order.
-        if in_order:
-            self.tri_normal = normal
-        else:
-            self.tri_normal = np.empty_like(normal)
-            self.tri_normal[:, order] = normal
-        self.frames = tangent_frames(patches.normal)
-        # Rectangles (most patches: quads and grids of quads) are sampled directly,
-        # without picking a triangle: per patch, lifted corner (3) and edges (3 + 3).
-        rect, corner, edge1, edge2, flat = patch_boxes(v0, e1, e2, self.tri_first,
-                                                       self.frames[:, 2], patches.area)
-        self.rect = rect
-        # Each patch's box (recentred coordinates: within ``flat`` of corner + [0, 1]
-        # edge1 + [0, 1] edge2) and plane, for callers that must know which side of a
-        # patch another one is on.
-        self.box = (corner, edge1, edge2, flat)
-        self.planar = flat <= 1e-5 * np.sqrt(patches.area)
-        self.plane_offset = (corner * self.frames[:, 2]).sum(axis=1)
-        # Each patch's origin lift (the largest of its triangles').
-        self.lift = np.maximum.reduceat(epsilon, self.tri_first[:-1])
-        # The other patches pick a triangle by area, per ray: only they need the table.
-        self.table = None if rect.all() else self._triangle_table(
-            patches.tri_area[order] / patches.area[tp], v0, e1, e2, normal, epsilon)
-        lifted = corner + self.lift[:, None] * self.frames[:, 2]
-        self.rect_table = np.stack([edge1, edge2, lifted], axis=1).astype(np.float32)  # (n, 3, 3)
+        # The patches' and triangles' tables (the same for any point set).
+        self.__dict__.update(_patch_tables(patches, centre, epsilon))
         base = padded_points(N)
         base = base[np.argsort(base[:, 0], kind="stable")]
         self.u1 = base[:, 0]
@@ -241,23 +208,6 @@ class RaySampler:
         # rays keep each template point's position and direction together).
         local = np.tile(local.T, (1, 2)).astype(np.float32)  # (3, 2N)
         self.local_windows = np.lib.stride_tricks.sliding_window_view(local, N, axis=1)
-
-    def _triangle_table(self, frac, v0, e1, e2, normal, epsilon):
-        """Per triangle: lifted corner (3), edges (3 + 3), area slice start, 1 / its width.
-
-        ``frac`` is each triangle's fraction of its patch's area; ``self.hi`` becomes the
-        upper end of each triangle's slice of [0, 1), exactly 1 for a patch's last.
-        """
-        hi = np.cumsum(frac)
-        hi -= np.repeat(np.r_[0.0, hi[self.tri_first[1:-1] - 1]], np.diff(self.tri_first))
-        hi[self.tri_first[1:] - 1] = 1.0
-        self.hi = hi
-        table = np.empty((11, len(frac)), np.float32)
-        np.multiply(normal, epsilon, out=table[0:3], casting="unsafe")
-        table[0:3] += v0
-        table[3:6], table[6:9], table[9] = e1, e2, hi - frac
-        np.divide(1.0, np.maximum(frac, 1e-300), out=table[10], casting="unsafe")
-        return table
 
     def rays(self, p0, p1, shifts, workspace=None, k0=0, k1=None):
         """Origins and directions (M, 3) float32 of patches p0..p1-1, patch-major.
@@ -351,6 +301,89 @@ class RaySampler:
         edge2 *= b
         origins += edge2
         return origins
+
+
+# The tables of the last sampler of each live PatchSet, by id: a bake builds samplers of
+# the same patches and ray caster for the back-side probes, the form factors and the
+# lamps, which differ only in their point sets. Dropped with the PatchSet.
+_TABLES = {}
+
+
+def _patch_tables(patches, centre, epsilon):
+    """The attributes of a ``RaySampler`` that do not depend on its point set (a dict),
+    built once for ``patches`` and the same ``centre`` and ``epsilon``."""
+    centre = np.asarray(centre, dtype=np.float64)
+    key = id(patches)
+    entry = _TABLES.get(key)
+    if (entry is not None and entry[0]() is patches and np.array_equal(entry[1], centre)
+            and np.array_equal(entry[2], epsilon)):
+        return entry[3]
+    tables = vars(_build_tables(patches, centre, epsilon))
+    _TABLES[key] = (weakref.ref(patches, lambda _, key=key: _TABLES.pop(key, None)),
+                    centre, epsilon, tables)
+    return tables
+
+
+def _build_tables(patches, centre, epsilon):
+    """``_patch_tables``, built (a namespace)."""
+    t = SimpleNamespace()
+    tp = patches.tri_patch
+    # Scene readers emit triangles patch by patch: sort only when they did not.
+    in_order = bool((tp[1:] >= tp[:-1]).all())
+    order = np.arange(len(tp)) if in_order else np.argsort(tp, kind="stable")
+    tris = patches.triangles if in_order else patches.triangles[order]
+    tp = tp[order]
+    t.tri_sorted = order
+    t.tri_first = np.searchsorted(tp, np.arange(patches.n + 1))
+    vt = (patches.vertices - centre).T
+    epsilon = np.broadcast_to(np.asarray(epsilon, dtype=np.float64), tp.shape)[order]
+    v0, v1, v2 = (np.take(vt, tris[:, k], axis=1) for k in range(3))
+    e1, e2 = v1 - v0, v2 - v0
+    normal = triangle_normals(e1, e2)
+    # Unit normal (3, nt) of every triangle in the PatchSet's own order.
+    if in_order:
+        t.tri_normal = normal
+    else:
+        t.tri_normal = np.empty_like(normal)
+        t.tri_normal[:, order] = normal
+    t.frames = tangent_frames(patches.normal)
+    # Rectangles (most patches: quads and grids of quads) are sampled directly,
+    # without picking a triangle: per patch, lifted corner (3) and edges (3 + 3).
+    rect, corner, edge1, edge2, flat = patch_boxes(v0, e1, e2, t.tri_first,
+                                                   t.frames[:, 2], patches.area)
+    t.rect = rect
+    # Each patch's box (recentred coordinates: within ``flat`` of corner + [0, 1]
+    # edge1 + [0, 1] edge2) and plane, for callers that must know which side of a
+    # patch another one is on.
+    t.box = (corner, edge1, edge2, flat)
+    t.planar = flat <= 1e-5 * np.sqrt(patches.area)
+    t.plane_offset = (corner * t.frames[:, 2]).sum(axis=1)
+    # Each patch's origin lift (the largest of its triangles').
+    t.lift = np.maximum.reduceat(epsilon, t.tri_first[:-1])
+    # The other patches pick a triangle by area, per ray: only they need the table.
+    t.table = None if rect.all() else _triangle_table(
+        t, patches.tri_area[order] / patches.area[tp], v0, e1, e2, normal, epsilon)
+    lifted = corner + t.lift[:, None] * t.frames[:, 2]
+    t.rect_table = np.stack([edge1, edge2, lifted], axis=1).astype(np.float32)  # (n, 3, 3)
+    return t
+
+
+def _triangle_table(t, frac, v0, e1, e2, normal, epsilon):
+    """Per triangle: lifted corner (3), edges (3 + 3), area slice start, 1 / its width.
+
+    ``frac`` is each triangle's fraction of its patch's area; ``t.hi`` becomes the
+    upper end of each triangle's slice of [0, 1), exactly 1 for a patch's last.
+    """
+    hi = np.cumsum(frac)
+    hi -= np.repeat(np.r_[0.0, hi[t.tri_first[1:-1] - 1]], np.diff(t.tri_first))
+    hi[t.tri_first[1:] - 1] = 1.0
+    t.hi = hi
+    table = np.empty((11, len(frac)), np.float32)
+    np.multiply(normal, epsilon, out=table[0:3], casting="unsafe")
+    table[0:3] += v0
+    table[3:6], table[6:9], table[9] = e1, e2, hi - frac
+    np.divide(1.0, np.maximum(frac, 1e-300), out=table[10], casting="unsafe")
+    return table
 
 
 def _shift(u1, u2, s32, ws):

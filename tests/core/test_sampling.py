@@ -59,3 +59,30 @@ def test_a_part_of_the_rays_is_the_same_part_of_the_whole_set(scene):
                 for a in sampler.rays(0, scene.n, shifts, None, k0, k1)]
         for got, want in zip(part, whole):
             np.testing.assert_array_equal(got, want[:, k0:k1])
+
+
+def test_samplers_of_the_same_patches_share_their_tables():
+    # The back-side probes, the form factors and the lamps sample the same patches:
+    # the tables are built once for the same centre and lifts, and are those a fresh
+    # build gives; another centre or lift builds its own.
+    import gc
+    import weakref
+
+    from radiosity_addon.core import sampling
+
+    scene = _triangle_and_l_shape()
+    centre, lift = np.array([0.1, 0.2, 0.3]), np.full(5, 1e-6)
+    first = RaySampler(scene, 8, centre, lift)
+    second = RaySampler(scene, 64, centre.copy(), lift.copy(), 0.5)
+    assert second.rect_table is first.rect_table and second.table is first.table
+    fresh = vars(sampling._build_tables(scene, centre, lift))
+    for name, value in fresh.items():
+        got = getattr(second, name)
+        for a, b in zip(*(v if isinstance(v, tuple) else (v,) for v in (got, value))):
+            np.testing.assert_array_equal(a, b)
+    assert RaySampler(scene, 8, centre, 2 * lift).table is not first.table
+    assert RaySampler(scene, 8, centre + 1.0, lift).rect_table is not first.rect_table
+    gone = weakref.ref(scene)
+    del scene
+    gc.collect()
+    assert gone() is None and not any(e[0]() is None for e in sampling._TABLES.values())
