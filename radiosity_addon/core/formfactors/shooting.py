@@ -326,9 +326,11 @@ class _Shooter:
                             out=self.bins[p0:p1], casting="unsafe")
             return back_hits, entries, None
         sr, sc, scnt = _distinct(np.sort(sky_key), skydirs.NBINS)
-        # float32 here: the matrix's own type, as ``_Rows`` keeps them.
-        return back_hits, len(c), ((per_row, c,
-                                    (cnt * np.repeat(scale, per_row)).astype(np.float32)),
+        # float32 here: the matrix's own type, as ``_Rows`` keeps them (the float64
+        # products rounded, written straight into float32).
+        values = np.multiply(cnt, np.repeat(scale, per_row), casting="unsafe",
+                             out=np.empty(len(cnt), np.float32))
+        return back_hits, len(c), ((per_row, c, values),
                                    (np.bincount(sr, minlength=P), sc,
                                     (scnt * scale[sr]).astype(np.float32)))
 
@@ -377,7 +379,7 @@ class _Shooter:
         new[::N] = True  # each row starts a run
         starts = np.flatnonzero(new)
         cnt = np.diff(starts, append=M)
-        code = c16[starts]
+        code = np.take(c16, starts)
         # The extra columns are the three largest: they end each row, one run each.
         first = extras.min()
         entry = code < first
