@@ -16,6 +16,7 @@ peak resident memory (``resource.getrusage``) of one size does not mix with anot
   pass over its values (``data.sum()``), its float64 product (``matmul_precise``) and
   the first product of a CSR matrix, which builds the padded copy; other methods on
   the same system (``--methods``);
+- with ``--links``, what cluster links would leave of the matrix (``cluster_links``);
 - the fitted exponent of each stage's time against patches (log-log least squares), and
   of the total times the raw rate measured in the same process (``total_x_raw_rate``:
   the time in units of the machine's speed at that moment, which a shared machine's
@@ -89,6 +90,41 @@ def raw_rate(patches, rays_per_patch, caster, chunk_rays=RAW_RAYS):
     return count, count / seconds
 
 
+def cluster_links(patches, rays_per_patch, caster, blocks=(16, 64, 256), beyond=(0.5, 1.0),
+                  sample_batches=80):
+    """What cluster links would leave of the matrix: entries per row, and the stored
+    entries if each row's entries farther than ``beyond`` metres (centroid to centroid)
+    went to blocks of ``blocks`` consecutive patches (along the Morton order: squares
+    of an object's patches) instead, one entry per block, as a fraction of the entries.
+
+    On ``sample_batches`` batches spread over the run (every k-th), traced again.
+    """
+    from radiosity_addon.core.formfactors import shooting
+
+    shooter = shooting._Shooter(patches, rays_per_patch, 0, caster, "csr")
+    batches = shooting._batches(shooter.sampler, rays_per_patch, caster.threads)
+    batches = [b for b in batches if b[3] - b[2] == rays_per_patch]
+    counts, entries, rows = {}, 0, 0
+    for p0, p1, k0, k1 in batches[::max(1, len(batches) // sample_batches)]:
+        o, d = shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1)
+        col = shooter.hit_table[caster.trace_local(o, d), 3].astype(np.int64)
+        row = np.repeat(np.arange(p0, p1), rays_per_patch)
+        hit = col < patches.n
+        col, row = col[hit], row[hit]
+        far = np.linalg.norm(patches.centroid[col] - patches.centroid[row], axis=1)
+        entries += len(np.unique(row * patches.n + col))
+        rows += p1 - p0
+        for size in blocks:
+            for metres in beyond:
+                # A far entry's key is negative: its block's, apart from the near ones.
+                key = np.where(far < metres, row * patches.n + col,
+                               -1 - (row * patches.n + col // size))
+                counts[f"{size} patches beyond {metres} m"] = (
+                    counts.get(f"{size} patches beyond {metres} m", 0) + len(np.unique(key)))
+    return {"entries_per_row": entries / max(1, rows),
+            "nnz_fraction": {key: v / max(1, entries) for key, v in counts.items()}}
+
+
 def raw_shadow_rate(patches, caster, lamps, samples, max_points=RAW_RAYS // 4):
     """Raw embreex on lamp shadow rays: (rays, rays/s) of every k-th batch of
     ``lamps.direct_irradiance``'s points, pre-built (OCCLUDED, the same threads), and
@@ -123,7 +159,7 @@ def raw_shadow_rate(patches, caster, lamps, samples, max_points=RAW_RAYS // 4):
     return count * n * N / max(1, sampled), count / (time.perf_counter() - t)
 
 
-def child(k, rays_per_patch, order, method, methods, budget_mb):
+def child(k, rays_per_patch, order, method, methods, budget_mb, links=False):
     """One size, in this process: the bake's stages, then the measurements."""
     from radiosity_addon.core import pipeline
     from radiosity_addon.core.formfactors import estimate_bytes
@@ -204,6 +240,8 @@ def child(k, rays_per_patch, order, method, methods, budget_mb):
     if r.iterations:
         out["seconds_per_iteration"] = r.seconds / r.iterations
         out["iteration_per_product"] = out["seconds_per_iteration"] / out["product_seconds"]
+    if links:
+        out["links"] = cluster_links(patches, rays_per_patch, caster)
     out["methods"] = {}
     for m in methods:
         res = solve_system(system, m, tol=settings.tolerance, fallback=None)
@@ -239,7 +277,7 @@ def summarise(results, orders, load):
 def run_size(k, args, order, methods):
     cmd = [sys.executable, os.path.abspath(__file__), "--child", str(k), "--order", order,
            "--rays", str(args.rays), "--method", args.method, "--budget-mb", str(args.budget_mb),
-           "--methods", methods]
+           "--methods", methods] + (["--links"] if args.links else [])
     t = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode:
@@ -284,13 +322,16 @@ def main(argv=None):
     ap.add_argument("--budget-mb", type=float, default=4096.0, help="the Memory Budget")
     ap.add_argument("--million", action="store_true",
                     help=f"also try k={MILLION} (about 1M patches; refused at 4096 MB)")
+    ap.add_argument("--links", action="store_true",
+                    help="also measure what cluster links would leave of the matrix "
+                         "(bench_scale.cluster_links)")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--order", default="morton", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
         methods = [m for m in args.methods.split(",") if m]
         print(json.dumps(child(args.child, args.rays, args.order, args.method, methods,
-                               args.budget_mb)))
+                               args.budget_mb, args.links)))
         return
     from radiosity_addon.core.plot import save_line_plot
 
