@@ -28,6 +28,7 @@ nothing is done per ray that can be done per patch or per triangle.
 
 from __future__ import annotations
 
+import math
 import weakref
 from types import SimpleNamespace
 
@@ -410,8 +411,8 @@ class Workspace:
 
     def get(self, name, shape, dtype):
         """An uninitialised array of ``shape`` and ``dtype``, the same memory each time."""
-        size = int(np.prod(shape))
+        size = math.prod(shape)  # np.prod of a tuple costs 5 us: a call per array
         a = self._arrays.get(name)
-        if a is None or a.size < size or a.dtype != np.dtype(dtype):
+        if a is None or a.size < size or a.dtype != dtype:
             a = self._arrays[name] = np.empty(size, dtype)
         return a[:size].reshape(shape)
