@@ -209,9 +209,10 @@ def exposure_weights(caster, origins, normals, reach, N):
     points then makes the whole patch as dark as its covered part for every viewer. A
     group with every point covered keeps equal weights."""
     d = np.asarray(normals, dtype=np.float32)
-    prim, dist = caster.hit_local(origins, d)
+    reach = np.repeat(reach, N)
+    prim, dist = caster.hit_local(origins, d, reach)
     front = np.einsum("ij,ij->i", np.take(caster.tri_normal, prim, axis=0), d) < 0.0
-    covered = (prim >= 0) & front & (dist < np.repeat(reach, N))
+    covered = (prim >= 0) & front & (dist < reach)
     w = (~covered).reshape(-1, N).astype(np.float64)
     count = w.sum(axis=1, keepdims=True)
     w = np.where(count > 0, w * (N / np.maximum(count, 1.0)), 1.0)

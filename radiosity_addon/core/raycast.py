@@ -127,11 +127,14 @@ class RayCaster:
         """
         return self._scene.run(origins, directions, dists=dists, query=query)
 
-    def hit_local(self, origins, directions):
+    def hit_local(self, origins, directions, dists=None):
         """``hit`` for rays already in scene coordinates, on the calling thread (as
-        ``trace_local``)."""
-        return _prim_and_distance(self._scene.run(origins, directions, query="INTERSECT",
-                                                  output=1))
+        ``trace_local``); with ``dists`` (m,) only hits closer than them count (the
+        traversal stops there, which is cheaper for short probes)."""
+        if dists is not None:
+            dists = np.array(dists, dtype=np.float32)  # embreex writes into it
+        return _prim_and_distance(self._scene.run(origins, directions, dists=dists,
+                                                  query="INTERSECT", output=1))
 
     def visible_local(self, origins, directions, dists):
         """``visible`` for rays already in scene coordinates, on the calling thread (as
