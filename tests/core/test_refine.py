@@ -186,13 +186,20 @@ def test_direct_variation_of_some_patches_matches_the_whole_and_of_none_is_zero(
     assert np.corrcoef(part[rows], full[rows])[0, 1] > 0.5  # the same test, other samples
 
 
-def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
-    patches, meshes = scene(floor_and_box())
+def _lamp_bake(built):
+    """The lamp scene ``built`` baked to the solve: (meshes, light, geometry, emission,
+    solution)."""
+    patches, meshes = scene(built)
     light = pipeline.Light([LAMP])
     g = pipeline.form_factors(patches, SETTINGS)
     em = pipeline.emission(g.patches, g.form_factors, g.caster, light,
                            samples=SETTINGS.lamp_samples())
     sol = pipeline.solve(pipeline.system(g.patches, g.form_factors, em), em.Le, SETTINGS)
+    return meshes, light, g, em, sol
+
+
+def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
+    meshes, light, g, em, sol = _lamp_bake(floor_and_box())
 
     def corner_light(settings):
         vl = pipeline.vertex_direct(g.patches, meshes, g, light, settings)
@@ -216,12 +223,7 @@ def test_a_one_level_bake_estimates_its_noise_as_another_seed_measures_it():
 def test_gather_with_estimate_is_the_gather_then_the_estimate():
     """``pipeline.gather_with_estimate`` traces the estimate's rays beside the gather's:
     the same corner light and the same estimate as the two one after the other."""
-    patches, meshes = scene(floor_and_box())
-    light = pipeline.Light([LAMP])
-    g = pipeline.form_factors(patches, SETTINGS)
-    em = pipeline.emission(g.patches, g.form_factors, g.caster, light,
-                           samples=SETTINGS.lamp_samples())
-    sol = pipeline.solve(pipeline.system(g.patches, g.form_factors, em), em.Le, SETTINGS)
+    meshes, light, g, em, sol = _lamp_bake(floor_and_box())
     vl = pipeline.vertex_direct(g.patches, meshes, g, light, SETTINGS)
     gathered = pipeline.vertex_gather(g.patches, vl, g, light, sol, SETTINGS)
     est = pipeline.one_level_estimate(g.patches, gathered, g, light, sol, SETTINGS, em, meshes)
