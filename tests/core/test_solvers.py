@@ -139,9 +139,9 @@ def test_proportional_columns_solved_once():
     assert solve(coloured, "cg").columns_solved == 3
 
 
-def test_column_reduction_keeps_the_pairwise_test_with_its_gram_pre_test():
+def test_column_reduction_keeps_the_pairwise_test_with_its_gram_pre_test(monkeypatch):
     """The Gram matrix only skips pairs that cannot pass: the representatives and
-    scales equal those of testing every pair row by row."""
+    scales equal those of testing every pair row by row (the pre-test switched off)."""
     from radiosity_addon.core.solvers import columns
 
     rng = np.random.default_rng(4)
@@ -153,28 +153,10 @@ def test_column_reduction_keeps_the_pairwise_test_with_its_gram_pre_test():
     system = RadiositySystem(np.zeros((n, n)), np.tile([0.5, 0.5, 0.5, 0.5, 0.5, 0.5,
                                                        0.4, 0.4, 0.4], (n, 1)), E, np.ones(n))
 
-    def pairwise(system):
-        c = system.channels
-        power = np.abs(system.E * system.area[:, None]).max(axis=0)
-        reps, S = [], np.zeros((c, c))
-        for cols, _ in system.rho_groups():
-            mine = []
-            for j in sorted(cols, key=lambda j: -power[j]):
-                e = system.E[:, j]
-                for k in mine:
-                    ek = system.E[:, k]
-                    s = (e @ ek) / (ek @ ek) if ek.any() else 0.0
-                    if np.abs(e - s * ek).max() <= columns._PROPORTIONAL * np.abs(e).max():
-                        S[len(reps) - len(mine) + mine.index(k), j] = s
-                        break
-                else:
-                    mine.append(j)
-                    reps.append(j)
-                    S[len(reps) - 1, j] = 1.0
-        return np.array(reps), S[:len(reps)]
-
     reps, S = columns.reduce_columns(system)
-    want_reps, want_S = pairwise(system)
+    with monkeypatch.context() as m:
+        m.setattr(columns, "_maybe_proportional", lambda E: np.ones((E.shape[1],) * 2, bool))
+        want_reps, want_S = columns.reduce_columns(system)
     assert list(reps) == list(want_reps) and np.array_equal(S, want_S)
     # 3 (with 2), 0 (with 1), 4 (1e-9 off), 6 (with 8); the zero columns scale by 0
     assert sorted(reps) == [0, 3, 4, 6]
