@@ -58,13 +58,13 @@ VARIANTS = [("default", None, {}),
 ERROR_TARGETS = (0.05, 0.03, 0.02)
 
 
-def variants():
+def variants(error_targets=ERROR_TARGETS):
     """``VARIANTS``, plus the error targets when the add-on has that setting."""
     from radiosity_addon.core.settings import BakeSettings
 
     out = list(VARIANTS)
     if "error_target" in BakeSettings.__dataclass_fields__:
-        out += [(f"error_target={t:g}", None, {"error_target": t}) for t in ERROR_TARGETS]
+        out += [(f"error_target={t:g}", None, {"error_target": t}) for t in error_targets]
     return out
 
 
@@ -78,9 +78,10 @@ def cycles_time_for(cycles_runs, error):
     return last["seconds"] * (last[cc.HEADLINE] / error) ** 2, True
 
 
-def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=None):
+def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=None,
+                error_targets=ERROR_TARGETS):
     """One scene: the saved Cycles side, the add-on's variants (those named in ``only``
-    if given), all scored."""
+    if given; ``error_targets`` the targets baked), all scored."""
     from radiosity_addon.core.settings import BakeSettings
 
     objects = cc.build_scene(context, scene)
@@ -94,7 +95,7 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
     seam, enclosed = cc.seam_vertices(objects)
     runs, values = [], []
     default_rays = BakeSettings().rays_per_patch
-    for name, rays, overrides in variants():
+    for name, rays, overrides in variants(error_targets):
         if only and name not in only:
             continue
         v, seconds, report = cc.addon_bake(context, objects, rays or default_rays,
@@ -106,7 +107,8 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
                      "phases": report["seconds"],
                      "estimated_error": {k: est.get(k) for k in
                                          ("total", "noise", "discretisation",
-                                          "estimate_seconds")}})
+                                          "estimate_seconds", "levels", "stopped",
+                                          "history")}})
         progress(f"{scene}: add-on {name}: {seconds:.2f} s, {report['patches']} patches")
     if cycles_samples:
         cc.one_sided_emitters(materials)
@@ -267,6 +269,9 @@ def main(argv=None):
                         help="take Cycles' runs from the saved comparisons instead")
     parser.add_argument("--variants", default="",
                         help="only these add-on runs, comma-separated (e.g. default)")
+    parser.add_argument("--error-targets", type=lambda v: [float(x) for x in v.split(",")],
+                        default=list(ERROR_TARGETS),
+                        help="the Error Target bakes (default 0.05,0.03,0.02)")
     parser.add_argument("--calibration", action="store_true",
                         help="allow compare_cycles.py's other scenes with a saved side "
                              "(cornell, sun_room, contact_sun): the estimate's calibration")
@@ -300,7 +305,8 @@ def main(argv=None):
             results = json.load(fh)
     for scene in scenes:
         result = bench_scene(bpy.context, scene, args.refs, args.cycles_samples,
-                             only=[v for v in args.variants.split(",") if v])
+                             only=[v for v in args.variants.split(",") if v],
+                             error_targets=args.error_targets)
         result.update(scene=scene, code=cc.code_version())
         results[scene] = result
         plot(result, os.path.join(args.out, f"accuracy_{scene}.png"))

@@ -78,17 +78,20 @@ class History:
 
 
 def level_record(level, seconds, patches, estimate, *, level_seconds=None,
-                 predicted_seconds=None):
+                 predicted_seconds=None, checked=None):
     """One point of a refined bake's error-against-time history: after refinement level
     ``level``, ``seconds`` since the bake began, its ``patches``, and the bake's own
     ``estimate`` of its error (a dict with ``total``, ``noise`` and ``discretisation``,
     relative RMS at the corners; ``discretisation`` None before a second level).
     ``level_seconds`` is what the level itself took and ``predicted_seconds`` what the
     level before predicted it would take (None at level 0), so the prediction that
-    stops a bake at its time budget can be checked."""
+    stops a bake at its time budget can be checked. ``checked`` is the level's own
+    estimate (``pipeline.one_level_estimate``'s total) where it was taken, None where
+    not."""
     return {"level": int(level), "seconds": float(seconds), "patches": int(patches),
             "estimated_error": estimate["total"], "noise": estimate["noise"],
             "discretisation": estimate["discretisation"],
             "level_seconds": None if level_seconds is None else float(level_seconds),
             "predicted_seconds": None if predicted_seconds is None else
-            float(predicted_seconds)}
+            float(predicted_seconds),
+            "checked_error": None if checked is None else float(checked)}

@@ -944,8 +944,9 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     whose difference measures the noise, and the change of the written corner colours
     from the previous level measures the discretisation error (the error roughly halves
     with each split, so what remains is about the last change). With an Error Target
-    the first level also takes a one-level bake's own estimate (``one_level_estimate``)
-    and stops there if it meets the target. When the noise is the larger part the next
+    every level also takes a one-level bake's own estimate (``one_level_estimate``)
+    and the bake stops at the first level whose own estimate meets the target (that
+    estimate is then the one reported, the change's in ``discretisation_from_change``). When the noise is the larger part the next
     level doubles the vertex samples instead of only splitting.
 
     A refined level reuses what the split did not change (``reuse``; False recomputes
@@ -990,19 +991,19 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             disc = change * q / (1.0 - q)
         total = float(np.hypot(noise, disc or 0.0))
         est = {"total": total, "noise": noise, "discretisation": disc}
-        # The first level's own estimate, in the accuracy benchmark's field measure
+        # Each level's own estimate, in the accuracy benchmark's field measure
         # (``one_level_estimate``: the noise and the patch means' cost at the gather's
-        # hits): where it meets the target there is nothing to refine for.
-        first = None
-        if prev is None and settings.error_target:
-            first = one_level_estimate(patches, vl, geometry, light, sol, settings, em,
-                                       objects)
-            check_seconds += (first or {}).get("estimate_seconds") or 0.0
-            if first and first["total"] is not None and first["discretisation"] is not None:
-                est = {k: first[k] for k in ("total", "noise", "discretisation")}
-                total = est["total"]
-        records.append(level_record(level, time.perf_counter() - start, patches.n, est,
-                                    level_seconds=costs[-1][1], predicted_seconds=predicted))
+        # hits): where it meets the target there is nothing to refine for. On a refined
+        # level it is the level's own error, where the change from the level before
+        # measures the level before's; it only ever stops a bake sooner. Its rays are
+        # traced on a thread beside the oracle's (both are mostly NumPy on one core).
+        stamp, checking = time.perf_counter() - start, None
+        if settings.error_target:
+            geometry.caster.commit()  # before two threads trace
+            side = ThreadPoolExecutor(max_workers=1)
+            checking = side.submit(one_level_estimate, patches, vl, geometry, light, sol,
+                                   settings, em, objects)
+            side.shutdown(wait=False)
         # What the next level would be.
         parent_B = None if prev is None else prev["reflected"][prev["parent"]]
         front = sol.reflected[:patches.n]  # the back patches follow the fronts
@@ -1015,6 +1016,18 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         ind, contact = refine.indicators(patches, geometry.caster, light.lamps, front,
                                          parent_reflected=parent_B, seed=settings.seed + level,
                                          variation=variation)
+        own = None if checking is None else checking.result()
+        check_seconds += (own or {}).get("estimate_seconds") or 0.0
+        if own and (own["total"] is None or own["discretisation"] is None):
+            own = None
+        met_own = bool(own) and own["total"] <= target
+        if own and (prev is None or met_own):
+            est = {**{k: own[k] for k in ("total", "noise", "discretisation")},
+                   "discretisation_from_change": disc}
+            total = est["total"]
+        records.append(level_record(level, stamp, patches.n, est,
+                                    level_seconds=costs[-1][1], predicted_seconds=predicted,
+                                    checked=own and own["total"]))
         chosen = refine.choose(patches, ind, contact, target, min_size=0.0)
         # A level's seconds, extrapolated along the line through the last two levels (a
         # fixed part and a part per patch), proportional to the patches before that.
@@ -1039,8 +1052,10 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         # Past the first level the target counts as met once two changes are known: a
         # single change between two levels can fall below the noise by chance while the
         # error is still large.
-        if first and total <= target and est["discretisation"] is not None:
-            stopped = "error target met on the first level (its noise and patch-mean check)"
+        if met_own:
+            stopped = ("error target met on the first level (its noise and patch-mean check)"
+                       if prev is None else
+                       "error target met (the level's noise and patch-mean check)")
         elif settings.error_target and prev is not None and prev.get("change") is not None \
                 and total <= target:
             stopped = "error target met"
