@@ -803,13 +803,19 @@ class Refined:
     estimate: dict
 
 
-def written_corners(colour_list):
+def written_corners(colour_list, reflected=False):
     """(corners, 3) values written at every corner of ``colour_list`` (``ObjectColours``)
-    and (corners,) their weights (the mapping's), concatenated."""
+    and (corners,) their weights (the mapping's), concatenated. ``reflected``: only the
+    light added at the corners where there is some (the patch values then hold only the
+    emission), as the accuracy benchmark scores emitting faces."""
     vals, wts = [], []
     for c in colour_list:
         loops, _, weight = c.mapping
         corners = len(c.extra) if c.extra is not None else int(loops.max()) + 1
+        if reflected and c.extra is not None:
+            vals.append(c.extra)
+            wts.append(np.bincount(loops, weight, minlength=corners))
+            continue
         v = corner_means(c.values, c.mapping, corners)
         vals.append(v + (c.extra if c.extra is not None else 0.0))
         wts.append(np.bincount(loops, weight, minlength=corners))
@@ -973,9 +979,12 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         (geometry, em, sys_, sol, vl, (cols, ca, cb)), leaves = _level(
             patches, objects, light, settings, geometry, boost, progress, kept)
         costs.append((patches.n, time.perf_counter() - t))
-        C, w = written_corners(cols)
-        # In the accuracy benchmark's field measure, as the one-level estimate.
-        noise = 0.5 * refine.field_error(written_corners(ca)[0], written_corners(cb)[0], w)
+        # In the accuracy benchmark's field measure (emitting faces on their reflected
+        # light: their emission would hide the error of the rest), as the one-level
+        # estimate.
+        C, w = written_corners(cols, reflected=True)
+        noise = 0.5 * refine.field_error(written_corners(ca, True)[0],
+                                         written_corners(cb, True)[0], w)
         disc = change = None
         if prev is not None:
             change = refine.field_error(C, prev["corners"], w)

@@ -124,7 +124,7 @@ def test_limit_keeps_contact_first_then_the_worst_within_the_patch_count():
     assert set(kept) - {3} == set(range(patches.n - len(kept) + 1, patches.n))
 
 
-def test_a_level_grows_at_most_fourfold_and_records_its_predicted_seconds():
+def test_a_level_grows_at_most_fourfold_and_records_its_predicted_seconds_and_own_estimate():
     patches, meshes = scene(cornell.cornell_box(0.14))
     out = pipeline.adaptive(patches, meshes, pipeline.Light(),
                             replace(SETTINGS, error_target=0.02, time_budget=3.0))
@@ -133,6 +133,11 @@ def test_a_level_grows_at_most_fourfold_and_records_its_predicted_seconds():
     assert all(b <= pipeline.MAX_GROWTH * a for a, b in zip(counts, counts[1:]))
     assert hist[0]["predicted_seconds"] is None
     assert all(h["predicted_seconds"] > 0 and h["level_seconds"] > 0 for h in hist[1:])
+    # Every level takes its own estimate, and none before the last met the target with it.
+    assert all(h["checked_error"] is not None for h in hist)
+    assert all(h["checked_error"] > 0.02 for h in hist[:-1])
+    if "patch-mean check" in out.estimate["stopped"]:
+        assert out.estimate["total"] == hist[-1]["checked_error"] <= 0.02
     # The budget is kept to within the last level's misprediction.
     last = hist[-1]
     assert out.estimate["seconds"] <= 3.0 + max(0.0, last["level_seconds"]
