@@ -919,13 +919,20 @@ def _level(patches, objects, light, settings, geometry, boost, progress, kept=No
     sol = solve(sys_, em.Le, settings, progress=lambda f: say("solve", f), x0=x0)
     N = max(4, settings.vertex_samples(ff.rays_per_patch) * boost // 2)
     K = max(16, settings.gather_rays * boost // 2)
-    halves = []
-    for k, seed in enumerate((settings.seed, settings.seed + 1)):
+
+    def half(k, progress_=None):
+        seed = settings.seed + k
         before = kept.halves[k] if kept is not None and kept.samples == N else None
-        vl = _vertex_direct(patches, objects, geometry, light, settings, N, seed, before)
-        vl = vertex_gather(patches, vl, geometry, light, sol, settings,
-                           lambda f: say("gather at vertices", f), rays=K, seed=seed)
-        halves.append(vl)
+        vl_ = _vertex_direct(patches, objects, geometry, light, settings, N, seed, before)
+        return vertex_gather(patches, vl_, geometry, light, sol, settings, progress_,
+                             rays=K, seed=seed)
+
+    # The second half on a thread beside the first (both are much NumPy on one core);
+    # progress, which may cancel, is reported from this thread only.
+    caster.commit()  # before two threads trace
+    with ThreadPoolExecutor(max_workers=1) as side:
+        other = side.submit(half, 1)
+        halves = [half(0, lambda f: say("gather at vertices", f)), other.result()]
     vl = halves[0]
     if vl is not None:
         def mean(a, b):
