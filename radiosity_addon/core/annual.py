@@ -59,7 +59,7 @@ import numpy as np
 
 from . import perez, skydirs
 from .daylight import LUMA
-from .lamps import Lamp, direct_irradiance, irradiance_at
+from .lamps import COVER_REACH, Lamp, direct_irradiance, irradiance_at
 from .solvers import solve
 from .solvers.base import Cancelled
 from .sun_position import direction, solar_position
@@ -430,11 +430,12 @@ def _check(patches, ff, work_plane, transmittance, colour, threshold, sda_fracti
 
 def _sun_on_patches(patches, ff, caster, sun, samples, seed):
     """(n,) irradiance per unit normal irradiance of ``sun`` (a Lamp): at the centroids
-    for ``samples`` 1, else the stratified patch mean of ``lamps.direct_irradiance``."""
+    for ``samples`` 1, else the stratified mean over each patch's exposed part, as a
+    still bake and the daylight frames take it (``lamps.direct_irradiance(covers=)``)."""
     if samples == 1:
         return irradiance_at(patches.centroid, patches.normal, caster, [sun], samples=1)[:, 0]
     return ff.open_mean(direct_irradiance(patches, caster, [sun], samples=samples,
-                                          seed=seed))[:, 0]
+                                          seed=seed, covers=COVER_REACH))[:, 0]
 
 
 def _dense(bins):

@@ -203,3 +203,17 @@ def test_irradiance_at_points_matches_closed_form_and_shadows():
     d2 = 0.13 + 4.0
     assert H[0] == 0 and H[2] == 0
     assert H[1] == pytest.approx(100 / (4 * np.pi) * 2 / np.sqrt(d2) / d2, rel=1e-4)
+
+
+def test_annual_suns_take_the_exposed_part_as_the_still_bake():
+    """The annual metrics' sun on the patches is the still bake's
+    ``direct_irradiance(covers=COVER_REACH)`` too, per unit of its strength."""
+    from radiosity_addon.core import annual, formfactors
+    from radiosity_addon.core.lamps import COVER_REACH
+
+    p, caster = _half_covered(0.01)
+    ff = formfactors.shoot(p, 64, caster=caster)
+    sun = Lamp("SUN", (1, 1, 1), 1.0, direction=(0.2, 0.1, -1.0))
+    still = direct_irradiance(p, caster, [sun], samples=64, seed=3, covers=COVER_REACH)
+    np.testing.assert_allclose(annual._sun_on_patches(p, ff, caster, sun, 64, 3),
+                               ff.open_mean(still)[:, 0], rtol=0, atol=1e-12)
