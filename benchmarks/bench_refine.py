@@ -16,7 +16,8 @@ uniform bakes' own one-level estimate (``pipeline.one_level_estimate``) against 
 field error over the vertex means (the accuracy benchmark's measure). Writes
 ``refine.json`` to ``--out`` and prints the tables of docs/refinement.md.
 
-Run: ``nice python benchmarks/bench_refine.py --out out/bench``.
+Run: ``nice python benchmarks/bench_refine.py --out out/bench``; ``--memory`` instead
+gives each bake's peak resident memory, every bake in a process of its own.
 """
 
 from __future__ import annotations
@@ -127,6 +128,51 @@ def run(name, targets, ab_runs):
     return {"rows": rows, "one_level": one_level, "checks": checks}
 
 
+def _rss_bytes():
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmRSS:"))
+
+
+def one_bake(name, bake_kind, value):
+    """In a process of its own (``--one``): one bake of scene ``name``, uniform split
+    ``value`` times or adaptive to target ``value``; its patches, seconds, the resident
+    memory after the scene's set-up and the process's peak (Linux)."""
+    import resource
+
+    objects, light = SCENES[name]()
+    patches, meshes = scene(objects)
+    if bake_kind == "uniform":
+        patches, meshes = uniform(patches, meshes, int(value))
+    before = _rss_bytes()
+    t = time.perf_counter()
+    if bake_kind == "uniform":
+        bake(patches, meshes, light, SETTINGS)
+        n = patches.n
+    else:
+        n = pipeline.adaptive(patches, meshes, light,
+                              replace(SETTINGS, error_target=float(value))).patches.n
+    seconds = time.perf_counter() - t
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
+    return {"scene": name, "bake": f"{bake_kind} {value}", "patches": n, "seconds": seconds,
+            "rss_after_setup": before, "peak_rss": peak}
+
+
+def memory(names, targets):
+    """``one_bake`` of every uniform split (0-2 times) and adaptive target, each in a
+    fresh process, so that each peak is its own bake's."""
+    import subprocess
+
+    rows = []
+    for name in names:
+        for kind, values in (("uniform", (0, 1, 2)), ("adaptive", targets)):
+            for v in values:
+                out = subprocess.run([sys.executable, os.path.abspath(__file__), "--one",
+                                      name, kind, str(v)], check=True, capture_output=True,
+                                     text=True).stdout
+                rows.append(json.loads(out.strip().splitlines()[-1]))
+    return rows
+
+
 def seed_sweep(names, target, seeds):
     """The adaptive estimate at ``target`` over ``seeds``, each against the reference of
     ``tests/core/test_refine.py`` (4 bakes split 2 (Cornell) or 3 (floor) times, 1024
@@ -156,8 +202,24 @@ def main(argv=None):
     ap.add_argument("--seeds", default="",
                     help="only the estimate's spread over these seeds (e.g. 0,1,2,3) at "
                          "the last target")
+    ap.add_argument("--memory", action="store_true",
+                    help="only each bake's peak resident memory, each in a process of its "
+                         "own (uniform splits 0-2, the adaptive targets)")
+    ap.add_argument("--one", nargs=3, metavar=("SCENE", "KIND", "VALUE"),
+                    help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     targets = [float(t) for t in args.targets.split(",")]
+    if args.one:
+        print(json.dumps(one_bake(*args.one)))
+        return
+    if args.memory:
+        print("| scene | bake | patches | seconds | peak resident MB | above the set-up MB |\n"
+              "|---|---|---|---|---|---|")
+        for r in memory(SCENES, targets):
+            print(f"| {r['scene']} | {r['bake']} | {r['patches']} | {r['seconds']:.2f} | "
+                  f"{r['peak_rss'] / 1e6:.0f} | "
+                  f"{(r['peak_rss'] - r['rss_after_setup']) / 1e6:.0f} |", flush=True)
+        return
     if args.seeds:
         print("| scene | seed | patches | error less the reference's noise | estimated | "
               "ratio |\n|---|---|---|---|---|---|")

@@ -1079,6 +1079,12 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             stopped = "nothing left to refine"
         elif level >= MAX_LEVELS:
             stopped = f"{MAX_LEVELS} levels of refinement (the most)"
+        elif settings.error_target and noise > target and boost >= _MAX_BOOST:
+            # Splitting does not lower the corners' sampling noise, and the samples are at
+            # their most: more levels would only cost.
+            stopped = (f"the noise alone ({100 * noise:.1f}%) is above the Error Target with "
+                       f"{_MAX_BOOST} times the vertex samples; splitting cannot lower it "
+                       f"(a larger Error Target stops sooner)")
         elif n_next == patches.n < wanted and not (noisy and boost < _MAX_BOOST):
             stopped = ("the time budget leaves no time for another level" if budget and
                        most <= patches.n else

@@ -263,3 +263,14 @@ def test_the_patch_mean_check_gathers_as_the_bake_does():
     np.testing.assert_allclose(H, plain, rtol=1e-6, atol=1e-9)
     assert np.isfinite(a).all() and np.isfinite(b).all() and np.abs(a).max() > 0
     assert not np.array_equal(a, b)  # two sets of rays, not one
+
+
+def test_a_target_below_the_noise_stops_when_the_samples_are_at_their_most():
+    """Splitting does not lower the corners' sampling noise: once the vertex samples are
+    at their most and the noise alone is above the target, the bake stops and says so
+    (it went on to 87 000 patches before)."""
+    patches, meshes = scene(cornell.cornell_box(0.14))
+    out = pipeline.adaptive(patches, meshes, pipeline.Light(),
+                            replace(SETTINGS, error_target=0.01))
+    assert "the noise alone" in out.estimate["stopped"], out.estimate["stopped"]
+    assert out.estimate["noise"] > 0.01 and out.patches.n < 20 * patches.n
