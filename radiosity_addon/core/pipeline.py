@@ -990,12 +990,19 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         # light: their emission would hide the error of the rest), as the one-level
         # estimate.
         C, w = written_corners(cols, reflected=True)
-        noise = 0.5 * refine.field_error(written_corners(ca, True)[0],
-                                         written_corners(cb, True)[0], w)
+        corner_noise = 0.5 * refine.field_error(written_corners(ca, True)[0],
+                                                written_corners(cb, True)[0], w)
+        # The noise of what is written: a POINT attribute holds vertex means, whose
+        # corners' noise is independent (``_corner_scales``, as the one-level estimate
+        # takes it). The change between levels is taken over the corners, so its noise
+        # is the corners'.
+        noise = corner_noise * (np.sqrt(_corner_scales(patches, objects, vl, settings.domain)[2])
+                                if vl is not None else 1.0)
         disc = change = None
         if prev is not None:
             change = refine.field_error(C, prev["corners"], w)
-            change = float(np.sqrt(max(change ** 2 - noise ** 2 - prev["noise"] ** 2, 0.0)))
+            change = float(np.sqrt(max(change ** 2 - corner_noise ** 2
+                                       - prev["corner_noise"] ** 2, 0.0)))
             # What remains after a change d, if each level shrinks the error by q, is
             # d q / (1 - q). q is measured from the last two changes, within [1/4, 3/4]:
             # 1/4 is second-order convergence in the patch size where everything is
@@ -1097,7 +1104,8 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         if noisy and boost < _MAX_BOOST:
             boost *= 2
         predicted = next_seconds
-        prev = {"corners": C, "noise": noise, "reflected": front, "change": change}
+        prev = {"corners": C, "corner_noise": corner_noise, "reflected": front,
+                "change": change}
         if len(chosen):
             patches, objects, prev["parent"] = refine.split(patches, objects, chosen)
             geometry = None
