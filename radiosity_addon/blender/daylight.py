@@ -553,19 +553,30 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     radiance, lux = np.zeros((F, E, 3), np.float32), np.zeros((F, E, 3), np.float32)
     seconds, parts = np.zeros(F), [[] for _ in corners.objects]
     batched = isinstance(corners.gather, core_daylight.FrameGather)
-    for k, light in enumerate(lights):
-        t = time.perf_counter()
-        if batched and k % _GATHER_FRAMES == 0:
-            chunk = slice(k, k + _GATHER_FRAMES)
-            corners.gather.prepare(res.radiance[chunk] - Le, [lt.sky for lt in lights[chunk]])
-            seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])  # shared
+    t = time.perf_counter()
+    # The frames' shadow rays at the corners are traced ahead, on a worker thread,
+    # while this thread computes the gather products and the colours.
+    rays = corners.lamp_lights(lights, [1 if delta_lamps(lt) else corner_samples
+                                        for lt in lights])
+    try:
+        for k, light in enumerate(lights):
+            if batched and k % _GATHER_FRAMES == 0:
+                chunk = slice(k, k + _GATHER_FRAMES)
+                corners.gather.prepare(res.radiance[chunk] - Le,
+                                       [lt.sky for lt in lights[chunk]])
+                seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])  # shared
+                t = time.perf_counter()
+            reflected = res.radiance[k] - Le
+            vl = corners.light(light, reflected, lamps=next(rays))
+            emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le),
+                                         np.zeros_like(Le))
+            for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k],
+                                                     vl)):
+                parts[j].append(part)
+            seconds[k] += time.perf_counter() - t
             t = time.perf_counter()
-        reflected = res.radiance[k] - Le
-        vl = corners.light(light, reflected, 1 if delta_lamps(light) else corner_samples)
-        emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le), np.zeros_like(Le))
-        for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k], vl)):
-            parts[j].append(part)
-        seconds[k] += time.perf_counter() - t
+    finally:
+        rays.close()
     # Each object's frames go to its domain together (their values side by side as
     # channels): its mesh is read once for all of them.
     t = time.perf_counter()

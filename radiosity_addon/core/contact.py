@@ -276,8 +276,14 @@ class FrameLight:
         c = self.corner[k]
         return np.stack([np.bincount(c, w[:, i], minlength=self.m) for i in range(3)], axis=1)
 
-    def irradiance(self, lamps, reflected, sky):
-        """(m, 3) the rule's change to the frame's gathered light (``irradiance``)."""
+    def lamp_rays(self, lamps):
+        """The frame's shadow rays: (index (k,), irradiance (k, 3)) of ``lamps`` at the
+        points they light, the ``lit`` that ``irradiance`` takes."""
+        return self.lit.irradiance(lamps, sparse=True, one_ray=True)
+
+    def irradiance(self, lamps, reflected, sky, lit=None):
+        """(m, 3) the rule's change to the frame's gathered light (``irradiance``);
+        ``lit``: ``lamp_rays(lamps)`` when already traced."""
         sky = np.broadcast_to(np.zeros(3) if sky is None else np.asarray(sky, np.float64),
                               (NBINS, 3))
         table = np.vstack([np.maximum(reflected, 0.0), sky])
@@ -285,7 +291,7 @@ class FrameLight:
         seen = weight * np.take(table, column, axis=0)
         H = np.stack([np.bincount(corner, seen[:, i], minlength=self.m) for i in range(3)],
                      axis=1)
-        lit = self.lit.irradiance(lamps, sparse=True, one_ray=True)
+        lit = self.lamp_rays(lamps) if lit is None else lit
         return H + self.emitters + self._direct(*lit)
 
 

@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import hashlib
 import time
-from concurrent.futures import ThreadPoolExecutor
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from itertools import islice
 
 import numpy as np
 
@@ -1228,6 +1230,37 @@ def gather_matrix(patches, points, normals, caster, *, rays, seed=0, progress=No
                         (count * (np.pi / K)).astype(np.float32), K, hit)
 
 
+# Frames whose corner shadow rays are traced ahead of their products (each holds a
+# few MB of results until it is taken).
+_AHEAD_FRAMES = 4
+
+
+class _Ahead:
+    """``fn(*args)`` for each of ``calls``, in order on one worker thread, at most
+    ``depth`` ahead of the caller (their results are held until taken); ``next``
+    waits for the next result (``FrameCorners.lamp_lights``)."""
+
+    def __init__(self, fn, calls, depth):
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="radiosity ahead")
+        self._fn, self._calls = fn, iter(calls)
+        self._futures = deque()
+        for args in islice(self._calls, max(1, depth)):
+            self._futures.append(self._pool.submit(fn, *args))
+
+    def __next__(self):
+        if not self._futures:
+            raise StopIteration
+        for args in islice(self._calls, 1):
+            self._futures.append(self._pool.submit(self._fn, *args))
+        return self._futures.popleft().result()
+
+    def close(self):
+        for f in self._futures:
+            f.cancel()
+        wait(self._futures)
+        self._pool.shutdown(wait=False)
+
+
 class FrameCorners:
     """What every frame's corner light shares: the corners of the writable ``objects``
     (``vertex_direct``'s), their mappings (``corner_mapping``), the emitters' direct
@@ -1254,32 +1287,52 @@ class FrameCorners:
             self.contact = FrameLight(patches, caster, self.gather.m, self.gather.short,
                                       rays=self.gather.rays, seed=settings.seed)
 
-    def light(self, light, reflected, samples=None) -> VertexLight:
+    def lamp_light(self, light, samples=None):
+        """The shadow-ray part of one frame's ``light`` (a ``Light``), which depends on
+        its lamps only: (the lamps' direct light at the corners (m, 3) or None, the
+        near-contact points' ``FrameLight.lamp_rays`` or None); ``samples`` as
+        ``light``'s."""
+        vl = self.vertex_light
+        if vl is None or not light.lamps:
+            return None, None
+        s = self.settings
+        N = samples or s.vertex_samples(self.geometry.form_factors.rays_per_patch)
+        if N > 1:
+            direct = irradiance_at(vl.points, vl.normals, self.geometry.caster,
+                                   light.lamps, samples=N, seed=s.seed)
+        else:  # delta lamps: irradiance_at's set-up kept for every frame (with N
+            # samples it would hold N copies of the corners)
+            if self._lit is None:
+                self._lit = LitPoints(vl.points, vl.normals, self.geometry.caster,
+                                      samples=1, seed=s.seed)
+            direct = self._lit.irradiance(light.lamps)
+        near = self.contact.lamp_rays(light.lamps) if self.gather is not None else None
+        return direct, near
+
+    def lamp_lights(self, lights, samples):
+        """``lamp_light(lights[k], samples[k])`` for each k in order (``next``), traced
+        ahead on a worker thread (its rays on the caster's threads): while the caller
+        works on one frame's products, the next frames' shadow rays are traced.
+        ``close()`` cancels what has not started and waits for the rest."""
+        return _Ahead(self.lamp_light, zip(lights, samples), _AHEAD_FRAMES)
+
+    def light(self, light, reflected, samples=None, lamps=None) -> VertexLight:
         """``VertexLight`` of one frame: ``light`` (a ``Light``) and its solved B1;
-        ``samples`` shadow rays per corner (default the still bake's)."""
+        ``samples`` shadow rays per corner (default the still bake's); ``lamps``: its
+        ``lamp_light`` when already traced."""
         vl = self.vertex_light
         if vl is None:
             return None
-        s = self.settings
-        direct = vl.direct
-        if light.lamps:
-            N = samples or s.vertex_samples(self.geometry.form_factors.rays_per_patch)
-            if N > 1:
-                lamps = irradiance_at(vl.points, vl.normals, self.geometry.caster,
-                                      light.lamps, samples=N, seed=s.seed)
-            else:  # delta lamps: irradiance_at's set-up kept for every frame (with N
-                # samples it would hold N copies of the corners)
-                if self._lit is None:
-                    self._lit = LitPoints(vl.points, vl.normals, self.geometry.caster,
-                                          samples=1, seed=s.seed)
-                lamps = self._lit.irradiance(light.lamps)
-            direct = lamps if direct is None else direct + lamps
+        direct, near = self.lamp_light(light, samples) if lamps is None else lamps
+        if vl.direct is not None:
+            direct = vl.direct if direct is None else vl.direct + direct
         if direct is None:
             direct = np.zeros((len(vl.points), 3))
         indirect = None
         if self.gather is not None:
             indirect = np.maximum(self.gather.irradiance(reflected, light.sky)
-                                  + self.contact.irradiance(light.lamps, reflected, light.sky),
+                                  + self.contact.irradiance(light.lamps, reflected, light.sky,
+                                                            near),
                                   0.0)
         return VertexLight(vl.frames, direct, indirect, vl.sources)
 

@@ -405,3 +405,34 @@ def test_disc_sun_grazing_the_floor_and_from_below(room):
         assert np.isfinite(H).all()
         np.testing.assert_allclose(H, direct_irradiance(patches, caster, [sun], samples=16,
                                                         seed=2), rtol=0, atol=1e-9)
+
+
+def test_corner_rays_traced_ahead_equal_a_frame_alone():
+    """``FrameCorners.lamp_lights``: the corners' shadow rays of the frames traced ahead
+    on a worker thread give each frame's ``light`` exactly, and closing early is safe."""
+    from radiosity_addon.core.settings import BakeSettings
+    from tools.lab.refine_scenes import floor_and_box, scene
+
+    settings = BakeSettings(rays_per_patch=128, estimator="shooting")
+    patches, meshes = scene(floor_and_box(face=1.0))
+    g = pipeline.form_factors(patches, settings)
+    corners = pipeline.FrameCorners(patches, meshes, g, settings)
+    assert corners.gather is not None and len(corners.gather.short[0]) > 0
+    reflected = np.full((patches.n, 3), 0.2)
+    lights = [pipeline.Light([_sun(e, a)], sky.cie_overcast(5.0))
+              for e, a in ((40.0, 180.0), (25.0, 100.0), (60.0, 300.0))]
+    lights.append(pipeline.Light(sky=sky.cie_overcast(5.0)))  # no lamp
+    ahead = corners.lamp_lights(lights, [1] * len(lights))
+    try:
+        for light in lights:
+            got = corners.light(light, reflected, lamps=next(ahead))
+            alone = corners.light(light, reflected, 1)
+            np.testing.assert_array_equal(got.direct, alone.direct)
+            np.testing.assert_array_equal(got.indirect, alone.indirect)
+        with pytest.raises(StopIteration):
+            next(ahead)
+    finally:
+        ahead.close()
+    early = corners.lamp_lights(lights * 4, [1] * (4 * len(lights)))
+    next(early)
+    early.close()  # the rest cancelled or waited for
