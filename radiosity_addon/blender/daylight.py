@@ -577,22 +577,22 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
             t = time.perf_counter()
     finally:
         rays.close()
-    # Each object's frames go to its domain together (their values side by side as
-    # channels): its mesh is read once for all of them.
+    # Each object's frames go to its domain together, radiance and illuminance (their
+    # values side by side as channels): its mesh is read once for all of them.
     t = time.perf_counter()
     for j, frames in enumerate(parts):
         if not frames:
             continue
         n_el, mapping = sizes[j], frames[0][1]
-        values = np.concatenate([f[2] for f in frames], axis=1)
-        extra = None if frames[0][3] is None else np.concatenate([f[3] for f in frames], axis=1)
+        values = np.concatenate([f[2] for f in frames]
+                                + [core_daylight.illuminance(f[4])[:, None] for f in frames],
+                                axis=1)
+        extra = (None if frames[0][3] is None else np.concatenate(
+            [f[3] for f in frames]
+            + [core_daylight.illuminance(f[5])[:, None] for f in frames], axis=1))
         per = attributes.per_domain(meshes[j], values, domain, mapping, extra)
-        radiance[:, first[j]:first[j + 1]] = per.reshape(n_el, F, 3).transpose(1, 0, 2)
-        lux_p = np.stack([core_daylight.illuminance(f[4]) for f in frames], axis=1)
-        lux_c = (None if frames[0][5] is None
-                 else np.stack([core_daylight.illuminance(f[5]) for f in frames], axis=1))
-        per = attributes.per_domain(meshes[j], lux_p, domain, mapping, lux_c)
-        lux[:, first[j]:first[j + 1]] = per.T[:, :, None]
+        radiance[:, first[j]:first[j + 1]] = per[:, :3 * F].reshape(n_el, F, 3).transpose(1, 0, 2)
+        lux[:, first[j]:first[j + 1]] = per[:, 3 * F:].T[:, :, None]
     share = (time.perf_counter() - t) / max(1, F)
     seconds = [float(sec + share) for sec in seconds]
     fc = falsecolour.colours(lux[..., 0], *lux_range, log=True).astype(np.float32)

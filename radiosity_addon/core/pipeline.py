@@ -1277,6 +1277,7 @@ class FrameCorners:
         self.vertex_light = vertex_direct(patches, self.objects, geometry, Light(), settings)
         self.gather = self.contact = None
         self._lit = None  # the corners made ready for one shadow ray each
+        self._scales = {}  # (object, output, corners) -> the corners' mean reflectivity
         if self.vertex_light is not None and settings.indirect_at_vertices:
             caster = geometry.caster
             self.gather = gather_matrix(patches, self.vertex_light.points,
@@ -1365,7 +1366,10 @@ class FrameCorners:
             mapping = self.mappings[o.name]
             if corner_light is not None and o.name in corner_light:
                 Hc = corner_light[o.name]
-                extra = corner_means(scale[sl], mapping, len(Hc)) * Hc / np.pi
+                key = (o.name, radiosity, len(Hc))  # the same every frame: kept
+                if key not in self._scales:
+                    self._scales[key] = corner_means(scale[sl], mapping, len(Hc))
+                extra = self._scales[key] * Hc / np.pi
                 out.append((o.name, mapping, values[sl], extra, H[sl], Hc))
             else:
                 out.append((o.name, mapping, full[sl], None, irradiance[sl], None))
