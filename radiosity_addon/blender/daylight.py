@@ -558,16 +558,19 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     # while this thread computes the gather products and the colours.
     rays = corners.lamp_lights(lights, [1 if delta_lamps(lt) else corner_samples
                                         for lt in lights])
+    ends = None
     try:
         for k, light in enumerate(lights):
             if batched and k % _GATHER_FRAMES == 0:
                 chunk = slice(k, k + _GATHER_FRAMES)
-                corners.gather.prepare(res.radiance[chunk] - Le,
-                                       [lt.sky for lt in lights[chunk]])
+                skies = [lt.sky for lt in lights[chunk]]
+                corners.gather.prepare(res.radiance[chunk] - Le, skies)
+                ends = corners.contact.ends(res.radiance[chunk] - Le, skies)
                 seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])  # shared
                 t = time.perf_counter()
             reflected = res.radiance[k] - Le
-            vl = corners.light(light, reflected, lamps=next(rays))
+            vl = corners.light(light, reflected, lamps=next(rays),
+                               ends=None if ends is None else ends[:, k % _GATHER_FRAMES])
             emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le),
                                          np.zeros_like(Le))
             for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k],

@@ -39,6 +39,7 @@ from .gather import GatherRays, NearContact, ShortHits
 from .lamps import LitPoints
 from .sampling import tangent_frames
 from .skydirs import NBINS, bin_index
+from .sparse import CSRMatrix
 
 # A hit closer than this times the square root of the hit patch's area is short.
 REACH = 1.0
@@ -265,6 +266,7 @@ class FrameLight:
         # (``lamp_light``'s).
         self.lit = LitPoints(*self.points.lit(patches), caster, samples=1, seed=seed + 1)
         self.corner, self.direct_weight, self.end = _paths(self.points, patches)
+        self._ends = None  # ``ends``' maps, one per channel, made on its first call
         emitters = emitter_light(self.points, patches, caster, seed=seed + 1)
         k = np.flatnonzero(emitters.any(axis=1))
         self.emitters = self._direct(k, emitters[k])
@@ -281,18 +283,38 @@ class FrameLight:
         points they light, the ``lit`` that ``irradiance`` takes."""
         return self.lit.irradiance(lamps, sparse=True, one_ray=True)
 
-    def irradiance(self, lamps, reflected, sky, lit=None):
+    def ends(self, reflected, skies):
+        """(m, F, 3) the ray ends' part of ``irradiance`` for F frames at once, from
+        their B1 ``reflected`` (F, n, 3) and ``skies`` (F entries: None, uniform (3,) or
+        per bin (NBINS, 3)): per channel one product of the ends' map with the frames'
+        columns side by side."""
+        F, n = len(reflected), self.patches.n
+        table = np.zeros((n + NBINS, 3, F))
+        table[:n] = np.maximum(np.asarray(reflected), 0.0).transpose(1, 2, 0)
+        for k, sky in enumerate(skies):
+            if sky is not None:
+                table[n:, :, k] = np.broadcast_to(np.asarray(sky, np.float64), (NBINS, 3))
+        if self._ends is None:
+            corner, column, weight = self.end  # by corner, then column, unique
+            indptr = np.searchsorted(corner, np.arange(self.m + 1))
+            self._ends = [CSRMatrix(indptr, column, weight[:, c], (self.m, n + NBINS))
+                          for c in range(3)]
+        return np.stack([M.matmul(table[:, c]) for c, M in enumerate(self._ends)], axis=2)
+
+    def irradiance(self, lamps, reflected, sky, lit=None, ends=None):
         """(m, 3) the rule's change to the frame's gathered light (``irradiance``);
-        ``lit``: ``lamp_rays(lamps)`` when already traced."""
-        sky = np.broadcast_to(np.zeros(3) if sky is None else np.asarray(sky, np.float64),
-                              (NBINS, 3))
-        table = np.vstack([np.maximum(reflected, 0.0), sky])
-        corner, column, weight = self.end
-        seen = weight * np.take(table, column, axis=0)
-        H = np.stack([np.bincount(corner, seen[:, i], minlength=self.m) for i in range(3)],
-                     axis=1)
+        ``lit``: ``lamp_rays(lamps)`` when already traced, ``ends`` this frame's
+        ``ends`` when already computed."""
+        if ends is None:
+            sky = np.broadcast_to(np.zeros(3) if sky is None
+                                  else np.asarray(sky, np.float64), (NBINS, 3))
+            table = np.vstack([np.maximum(reflected, 0.0), sky])
+            corner, column, weight = self.end
+            seen = weight * np.take(table, column, axis=0)
+            ends = np.stack([np.bincount(corner, seen[:, i], minlength=self.m)
+                             for i in range(3)], axis=1)
         lit = self.lamp_rays(lamps) if lit is None else lit
-        return H + self.emitters + self._direct(*lit)
+        return ends + self.emitters + self._direct(*lit)
 
 
 def _paths(cp, patches):

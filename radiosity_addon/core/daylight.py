@@ -387,6 +387,7 @@ class SunRays:
                 self.weight[p0:p1] = exposure_weights(
                     caster, o, np.repeat(patches.normal[p0:p1], N, axis=0),
                     COVER_REACH * np.sqrt(patches.area[p0:p1]), N).reshape(p1 - p0, N)
+        self._unweighted = bool(np.all(self.weight == 1.0))  # no point covered
 
     @staticmethod
     def serves(lamp):
@@ -418,8 +419,11 @@ class SunRays:
         def batch(k0):
             idx = facing[k0:k0 + step]
             o = self.origins[idx].reshape(-1, 3)
-            hit = caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
-            return ((hit == -1).reshape(len(idx), N) * self.weight[idx]).mean(axis=1)
+            lit = (caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
+                   == -1).reshape(len(idx), N)
+            if self._unweighted:  # the same mean, without a pass over the weights
+                return np.count_nonzero(lit, axis=1) / N
+            return (lit * self.weight[idx]).mean(axis=1)
 
         return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
 

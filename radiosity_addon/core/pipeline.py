@@ -1317,10 +1317,11 @@ class FrameCorners:
         ``close()`` cancels what has not started and waits for the rest."""
         return _Ahead(self.lamp_light, zip(lights, samples), _AHEAD_FRAMES)
 
-    def light(self, light, reflected, samples=None, lamps=None) -> VertexLight:
+    def light(self, light, reflected, samples=None, lamps=None, ends=None) -> VertexLight:
         """``VertexLight`` of one frame: ``light`` (a ``Light``) and its solved B1;
         ``samples`` shadow rays per corner (default the still bake's); ``lamps``: its
-        ``lamp_light`` when already traced."""
+        ``lamp_light`` when already traced, ``ends`` its ``contact.ends`` when already
+        computed."""
         vl = self.vertex_light
         if vl is None:
             return None
@@ -1333,7 +1334,7 @@ class FrameCorners:
         if self.gather is not None:
             indirect = np.maximum(self.gather.irradiance(reflected, light.sky)
                                   + self.contact.irradiance(light.lamps, reflected, light.sky,
-                                                            near),
+                                                            near, ends),
                                   0.0)
         return VertexLight(vl.frames, direct, indirect, vl.sources)
 

@@ -407,9 +407,11 @@ def test_disc_sun_grazing_the_floor_and_from_below(room):
                                                         seed=2), rtol=0, atol=1e-9)
 
 
-def test_corner_rays_traced_ahead_equal_a_frame_alone():
+def test_corner_rays_ahead_and_batched_ends_equal_a_frame_alone():
     """``FrameCorners.lamp_lights``: the corners' shadow rays of the frames traced ahead
-    on a worker thread give each frame's ``light`` exactly, and closing early is safe."""
+    on a worker thread give each frame's ``light`` exactly, closing early is safe, and
+    the near-contact rule's ray ends of all frames in one product (``FrameLight.ends``)
+    give each frame's to rounding."""
     from radiosity_addon.core.settings import BakeSettings
     from tools.lab.refine_scenes import floor_and_box, scene
 
@@ -422,13 +424,20 @@ def test_corner_rays_traced_ahead_equal_a_frame_alone():
     lights = [pipeline.Light([_sun(e, a)], sky.cie_overcast(5.0))
               for e, a in ((40.0, 180.0), (25.0, 100.0), (60.0, 300.0))]
     lights.append(pipeline.Light(sky=sky.cie_overcast(5.0)))  # no lamp
+    frames = np.stack([reflected * (1.0 + 0.5 * k) for k in range(len(lights))])
+    ends = corners.contact.ends(frames, [lt.sky for lt in lights])
     ahead = corners.lamp_lights(lights, [1] * len(lights))
     try:
-        for light in lights:
-            got = corners.light(light, reflected, lamps=next(ahead))
-            alone = corners.light(light, reflected, 1)
+        for k, light in enumerate(lights):
+            lamps = next(ahead)
+            got = corners.light(light, frames[k], lamps=lamps)
+            alone = corners.light(light, frames[k], 1)
             np.testing.assert_array_equal(got.direct, alone.direct)
             np.testing.assert_array_equal(got.indirect, alone.indirect)
+            # The ray ends of all frames in one product: the same to rounding.
+            batched = corners.light(light, frames[k], lamps=lamps, ends=ends[:, k])
+            np.testing.assert_allclose(batched.indirect, alone.indirect, rtol=1e-12,
+                                       atol=1e-12 * np.abs(alone.indirect).max())
         with pytest.raises(StopIteration):
             next(ahead)
     finally:
