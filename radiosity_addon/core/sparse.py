@@ -344,7 +344,10 @@ def _operand(X, width):
 def _piece_product(D, op, I, dtype):
     """(m, width) products of padded rows D (m, 1, w) with the gathered operand: per
     word, one gather and one batched (m, 1, w) @ (m, w, per) product. ``np.take``,
-    not ``g[I]``, which converts the int32 columns to intp before it gathers."""
+    not ``g[I]``, which is slower for the same gather."""
     m, w = I.shape
+    if len(op) > 1:
+        # np.take converts its indices to intp on every call: once for all the words.
+        I = I.astype(np.intp)
     parts = [np.matmul(D, np.take(g, I).view(dtype).reshape(m, w, -1))[:, 0] for g in op]
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
