@@ -17,7 +17,9 @@ vertices). Then
   shadow rays and tolerance; ``resolve_iterations`` the solver's iterations of each
   (preview, full) pair, ``solve_iterations`` those of the bake's solves;
 - ``frame_cost``: the bake's first frame against its later ones (``frame_seconds``);
-  ``frame_emission_seconds`` each frame's direct light (the sun's shadow rays, the sky).
+  ``frame_emission_seconds`` each frame's direct light (the sun's shadow rays, the sky),
+  ``later_frame_parts`` the medians of a later frame's terms (direct light, corners,
+  block-solve share), ``load_average`` the machine's 1-minute load at start and end.
 
 Writes ``relight.json`` to ``--out``. Run: ``make bench-relight`` or
 ``python benchmarks/bench_relight.py --out out/bench``.
@@ -51,6 +53,7 @@ def main(argv=None):
     p.add_argument("--frames", type=int, default=8)
     p.add_argument("--hours", type=int, default=5, help="re-solves timed")
     args = p.parse_args(argv)
+    load = [os.getloadavg()[0]]
 
     import bpy
 
@@ -98,6 +101,9 @@ def main(argv=None):
         full.append(done[1]["seconds"])
         iterations.append([d["iterations"] for d in done])
 
+    load.append(os.getloadavg()[0])
+    seconds = report["seconds"]
+    later = slice(1, None)
     out = {
         "patches": report["patches"],
         "corners": int(relight.corners.gather.m) if relight.corners.gather else 0,
@@ -115,7 +121,15 @@ def main(argv=None):
         "solve_iterations": [sv["iterations"] for sv in report["solves"]],
         "frame_cost": report["frame_seconds"],
         "frame_emission_seconds": [e["emission_seconds"] for e in report["per_frame"]],
-        "seconds": report["seconds"],
+        "later_frame_parts": {  # medians over the later frames (frame_seconds' terms)
+            "direct_light": float(np.median([e["emission_seconds"]
+                                             for e in report["per_frame"][later]])),
+            "corners": float(np.median(seconds["corner_frames"][later])),
+            "block_solve_share": ((seconds["block_solve"] or 0.0)
+                                  / max(1, len(report["per_frame"]))),
+        },
+        "load_average": load,
+        "seconds": seconds,
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
     }
     os.makedirs(args.out, exist_ok=True)
