@@ -543,7 +543,9 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
 
     Returns ({"objects": [[name, first, count]], "": (F, E, 3) radiance, "_lux": (F, E, 3)
     illuminance, "_lux_fc": (F, E, 3) its false colour}, seconds per frame), E the
-    attribute elements (points or corners) of all objects, in ``corners.objects``' order.
+    attribute elements (points or corners) of all objects, in ``corners.objects``' order;
+    the frames of a chunk of ``_GATHER_FRAMES``, computed together, share its seconds
+    equally.
     """
     domain, Le = corners.settings.domain, corners.patches.emission
     meshes = [scene.objects[o.name].data for o in corners.objects]
@@ -558,25 +560,26 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     # while this thread computes the gather products and the colours.
     rays = corners.lamp_lights(lights, [1 if delta_lamps(lt) else corner_samples
                                         for lt in lights])
-    ends = None
     try:
-        for k, light in enumerate(lights):
-            if batched and k % _GATHER_FRAMES == 0:
-                chunk = slice(k, k + _GATHER_FRAMES)
+        for c0 in range(0, F, _GATHER_FRAMES):
+            chunk = slice(c0, c0 + _GATHER_FRAMES)
+            ends = None
+            if batched:
                 skies = [lt.sky for lt in lights[chunk]]
                 corners.gather.prepare(res.radiance[chunk] - Le, skies)
                 ends = corners.contact.ends(res.radiance[chunk] - Le, skies)
-                seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])  # shared
-                t = time.perf_counter()
-            reflected = res.radiance[k] - Le
-            vl = corners.light(light, reflected, lamps=next(rays),
-                               ends=None if ends is None else ends[:, k % _GATHER_FRAMES])
-            emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le),
-                                         np.zeros_like(Le))
-            for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k],
-                                                     vl)):
-                parts[j].append(part)
-            seconds[k] += time.perf_counter() - t
+            for k in range(c0, min(F, c0 + _GATHER_FRAMES)):
+                reflected = res.radiance[k] - Le
+                vl = corners.light(lights[k], reflected, lamps=next(rays),
+                                   ends=None if ends is None else ends[:, k - c0])
+                emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le),
+                                             np.zeros_like(Le))
+                for j, part in enumerate(corners.colours(emission, reflected,
+                                                         res.irradiance[k], vl)):
+                    parts[j].append(part)
+            # A chunk's frames are computed together (one product, their rays traced
+            # ahead of them): each takes an equal share of its time.
+            seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])
             t = time.perf_counter()
     finally:
         rays.close()
