@@ -531,7 +531,7 @@ def relighter(scene):
     return _relighters.get(scene.session_uid)
 
 
-# Frames whose gather products are computed together (``FrameGather.prepare``): their
+# Frames whose gather products are computed together (``FrameGather.frames``): their
 # columns side by side, a few MB per frame at 10 000 patches.
 _GATHER_FRAMES = 8
 
@@ -563,14 +563,15 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     try:
         for c0 in range(0, F, _GATHER_FRAMES):
             chunk = slice(c0, c0 + _GATHER_FRAMES)
-            ends = None
+            gathered = ends = None
             if batched:
                 skies = [lt.sky for lt in lights[chunk]]
-                corners.gather.prepare(res.radiance[chunk] - Le, skies)
+                gathered = corners.gather.frames(res.radiance[chunk] - Le, skies)
                 ends = corners.contact.ends(res.radiance[chunk] - Le, skies)
             for k in range(c0, min(F, c0 + _GATHER_FRAMES)):
                 reflected = res.radiance[k] - Le
                 vl = corners.light(lights[k], reflected, lamps=next(rays),
+                                   gathered=None if gathered is None else gathered[:, k - c0],
                                    ends=None if ends is None else ends[:, k - c0])
                 emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le),
                                              np.zeros_like(Le))

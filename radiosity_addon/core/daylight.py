@@ -466,11 +466,10 @@ class FrameGather:
     """A ``pipeline.GatherMatrix`` whose products go through ``sparse.CSRMatrix`` (its
     padded rows: one gather per entry serves every column), for many frames at once.
 
-    ``prepare`` computes the gathered irradiance of a list of frames in one product
-    (the columns of all frames side by side) and keeps it; ``irradiance``, which
-    ``pipeline.FrameCorners.light`` calls per frame, returns the kept result of
-    bit-identical inputs and otherwise computes that frame alone. The other
-    attributes are the gather matrix's.
+    ``frames`` computes the gathered irradiance of a list of frames in one product
+    (the columns of all frames side by side), which ``pipeline.FrameCorners.light``
+    takes per frame (``gathered``); ``irradiance`` computes one frame alone. The
+    other attributes are the gather matrix's.
     """
 
     def __init__(self, gather):
@@ -480,20 +479,19 @@ class FrameGather:
         self.gather, self.nbins = gather, NBINS
         self.matrix = CSRMatrix(gather.indptr, gather.column, gather.weight,
                                 (gather.m, gather.n + NBINS))
-        self._kept = {}
 
     def __getattr__(self, name):
         if name == "gather":  # not set yet (a copy being made): no recursion
             raise AttributeError(name)
         return getattr(self.gather, name)
 
-    def prepare(self, reflected, skies):
-        """Compute and keep the irradiance of frames of ``reflected`` (F, n, 3) B1 and
-        ``skies`` (F entries: None, uniform (3,) or per bin (NBINS, 3)); drops what was
-        kept before."""
+    def frames(self, reflected, skies) -> np.ndarray:
+        """(m, F, 3) irradiance of F frames of ``reflected`` (F, n, 3) B1 and ``skies``
+        (F entries: None, uniform (3,) or per bin (NBINS, 3)), as
+        ``GatherMatrix.irradiance`` of each."""
         F, n = len(reflected), self.gather.n
         if not len(self.gather.column):
-            return
+            return np.zeros((self.gather.m, F, 3))
         table = np.zeros((n + self.nbins, F, 3), np.float32)
         table[:n] = np.maximum(np.asarray(reflected), 0.0).transpose(1, 0, 2)
         for k, sky in enumerate(skies):
@@ -501,32 +499,11 @@ class FrameGather:
                 table[n:, k] = np.broadcast_to(np.asarray(sky, dtype=np.float64),
                                                (self.nbins, 3))
         H = np.asarray(self.matrix.matmul(table.reshape(-1, 3 * F)), dtype=np.float64)
-        H = H.reshape(-1, F, 3)
-        self._kept = {_key(reflected[k], skies[k]): H[:, k] for k in range(F)}
+        return H.reshape(-1, F, 3)
 
     def irradiance(self, reflected, sky=None) -> np.ndarray:
         """(m, 3) irradiance, as ``GatherMatrix.irradiance``."""
-        kept = self._kept.get(_key(reflected, sky))
-        if kept is not None:
-            return kept.copy()
-        if not len(self.gather.column):
-            return np.zeros((self.gather.m, 3))
-        table = np.zeros((self.gather.n + self.nbins, 3), np.float32)
-        table[:self.gather.n] = np.maximum(reflected, 0.0)
-        if sky is not None:
-            table[self.gather.n:] = np.broadcast_to(np.asarray(sky, dtype=np.float64),
-                                                    (self.nbins, 3))
-        return np.asarray(self.matrix.matmul(table), dtype=np.float64)
-
-
-def _key(reflected, sky):
-    """Digest of one frame's gather inputs (bit-exact)."""
-    import hashlib
-
-    h = hashlib.blake2b(np.ascontiguousarray(reflected, dtype=np.float64).tobytes())
-    if sky is not None:
-        h.update(np.ascontiguousarray(sky, dtype=np.float64).tobytes())
-    return h.hexdigest()
+        return self.frames(np.asarray(reflected)[None], [sky])[:, 0]
 
 
 def _summary(res):

@@ -1317,11 +1317,13 @@ class FrameCorners:
         ``close()`` cancels what has not started and waits for the rest."""
         return _Ahead(self.lamp_light, zip(lights, samples), _AHEAD_FRAMES)
 
-    def light(self, light, reflected, samples=None, lamps=None, ends=None) -> VertexLight:
+    def light(self, light, reflected, samples=None, lamps=None, gathered=None,
+              ends=None) -> VertexLight:
         """``VertexLight`` of one frame: ``light`` (a ``Light``) and its solved B1;
         ``samples`` shadow rays per corner (default the still bake's); ``lamps``: its
-        ``lamp_light`` when already traced, ``ends`` its ``contact.ends`` when already
-        computed."""
+        ``lamp_light`` when already traced, ``gathered`` its ``gather.irradiance`` and
+        ``ends`` its ``contact.ends`` when already computed (for many frames at once,
+        ``daylight.FrameGather.frames``)."""
         vl = self.vertex_light
         if vl is None:
             return None
@@ -1332,7 +1334,9 @@ class FrameCorners:
             direct = np.zeros((len(vl.points), 3))
         indirect = None
         if self.gather is not None:
-            indirect = np.maximum(self.gather.irradiance(reflected, light.sky)
+            if gathered is None:
+                gathered = self.gather.irradiance(reflected, light.sky)
+            indirect = np.maximum(gathered
                                   + self.contact.irradiance(light.lamps, reflected, light.sky,
                                                             near, ends),
                                   0.0)

@@ -380,9 +380,10 @@ def test_frame_gather_equals_the_gather_matrix():
     fg = daylight.FrameGather(g)
     B = rng.random((3, n, 3)) - 0.1  # negative B1 is clipped, as the matrix's
     skies = [rng.random(3), rng.random((NBINS, 3)), None]
-    fg.prepare(B, skies)
+    together = fg.frames(B, skies)
     for k in range(3):
         want = g.irradiance(B[k], skies[k])
+        np.testing.assert_allclose(together[:, k], want, rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(fg.irradiance(B[k], skies[k]), want, rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(fg.irradiance(B[k] + 0.01, skies[k]),
                                    g.irradiance(B[k] + 0.01, skies[k]), rtol=1e-5, atol=1e-9)
