@@ -31,6 +31,7 @@ from ..core import daylight as core_daylight
 from ..core import falsecolour, frame_cache, pipeline, sun_position
 from ..core import sky as skymodels
 from ..core.ffcache import cache_key
+from ..core.sparse import one_blas_thread
 from . import attributes, handlers, lighting
 from .bake import BakeError, BakeJob
 from .stepping import FINISHED, RUNNING, Stepped
@@ -547,6 +548,11 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     the frames of a chunk of ``_GATHER_FRAMES``, computed together, share its seconds
     equally.
     """
+    with one_blas_thread():  # beside the corners' rays traced ahead (``core.sparse``)
+        return _frame_elements(scene, corners, res, lights, lux_range, corner_samples)
+
+
+def _frame_elements(scene, corners, res, lights, lux_range, corner_samples):
     domain, Le = corners.settings.domain, corners.patches.emission
     meshes = [scene.objects[o.name].data for o in corners.objects]
     sizes = [len(m.vertices) if domain == "POINT" else len(m.loops) for m in meshes]

@@ -38,6 +38,7 @@ from . import sky as skymodels
 from .pipeline import BakeError, Light
 from .solvers import solve
 from .solvers.base import BREAKDOWN, CANCELLED, DIVERGED, Cancelled
+from .sparse import one_blas_thread
 from .system import RadiositySystem
 
 LUMINOUS_EFFICACY = 683.0
@@ -189,9 +190,14 @@ class FrameSolver:
         ``progress(fraction)`` is called after each frame's light and each solver
         iteration; it may raise ``Cancelled``, which stops the solve.
         """
-        say = progress or (lambda fraction: None)
         if mode not in ("block", "sequential"):
             raise ValueError(f"mode must be 'block' or 'sequential', not {mode!r}")
+        # Its products and small mat-vecs beside the ray caster's threads (``sparse``).
+        with one_blas_thread():
+            return self._solve_frames(lights, mode, skip_failed, progress)
+
+    def _solve_frames(self, lights, mode, skip_failed, progress):
+        say = progress or (lambda fraction: None)
         seconds = {"emission": [], "solve": []}
         emissions, solved, failed = [], [], {}
         for i, light in enumerate(lights):

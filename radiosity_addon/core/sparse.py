@@ -18,6 +18,13 @@ Its size, bounded by ``padded_copy_bytes``, is not in ``nbytes``: memory plans a
 
 from __future__ import annotations
 
+import ctypes
+import glob
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor, wait
+from contextlib import contextmanager
+
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
@@ -34,6 +41,17 @@ _STEPS_PER_OCTAVE = 4
 # Most bytes of one gathered word: the columns of a row of x are packed into a word
 # of a power of two bytes up to this, wider rows into several such words.
 _WORD = 32
+# A product of at least this many padded entries times gathered words is split by
+# rows over the cores, the calling thread taking one part (the pieces are
+# independent, so the result is the same); smaller ones stay on the calling thread.
+_SPLIT_WORDS = 1 << 21
+_POOL, _POOL_LOCK = None, threading.Lock()
+# OpenBLAS, which NumPy's wheels bundle, runs even the products' tiny (1, w) @ (w, c)
+# matmuls and small mat-vecs on all cores, and its idle threads then spin, taking the
+# core from the other threads (the products' second part, the ray caster's): while
+# ``one_blas_thread`` is active, it runs on the calling thread only.
+_BLAS = {"lib": None, "users": 0, "threads": None}
+_BLAS_LOCK = threading.Lock()
 
 
 def padded_copy_bytes(nnz, dtype=np.float32) -> int:
@@ -208,9 +226,21 @@ class CSRMatrix:
         c = X.shape[1]
         op = _operand(X, _width(c, dtype))
         out = np.zeros((self._shape[0], c), dtype=dtype)
-        for _, _, pieces in blocks:
-            for rows, D, I in pieces:
+        pieces = [piece for _, _, part in blocks for piece in part]
+
+        def run(part):
+            for rows, D, I in part:
                 out[rows] = _piece_product(D.astype(dtype, copy=False), op, I, dtype)[:, :c]
+
+        parts = _split(pieces, len(op))
+        with one_blas_thread():
+            futures = [_pool().submit(run, part) for part in parts[1:]]
+            try:
+                run(parts[0])
+            finally:
+                wait(futures)
+        for f in futures:
+            f.result()
         return out
 
     def rows(self, s, e):
@@ -293,6 +323,73 @@ class _RowBlock:
         for rows, D, I in self.pieces:
             out[rows] = _piece_product(D, op, I, X.dtype)
         return out
+
+
+def _split(pieces, words):
+    """``pieces`` in consecutive parts of about equal entries, one per core, when their
+    gathers are many enough to share (``_SPLIT_WORDS``); else one part."""
+    size = np.cumsum([I.size for _, _, I in pieces]) if pieces else np.zeros(1)
+    parts = min(os.cpu_count() or 1, max(1, int(size[-1] * words // _SPLIT_WORDS)))
+    if parts == 1:
+        return [pieces]
+    cuts = np.searchsorted(size, size[-1] * np.arange(1, parts) / parts)
+    return [pieces[a:b] for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(pieces)])]
+
+
+@contextmanager
+def one_blas_thread():
+    """While active (on any thread; nested or concurrent uses count), NumPy's OpenBLAS
+    uses one thread per call; a no-op where NumPy has no OpenBLAS of its own."""
+    with _BLAS_LOCK:
+        lib = _openblas()
+        if lib is not None and _BLAS["users"] == 0:
+            _BLAS["threads"] = lib.get()
+            lib.set(1)
+        _BLAS["users"] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS["users"] -= 1
+            if lib is not None and _BLAS["users"] == 0:
+                lib.set(_BLAS["threads"])
+
+
+class _OpenBLAS:
+    def __init__(self, get, set_):
+        self.get, self.set = get, set_
+
+
+def _openblas():
+    """NumPy's bundled OpenBLAS thread controls (found once), or None."""
+    if _BLAS["lib"] is None:
+        _BLAS["lib"] = False
+        here = os.path.dirname(os.path.abspath(np.__file__))
+        for path in (glob.glob(os.path.join(here + ".libs", "*openblas*"))
+                     + glob.glob(os.path.join(here, ".dylibs", "*openblas*"))
+                     + glob.glob(os.path.join(here, ".libs", "*openblas*"))):
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for prefix in ("scipy_openblas", "openblas"):
+                for suffix in ("64_", ""):
+                    get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                    set_ = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                    if get is not None and set_ is not None:
+                        get.restype, set_.argtypes = ctypes.c_int, [ctypes.c_int]
+                        _BLAS["lib"] = _OpenBLAS(get, set_)
+                        return _BLAS["lib"]
+    return _BLAS["lib"] or None
+
+
+def _pool():
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max(1, (os.cpu_count() or 1) - 1),
+                                       thread_name_prefix="radiosity product")
+        return _POOL
 
 
 def _windows(values, first, w):

@@ -138,3 +138,58 @@ def test_a_row_of_x_is_one_gathered_word():
     assert csr.padded_columns(5) == 8 and csr.padded_columns(12) == 16
     _, csr64 = _random_csr(10, 10, np.float64)
     assert csr64.padded_columns(3) == 4 and csr64.padded_columns(5) == 8
+
+
+def test_a_product_split_over_the_cores_is_the_one_pass(monkeypatch):
+    """Products above ``_SPLIT_WORDS`` run in parts on the cores: the same numbers, in
+    float32 and float64, one column and many."""
+    import os
+
+    from radiosity_addon.core import sparse
+
+    rng = np.random.default_rng(9)
+    n = 3000
+    rows = rng.integers(0, n, 200000)
+    a = CSRMatrix.from_coo(rows, rng.integers(0, n, len(rows)), rng.random(len(rows)),
+                           (n, n))
+    for x in (rng.random(n), rng.random((n, 24))):
+        alone = a.matmul(x), a.matmul_precise(x)
+        monkeypatch.setattr(sparse, "_SPLIT_WORDS", 1)
+        assert len(sparse._split([p for _, _, ps in a._blocks(product=True) for p in ps],
+                                 1)) == min(2, os.cpu_count())
+        np.testing.assert_array_equal(a.matmul(x), alone[0])
+        np.testing.assert_array_equal(a.matmul_precise(x), alone[1])
+        monkeypatch.undo()
+
+
+def test_one_blas_thread_is_undone_after_nested_and_concurrent_uses():
+    """``one_blas_thread``: one OpenBLAS thread while any use is active, the count
+    before after the last one (where NumPy bundles OpenBLAS)."""
+    import threading
+
+    from radiosity_addon.core.sparse import _openblas, one_blas_thread
+
+    lib = _openblas()
+    if lib is None:
+        pytest.skip("this NumPy has no OpenBLAS of its own")
+    before = lib.get()
+    inside, entered, leave = [], threading.Barrier(2), threading.Event()
+
+    def other():
+        with one_blas_thread():
+            entered.wait()
+            leave.wait()
+            inside.append(lib.get())
+
+    t = threading.Thread(target=other)
+    t.start()
+    with one_blas_thread():
+        with one_blas_thread():
+            entered.wait()
+            inside.append(lib.get())
+        inside.append(lib.get())
+    inside.append(lib.get())  # the other thread's use is still active
+    leave.set()
+    t.join()
+    assert inside == [1, 1, 1, 1]
+    assert lib.get() == before
