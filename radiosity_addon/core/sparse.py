@@ -12,7 +12,8 @@ columns in 16, three float64 ones in 32) and summing by ``matmul`` is what makes
 columns cost about 1.5 single columns instead of 25 (a reduction along axis 0 of an
 (nnz, c) array); figures in docs/solvers.md and docs/scale.md. The copy is built on
 the first product and kept (one at a time), and so are the row sums; the matrix must
-not be modified after.
+not be modified after. A large product is split by rows over the cores, with NumPy's
+OpenBLAS held to one thread meanwhile (``one_blas_thread``).
 Its size, bounded by ``padded_copy_bytes``, is not in ``nbytes``: memory plans add it.
 """
 
@@ -343,8 +344,8 @@ def one_blas_thread():
     with _BLAS_LOCK:
         lib = _openblas()
         if lib is not None and _BLAS["users"] == 0:
-            _BLAS["threads"] = lib.get()
-            lib.set(1)
+            _BLAS["threads"] = lib[0]()
+            lib[1](1)
         _BLAS["users"] += 1
     try:
         yield
@@ -352,16 +353,12 @@ def one_blas_thread():
         with _BLAS_LOCK:
             _BLAS["users"] -= 1
             if lib is not None and _BLAS["users"] == 0:
-                lib.set(_BLAS["threads"])
-
-
-class _OpenBLAS:
-    def __init__(self, get, set_):
-        self.get, self.set = get, set_
+                lib[1](_BLAS["threads"])
 
 
 def _openblas():
-    """NumPy's bundled OpenBLAS thread controls (found once), or None."""
+    """NumPy's bundled OpenBLAS thread controls (found once): (get, set) of its number
+    of threads, or None."""
     if _BLAS["lib"] is None:
         _BLAS["lib"] = False
         here = os.path.dirname(os.path.abspath(np.__file__))
@@ -378,7 +375,7 @@ def _openblas():
                     set_ = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
                     if get is not None and set_ is not None:
                         get.restype, set_.argtypes = ctypes.c_int, [ctypes.c_int]
-                        _BLAS["lib"] = _OpenBLAS(get, set_)
+                        _BLAS["lib"] = (get, set_)
                         return _BLAS["lib"]
     return _BLAS["lib"] or None
 

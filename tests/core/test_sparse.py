@@ -172,24 +172,25 @@ def test_one_blas_thread_is_undone_after_nested_and_concurrent_uses():
     lib = _openblas()
     if lib is None:
         pytest.skip("this NumPy has no OpenBLAS of its own")
-    before = lib.get()
+    threads = lib[0]
+    before = threads()
     inside, entered, leave = [], threading.Barrier(2), threading.Event()
 
     def other():
         with one_blas_thread():
             entered.wait()
             leave.wait()
-            inside.append(lib.get())
+            inside.append(threads())
 
     t = threading.Thread(target=other)
     t.start()
     with one_blas_thread():
         with one_blas_thread():
             entered.wait()
-            inside.append(lib.get())
-        inside.append(lib.get())
-    inside.append(lib.get())  # the other thread's use is still active
+            inside.append(threads())
+        inside.append(threads())
+    inside.append(threads())  # the other thread's use is still active
     leave.set()
     t.join()
     assert inside == [1, 1, 1, 1]
-    assert lib.get() == before
+    assert threads() == before
