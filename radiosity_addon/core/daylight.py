@@ -504,7 +504,10 @@ class FrameGather:
             if sky is not None:
                 table[n:, k] = np.broadcast_to(np.asarray(sky, dtype=np.float64),
                                                (self.nbins, 3))
-        H = np.asarray(self.matrix.matmul(table.reshape(-1, 3 * F)), dtype=np.float64)
+        # On this thread only: the frames' corner rays are traced beside it
+        # (``pipeline.FrameCorners.lamp_lights``).
+        H = np.asarray(self.matrix.matmul(table.reshape(-1, 3 * F), split=False),
+                       dtype=np.float64)
         return H.reshape(-1, F, 3)
 
     def irradiance(self, reflected, sky=None) -> np.ndarray:

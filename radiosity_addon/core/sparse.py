@@ -151,10 +151,13 @@ class CSRMatrix:
         up to a word of a power of two bytes, or to whole 32-byte words (1 stays 1)."""
         return _width(c, self.dtype)
 
-    def matmul(self, x):
-        """F @ x for x (cols,) or (cols, c), computed and returned in F's precision."""
+    def matmul(self, x, split=True):
+        """F @ x for x (cols,) or (cols, c), computed and returned in F's precision;
+        ``split=False`` keeps a large product on the calling thread (when the other
+        cores are busy, e.g. tracing rays)."""
         x = np.asarray(x, dtype=self.dtype)
-        out = self._product(x.reshape(len(x), -1), self._blocks(product=True), self.dtype)
+        out = self._product(x.reshape(len(x), -1), self._blocks(product=True), self.dtype,
+                            split)
         return out.reshape((self._shape[0],) + x.shape[1:])
 
     def matmul_precise(self, x):
@@ -222,8 +225,9 @@ class CSRMatrix:
                 pieces.append((s + rows, data[:, None, :], _windows(self.indices, first, w)))
         return pieces
 
-    def _product(self, X, blocks, dtype):
-        """Rows of F @ X covered by ``blocks``, X (cols, c) in ``dtype``."""
+    def _product(self, X, blocks, dtype, split=True):
+        """Rows of F @ X covered by ``blocks``, X (cols, c) in ``dtype``; ``split``:
+        by rows over the cores if large (``_SPLIT_WORDS``)."""
         c = X.shape[1]
         op = _operand(X, _width(c, dtype))
         out = np.zeros((self._shape[0], c), dtype=dtype)
@@ -233,7 +237,7 @@ class CSRMatrix:
             for rows, D, I in part:
                 out[rows] = _piece_product(D.astype(dtype, copy=False), op, I, dtype)[:, :c]
 
-        parts = _split(pieces, len(op))
+        parts = _split(pieces, len(op)) if split else [pieces]
         with one_blas_thread():
             futures = [_pool().submit(run, part) for part in parts[1:]]
             try:

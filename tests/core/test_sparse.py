@@ -158,6 +158,7 @@ def test_a_product_split_over_the_cores_is_the_one_pass(monkeypatch):
         assert len(sparse._split([p for _, _, ps in a._blocks(product=True) for p in ps],
                                  1)) == min(2, os.cpu_count())
         np.testing.assert_array_equal(a.matmul(x), alone[0])
+        np.testing.assert_array_equal(a.matmul(x, split=False), alone[0])
         np.testing.assert_array_equal(a.matmul_precise(x), alone[1])
         monkeypatch.undo()
 
