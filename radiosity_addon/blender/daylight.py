@@ -31,6 +31,7 @@ from ..core import daylight as core_daylight
 from ..core import falsecolour, frame_cache, pipeline, sun_position
 from ..core import sky as skymodels
 from ..core.ffcache import cache_key
+from ..core.sparse import one_blas_thread
 from . import attributes, handlers, lighting
 from .bake import BakeError, BakeJob
 from .stepping import FINISHED, RUNNING, Stepped
@@ -531,7 +532,7 @@ def relighter(scene):
     return _relighters.get(scene.session_uid)
 
 
-# Frames whose gather products are computed together (``FrameGather.prepare``): their
+# Frames whose gather products are computed together (``FrameGather.frames``): their
 # columns side by side, a few MB per frame at 10 000 patches.
 _GATHER_FRAMES = 8
 
@@ -543,8 +544,15 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
 
     Returns ({"objects": [[name, first, count]], "": (F, E, 3) radiance, "_lux": (F, E, 3)
     illuminance, "_lux_fc": (F, E, 3) its false colour}, seconds per frame), E the
-    attribute elements (points or corners) of all objects, in ``corners.objects``' order.
+    attribute elements (points or corners) of all objects, in ``corners.objects``' order;
+    the frames of a chunk of ``_GATHER_FRAMES``, computed together, share its seconds
+    equally.
     """
+    with one_blas_thread():  # beside the corners' rays traced ahead (``core.sparse``)
+        return _frame_elements(scene, corners, res, lights, lux_range, corner_samples)
+
+
+def _frame_elements(scene, corners, res, lights, lux_range, corner_samples):
     domain, Le = corners.settings.domain, corners.patches.emission
     meshes = [scene.objects[o.name].data for o in corners.objects]
     sizes = [len(m.vertices) if domain == "POINT" else len(m.loops) for m in meshes]
@@ -553,35 +561,51 @@ def frame_elements(scene, corners, res, lights, lux_range, corner_samples=None):
     radiance, lux = np.zeros((F, E, 3), np.float32), np.zeros((F, E, 3), np.float32)
     seconds, parts = np.zeros(F), [[] for _ in corners.objects]
     batched = isinstance(corners.gather, core_daylight.FrameGather)
-    for k, light in enumerate(lights):
-        t = time.perf_counter()
-        if batched and k % _GATHER_FRAMES == 0:
-            chunk = slice(k, k + _GATHER_FRAMES)
-            corners.gather.prepare(res.radiance[chunk] - Le, [lt.sky for lt in lights[chunk]])
-            seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])  # shared
+    t = time.perf_counter()
+    # The frames' shadow rays at the corners are traced ahead, on a worker thread,
+    # while this thread computes the gather products and the colours.
+    rays = corners.lamp_lights(lights, [1 if delta_lamps(lt) else corner_samples
+                                        for lt in lights])
+    try:
+        for c0 in range(0, F, _GATHER_FRAMES):
+            chunk = slice(c0, c0 + _GATHER_FRAMES)
+            gathered = ends = None
+            if batched:
+                skies = [lt.sky for lt in lights[chunk]]
+                gathered = corners.gather.frames(res.radiance[chunk] - Le, skies)
+                ends = corners.contact.ends(res.radiance[chunk] - Le, skies)
+            for k in range(c0, min(F, c0 + _GATHER_FRAMES)):
+                reflected = res.radiance[k] - Le
+                vl = corners.light(lights[k], reflected, lamps=next(rays),
+                                   gathered=None if gathered is None else gathered[:, k - c0],
+                                   ends=None if ends is None else ends[:, k - c0])
+                emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le),
+                                             np.zeros_like(Le))
+                for j, part in enumerate(corners.colours(emission, reflected,
+                                                         res.irradiance[k], vl)):
+                    parts[j].append(part)
+            # A chunk's frames are computed together (one product, their rays traced
+            # ahead of them): each takes an equal share of its time.
+            seconds[chunk] += (time.perf_counter() - t) / len(lights[chunk])
             t = time.perf_counter()
-        reflected = res.radiance[k] - Le
-        vl = corners.light(light, reflected, 1 if delta_lamps(light) else corner_samples)
-        emission = pipeline.Emission(Le, res.shadow_rayed[k], np.zeros_like(Le), np.zeros_like(Le))
-        for j, part in enumerate(corners.colours(emission, reflected, res.irradiance[k], vl)):
-            parts[j].append(part)
-        seconds[k] += time.perf_counter() - t
-    # Each object's frames go to its domain together (their values side by side as
-    # channels): its mesh is read once for all of them.
+    finally:
+        rays.close()
+    # Each object's frames go to its domain together, radiance and illuminance (their
+    # values side by side as channels): its mesh is read once for all of them.
     t = time.perf_counter()
     for j, frames in enumerate(parts):
         if not frames:
             continue
         n_el, mapping = sizes[j], frames[0][1]
-        values = np.concatenate([f[2] for f in frames], axis=1)
-        extra = None if frames[0][3] is None else np.concatenate([f[3] for f in frames], axis=1)
+        values = np.concatenate([f[2] for f in frames]
+                                + [core_daylight.illuminance(f[4])[:, None] for f in frames],
+                                axis=1)
+        extra = (None if frames[0][3] is None else np.concatenate(
+            [f[3] for f in frames]
+            + [core_daylight.illuminance(f[5])[:, None] for f in frames], axis=1))
         per = attributes.per_domain(meshes[j], values, domain, mapping, extra)
-        radiance[:, first[j]:first[j + 1]] = per.reshape(n_el, F, 3).transpose(1, 0, 2)
-        lux_p = np.stack([core_daylight.illuminance(f[4]) for f in frames], axis=1)
-        lux_c = (None if frames[0][5] is None
-                 else np.stack([core_daylight.illuminance(f[5]) for f in frames], axis=1))
-        per = attributes.per_domain(meshes[j], lux_p, domain, mapping, lux_c)
-        lux[:, first[j]:first[j + 1]] = per.T[:, :, None]
+        radiance[:, first[j]:first[j + 1]] = per[:, :3 * F].reshape(n_el, F, 3).transpose(1, 0, 2)
+        lux[:, first[j]:first[j + 1]] = per[:, 3 * F:].T[:, :, None]
     share = (time.perf_counter() - t) / max(1, F)
     seconds = [float(sec + share) for sec in seconds]
     fc = falsecolour.colours(lux[..., 0], *lux_range, log=True).astype(np.float32)

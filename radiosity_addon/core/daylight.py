@@ -38,6 +38,7 @@ from . import sky as skymodels
 from .pipeline import BakeError, Light
 from .solvers import solve
 from .solvers.base import BREAKDOWN, CANCELLED, DIVERGED, Cancelled
+from .sparse import one_blas_thread
 from .system import RadiositySystem
 
 LUMINOUS_EFFICACY = 683.0
@@ -189,9 +190,14 @@ class FrameSolver:
         ``progress(fraction)`` is called after each frame's light and each solver
         iteration; it may raise ``Cancelled``, which stops the solve.
         """
-        say = progress or (lambda fraction: None)
         if mode not in ("block", "sequential"):
             raise ValueError(f"mode must be 'block' or 'sequential', not {mode!r}")
+        # Its products and small mat-vecs beside the ray caster's threads (``sparse``).
+        with one_blas_thread():
+            return self._solve_frames(lights, mode, skip_failed, progress)
+
+    def _solve_frames(self, lights, mode, skip_failed, progress):
+        say = progress or (lambda fraction: None)
         seconds = {"emission": [], "solve": []}
         emissions, solved, failed = [], [], {}
         for i, light in enumerate(lights):
@@ -387,6 +393,7 @@ class SunRays:
                 self.weight[p0:p1] = exposure_weights(
                     caster, o, np.repeat(patches.normal[p0:p1], N, axis=0),
                     COVER_REACH * np.sqrt(patches.area[p0:p1]), N).reshape(p1 - p0, N)
+        self._unweighted = bool(np.all(self.weight == 1.0))  # no point covered
 
     @staticmethod
     def serves(lamp):
@@ -418,8 +425,11 @@ class SunRays:
         def batch(k0):
             idx = facing[k0:k0 + step]
             o = self.origins[idx].reshape(-1, 3)
-            hit = caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
-            return ((hit == -1).reshape(len(idx), N) * self.weight[idx]).mean(axis=1)
+            lit = (caster.trace_local(o, towards, query="OCCLUDED", dists=1e30)
+                   == -1).reshape(len(idx), N)
+            if self._unweighted:  # the same mean, without a pass over the weights
+                return np.count_nonzero(lit, axis=1) / N
+            return (lit * self.weight[idx]).mean(axis=1)
 
         return np.concatenate(list(caster.map(batch, range(0, len(facing), step))))
 
@@ -462,11 +472,10 @@ class FrameGather:
     """A ``pipeline.GatherMatrix`` whose products go through ``sparse.CSRMatrix`` (its
     padded rows: one gather per entry serves every column), for many frames at once.
 
-    ``prepare`` computes the gathered irradiance of a list of frames in one product
-    (the columns of all frames side by side) and keeps it; ``irradiance``, which
-    ``pipeline.FrameCorners.light`` calls per frame, returns the kept result of
-    bit-identical inputs and otherwise computes that frame alone. The other
-    attributes are the gather matrix's.
+    ``frames`` computes the gathered irradiance of a list of frames in one product
+    (the columns of all frames side by side), which ``pipeline.FrameCorners.light``
+    takes per frame (``gathered``); ``irradiance`` computes one frame alone. The
+    other attributes are the gather matrix's.
     """
 
     def __init__(self, gather):
@@ -476,53 +485,34 @@ class FrameGather:
         self.gather, self.nbins = gather, NBINS
         self.matrix = CSRMatrix(gather.indptr, gather.column, gather.weight,
                                 (gather.m, gather.n + NBINS))
-        self._kept = {}
 
     def __getattr__(self, name):
         if name == "gather":  # not set yet (a copy being made): no recursion
             raise AttributeError(name)
         return getattr(self.gather, name)
 
-    def prepare(self, reflected, skies):
-        """Compute and keep the irradiance of frames of ``reflected`` (F, n, 3) B1 and
-        ``skies`` (F entries: None, uniform (3,) or per bin (NBINS, 3)); drops what was
-        kept before."""
+    def frames(self, reflected, skies) -> np.ndarray:
+        """(m, F, 3) irradiance of F frames of ``reflected`` (F, n, 3) B1 and ``skies``
+        (F entries: None, uniform (3,) or per bin (NBINS, 3)), as
+        ``GatherMatrix.irradiance`` of each."""
         F, n = len(reflected), self.gather.n
         if not len(self.gather.column):
-            return
+            return np.zeros((self.gather.m, F, 3))
         table = np.zeros((n + self.nbins, F, 3), np.float32)
         table[:n] = np.maximum(np.asarray(reflected), 0.0).transpose(1, 0, 2)
         for k, sky in enumerate(skies):
             if sky is not None:
                 table[n:, k] = np.broadcast_to(np.asarray(sky, dtype=np.float64),
                                                (self.nbins, 3))
-        H = np.asarray(self.matrix.matmul(table.reshape(-1, 3 * F)), dtype=np.float64)
-        H = H.reshape(-1, F, 3)
-        self._kept = {_key(reflected[k], skies[k]): H[:, k] for k in range(F)}
+        # On this thread only: the frames' corner rays are traced beside it
+        # (``pipeline.FrameCorners.lamp_lights``).
+        H = np.asarray(self.matrix.matmul(table.reshape(-1, 3 * F), split=False),
+                       dtype=np.float64)
+        return H.reshape(-1, F, 3)
 
     def irradiance(self, reflected, sky=None) -> np.ndarray:
         """(m, 3) irradiance, as ``GatherMatrix.irradiance``."""
-        kept = self._kept.get(_key(reflected, sky))
-        if kept is not None:
-            return kept.copy()
-        if not len(self.gather.column):
-            return np.zeros((self.gather.m, 3))
-        table = np.zeros((self.gather.n + self.nbins, 3), np.float32)
-        table[:self.gather.n] = np.maximum(reflected, 0.0)
-        if sky is not None:
-            table[self.gather.n:] = np.broadcast_to(np.asarray(sky, dtype=np.float64),
-                                                    (self.nbins, 3))
-        return np.asarray(self.matrix.matmul(table), dtype=np.float64)
-
-
-def _key(reflected, sky):
-    """Digest of one frame's gather inputs (bit-exact)."""
-    import hashlib
-
-    h = hashlib.blake2b(np.ascontiguousarray(reflected, dtype=np.float64).tobytes())
-    if sky is not None:
-        h.update(np.ascontiguousarray(sky, dtype=np.float64).tobytes())
-    return h.hexdigest()
+        return self.frames(np.asarray(reflected)[None], [sky])[:, 0]
 
 
 def _summary(res):

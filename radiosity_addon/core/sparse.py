@@ -12,11 +12,19 @@ columns in 16, three float64 ones in 32) and summing by ``matmul`` is what makes
 columns cost about 1.5 single columns instead of 25 (a reduction along axis 0 of an
 (nnz, c) array); figures in docs/solvers.md and docs/scale.md. The copy is built on
 the first product and kept (one at a time), and so are the row sums; the matrix must
-not be modified after.
+not be modified after. A large product is split by rows over the cores, with NumPy's
+OpenBLAS held to one thread meanwhile (``one_blas_thread``).
 Its size, bounded by ``padded_copy_bytes``, is not in ``nbytes``: memory plans add it.
 """
 
 from __future__ import annotations
+
+import ctypes
+import glob
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor, wait
+from contextlib import contextmanager
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
@@ -34,6 +42,17 @@ _STEPS_PER_OCTAVE = 4
 # Most bytes of one gathered word: the columns of a row of x are packed into a word
 # of a power of two bytes up to this, wider rows into several such words.
 _WORD = 32
+# A product of at least this many padded entries times gathered words is split by
+# rows over the cores, the calling thread taking one part (the pieces are
+# independent, so the result is the same); smaller ones stay on the calling thread.
+_SPLIT_WORDS = 1 << 21
+_POOL, _POOL_LOCK = None, threading.Lock()
+# OpenBLAS, which NumPy's wheels bundle, runs even the products' tiny (1, w) @ (w, c)
+# matmuls and small mat-vecs on all cores, and its idle threads then spin, taking the
+# core from the other threads (the products' second part, the ray caster's): while
+# ``one_blas_thread`` is active, it runs on the calling thread only.
+_BLAS = {"lib": None, "users": 0, "threads": None}
+_BLAS_LOCK = threading.Lock()
 
 
 def padded_copy_bytes(nnz, dtype=np.float32) -> int:
@@ -132,10 +151,13 @@ class CSRMatrix:
         up to a word of a power of two bytes, or to whole 32-byte words (1 stays 1)."""
         return _width(c, self.dtype)
 
-    def matmul(self, x):
-        """F @ x for x (cols,) or (cols, c), computed and returned in F's precision."""
+    def matmul(self, x, split=True):
+        """F @ x for x (cols,) or (cols, c), computed and returned in F's precision;
+        ``split=False`` keeps a large product on the calling thread (when the other
+        cores are busy, e.g. tracing rays)."""
         x = np.asarray(x, dtype=self.dtype)
-        out = self._product(x.reshape(len(x), -1), self._blocks(product=True), self.dtype)
+        out = self._product(x.reshape(len(x), -1), self._blocks(product=True), self.dtype,
+                            split)
         return out.reshape((self._shape[0],) + x.shape[1:])
 
     def matmul_precise(self, x):
@@ -203,14 +225,27 @@ class CSRMatrix:
                 pieces.append((s + rows, data[:, None, :], _windows(self.indices, first, w)))
         return pieces
 
-    def _product(self, X, blocks, dtype):
-        """Rows of F @ X covered by ``blocks``, X (cols, c) in ``dtype``."""
+    def _product(self, X, blocks, dtype, split=True):
+        """Rows of F @ X covered by ``blocks``, X (cols, c) in ``dtype``; ``split``:
+        by rows over the cores if large (``_SPLIT_WORDS``)."""
         c = X.shape[1]
         op = _operand(X, _width(c, dtype))
         out = np.zeros((self._shape[0], c), dtype=dtype)
-        for _, _, pieces in blocks:
-            for rows, D, I in pieces:
+        pieces = [piece for _, _, part in blocks for piece in part]
+
+        def run(part):
+            for rows, D, I in part:
                 out[rows] = _piece_product(D.astype(dtype, copy=False), op, I, dtype)[:, :c]
+
+        parts = _split(pieces, len(op)) if split else [pieces]
+        with one_blas_thread():
+            futures = [_pool().submit(run, part) for part in parts[1:]]
+            try:
+                run(parts[0])
+            finally:
+                wait(futures)
+        for f in futures:
+            f.result()
         return out
 
     def rows(self, s, e):
@@ -295,6 +330,69 @@ class _RowBlock:
         return out
 
 
+def _split(pieces, words):
+    """``pieces`` in consecutive parts of about equal entries, one per core, when their
+    gathers are many enough to share (``_SPLIT_WORDS``); else one part."""
+    size = np.cumsum([I.size for _, _, I in pieces]) if pieces else np.zeros(1)
+    parts = min(os.cpu_count() or 1, max(1, int(size[-1] * words // _SPLIT_WORDS)))
+    if parts == 1:
+        return [pieces]
+    cuts = np.searchsorted(size, size[-1] * np.arange(1, parts) / parts)
+    return [pieces[a:b] for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(pieces)])]
+
+
+@contextmanager
+def one_blas_thread():
+    """While active (on any thread; nested or concurrent uses count), NumPy's OpenBLAS
+    uses one thread per call; a no-op where NumPy has no OpenBLAS of its own."""
+    with _BLAS_LOCK:
+        lib = _openblas()
+        if lib is not None and _BLAS["users"] == 0:
+            _BLAS["threads"] = lib[0]()
+            lib[1](1)
+        _BLAS["users"] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS["users"] -= 1
+            if lib is not None and _BLAS["users"] == 0:
+                lib[1](_BLAS["threads"])
+
+
+def _openblas():
+    """NumPy's bundled OpenBLAS thread controls (found once): (get, set) of its number
+    of threads, or None."""
+    if _BLAS["lib"] is None:
+        _BLAS["lib"] = False
+        here = os.path.dirname(os.path.abspath(np.__file__))
+        for path in (glob.glob(os.path.join(here + ".libs", "*openblas*"))
+                     + glob.glob(os.path.join(here, ".dylibs", "*openblas*"))
+                     + glob.glob(os.path.join(here, ".libs", "*openblas*"))):
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for prefix in ("scipy_openblas", "openblas"):
+                for suffix in ("64_", ""):
+                    get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                    set_ = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                    if get is not None and set_ is not None:
+                        get.restype, set_.argtypes = ctypes.c_int, [ctypes.c_int]
+                        _BLAS["lib"] = (get, set_)
+                        return _BLAS["lib"]
+    return _BLAS["lib"] or None
+
+
+def _pool():
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max(1, (os.cpu_count() or 1) - 1),
+                                       thread_name_prefix="radiosity product")
+        return _POOL
+
+
 def _windows(values, first, w):
     """(m, w) copy of values[f:f + w] for each f of ``first``: one gather of the rows
     of a sliding-window view (a row copied whole, no index per entry); a window that
@@ -344,7 +442,10 @@ def _operand(X, width):
 def _piece_product(D, op, I, dtype):
     """(m, width) products of padded rows D (m, 1, w) with the gathered operand: per
     word, one gather and one batched (m, 1, w) @ (m, w, per) product. ``np.take``,
-    not ``g[I]``, which converts the int32 columns to intp before it gathers."""
+    not ``g[I]``, which is slower for the same gather."""
     m, w = I.shape
+    if len(op) > 1:
+        # np.take converts its indices to intp on every call: once for all the words.
+        I = I.astype(np.intp)
     parts = [np.matmul(D, np.take(g, I).view(dtype).reshape(m, w, -1))[:, 0] for g in op]
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)

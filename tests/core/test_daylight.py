@@ -380,9 +380,10 @@ def test_frame_gather_equals_the_gather_matrix():
     fg = daylight.FrameGather(g)
     B = rng.random((3, n, 3)) - 0.1  # negative B1 is clipped, as the matrix's
     skies = [rng.random(3), rng.random((NBINS, 3)), None]
-    fg.prepare(B, skies)
+    together = fg.frames(B, skies)
     for k in range(3):
         want = g.irradiance(B[k], skies[k])
+        np.testing.assert_allclose(together[:, k], want, rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(fg.irradiance(B[k], skies[k]), want, rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(fg.irradiance(B[k] + 0.01, skies[k]),
                                    g.irradiance(B[k] + 0.01, skies[k]), rtol=1e-5, atol=1e-9)
@@ -405,3 +406,43 @@ def test_disc_sun_grazing_the_floor_and_from_below(room):
         assert np.isfinite(H).all()
         np.testing.assert_allclose(H, direct_irradiance(patches, caster, [sun], samples=16,
                                                         seed=2), rtol=0, atol=1e-9)
+
+
+def test_corner_rays_ahead_and_batched_ends_equal_a_frame_alone():
+    """``FrameCorners.lamp_lights``: the corners' shadow rays of the frames traced ahead
+    on a worker thread give each frame's ``light`` exactly, closing early is safe, and
+    the near-contact rule's ray ends of all frames in one product (``FrameLight.ends``)
+    give each frame's to rounding."""
+    from radiosity_addon.core.settings import BakeSettings
+    from tools.lab.refine_scenes import floor_and_box, scene
+
+    settings = BakeSettings(rays_per_patch=128, estimator="shooting")
+    patches, meshes = scene(floor_and_box(face=1.0))
+    g = pipeline.form_factors(patches, settings)
+    corners = pipeline.FrameCorners(patches, meshes, g, settings)
+    assert corners.gather is not None and len(corners.gather.short[0]) > 0
+    reflected = np.full((patches.n, 3), 0.2)
+    lights = [pipeline.Light([_sun(e, a)], sky.cie_overcast(5.0))
+              for e, a in ((40.0, 180.0), (25.0, 100.0), (60.0, 300.0))]
+    lights.append(pipeline.Light(sky=sky.cie_overcast(5.0)))  # no lamp
+    frames = np.stack([reflected * (1.0 + 0.5 * k) for k in range(len(lights))])
+    ends = corners.contact.ends(frames, [lt.sky for lt in lights])
+    ahead = corners.lamp_lights(lights, [1] * len(lights))
+    try:
+        for k, light in enumerate(lights):
+            lamps = next(ahead)
+            got = corners.light(light, frames[k], lamps=lamps)
+            alone = corners.light(light, frames[k], 1)
+            np.testing.assert_array_equal(got.direct, alone.direct)
+            np.testing.assert_array_equal(got.indirect, alone.indirect)
+            # The ray ends of all frames in one product: the same to rounding.
+            batched = corners.light(light, frames[k], lamps=lamps, ends=ends[:, k])
+            np.testing.assert_allclose(batched.indirect, alone.indirect, rtol=1e-12,
+                                       atol=1e-12 * np.abs(alone.indirect).max())
+        with pytest.raises(StopIteration):
+            next(ahead)
+    finally:
+        ahead.close()
+    early = corners.lamp_lights(lights * 4, [1] * (4 * len(lights)))
+    next(early)
+    early.close()  # the rest cancelled or waited for
