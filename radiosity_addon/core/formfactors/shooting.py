@@ -189,9 +189,14 @@ class _Shooter:
             ws = self._local.workspace = Workspace()
         t0 = time.perf_counter()
         o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
+        order = _by_direction(d, ws)
+        so = np.take(o.T, order, axis=1, out=ws.get("sorted_o", o.T.shape, np.float32))
+        sd = np.take(d.T, order, axis=1, out=ws.get("sorted_d", d.T.shape, np.float32))
         t1 = time.perf_counter()
-        prim = self.caster.trace_local(o, d)
+        hit = self.caster.trace_local(so.T, sd.T)
         t2 = time.perf_counter()
+        prim = ws.get("prim", hit.shape, hit.dtype)
+        prim[order] = hit
         counted = self._count(p0, p1, prim, o, d, ws)
         return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
 
@@ -437,6 +442,36 @@ class _Shooter:
         if self.storage == "dense":
             return DenseMatrix(self.F), self.bins
         return self.rows.matrix(), self.sky_rows.matrix()
+
+
+# Cells per axis of the direction key of ``_by_direction``: 6^3 = 216 cells, one byte
+# (NumPy's stable argsort of bytes is one radix pass).
+_DIRECTION_CELLS = 6
+
+
+def _by_direction(d, ws):
+    """An order of rays ``d`` (M, 3) float32 (unit vectors) by the cell of their
+    direction (a 6 x 6 x 6 grid over the cube [-1, 1]^3).
+
+    Embree traces one ray at a time: rays in similar directions from nearby origins one
+    after the other visit the same nodes of the scene's hierarchy while they are in
+    cache. A batch's origins are close together (neighbouring patches), so its rays are
+    ordered by direction alone. Stable: within a cell, the batch's own order.
+    """
+    M = len(d)
+    # (d + 1) * scale in [0, 6): the largest component, 1, stays in the last cell.
+    scale = np.float32(_DIRECTION_CELLS / 2 * (1 - 2.0 ** -20))
+    key = ws.get("direction_key", (M,), np.uint8)
+    cell = ws.get("direction_cell", (M,), np.uint8)
+    tmp = ws.get("direction_tmp", (M,), np.float32)
+    key[:] = 0
+    for dc in d.T:
+        np.add(dc, np.float32(1.0), out=tmp)
+        tmp *= scale
+        np.copyto(cell, tmp, casting="unsafe")  # truncation: the cell's index
+        key *= _DIRECTION_CELLS
+        key += cell
+    return np.argsort(key, kind="stable")
 
 
 def _distinct(key, width):
