@@ -35,6 +35,10 @@ SAMPLER_BYTES_PER_RAY = 192
 # Distinct 16-bit codes a row's sort can tell apart: the columns themselves while the
 # row width fits, else their ranks among the batch's columns (``_row_entries``).
 _CODES = 1 << 16
+# ``np.take``'s mode where every index is in range by construction (a miss's -1 picks
+# the last row, as Python's indexing does): no bounds check per element, which costs a
+# third of a gather or more.
+_IN_RANGE = "wrap"
 
 
 def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
@@ -190,8 +194,10 @@ class _Shooter:
         t0 = time.perf_counter()
         o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
         order = _by_direction(d, ws)
-        so = np.take(o.T, order, axis=1, out=ws.get("sorted_o", o.T.shape, np.float32))
-        sd = np.take(d.T, order, axis=1, out=ws.get("sorted_d", d.T.shape, np.float32))
+        so = np.take(o.T, order, axis=1, out=ws.get("sorted_o", o.T.shape, np.float32),
+                     mode=_IN_RANGE)
+        sd = np.take(d.T, order, axis=1, out=ws.get("sorted_d", d.T.shape, np.float32),
+                     mode=_IN_RANGE)
         t1 = time.perf_counter()
         hit = self.caster.trace_local(so.T, sd.T)
         t2 = time.perf_counter()
@@ -216,7 +222,7 @@ class _Shooter:
         # Component-major (3, m) float32, each step in the order of a sum over the last
         # axis of (m, 3) rows (the same roundings), without the short-axis reductions.
         frames = self._frames32
-        nrm = np.take(frames[2], rows, axis=1)
+        nrm = np.take(frames[2], rows, axis=1, mode=_IN_RANGE)
         dot = d[0] * nrm[0]
         dot += d[1] * nrm[1]
         dot += d[2] * nrm[2]
@@ -228,7 +234,7 @@ class _Shooter:
         t /= np.maximum(length, np.float32(1e-30))
         # A ray along the normal has no azimuth: use the frame's first tangent.
         along = np.flatnonzero(length <= 1e-3)
-        t[:, along] = np.take(frames[0], rows[along], axis=1)
+        t[:, along] = np.take(frames[0], rows[along], axis=1, mode=_IN_RANGE)
         # The first hit alone (no distances): only whether it is a back.
         t = np.ascontiguousarray(t.T)
         prim = self.caster.trace_local(o.T, t)
@@ -277,17 +283,18 @@ class _Shooter:
         key = ws.get("key", (M,), self.row_key.dtype)
         # The rays that may have hit a back side, and of those the ones that did.
         if self.pair_table:
-            np.take(self.column, prim, out=key)
+            np.take(self.column, prim, out=key, mode=_IN_RANGE)
             key += self.row_key[:M]
-            test = np.flatnonzero(np.take(self._may_be_back(p0, p1), key))
+            test = np.flatnonzero(np.take(self._may_be_back(p0, p1), key, mode=_IN_RANGE))
             back = test[self._hits_back(prim[test], d[test])]
         else:  # every ray tested: its column and normal from one take of its row
-            hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32))
+            hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32),
+                          mode=_IN_RANGE)
             back = np.flatnonzero(self._facing(hit, d, ws) > 0.0)
         fate = None
         if len(back):
-            inside = self._inside(p0 + back // N, np.take(o.T, back, axis=1),
-                                  np.take(d.T, back, axis=1))
+            inside = self._inside(p0 + back // N, np.take(o.T, back, axis=1, mode=_IN_RANGE),
+                                  np.take(d.T, back, axis=1, mode=_IN_RANGE))
             fate = np.where(inside, self.DROPPED, self.back_column[prim[back]])
         if not self.dense_keys and N == self.N:  # whole rows, sorted within each
             per_row, c, cnt, rows = self._row_entries(hit[:, 3], back, fate, P, N, ws)
@@ -373,7 +380,7 @@ class _Shooter:
             labels = np.flatnonzero(present)
             rank = ws.get("rank", (self.width,), np.uint16)
             rank[labels] = np.arange(len(labels), dtype=np.uint16)
-            np.take(rank, ci, out=c16)
+            np.take(rank, ci, out=c16, mode=_IN_RANGE)
             labels = labels.astype(np.int32)  # gathered by the entries' codes below
             # An extra column absent from the batch gets a code no ray has.
             extras = np.where(present[extras], rank[extras], len(labels))
@@ -384,7 +391,7 @@ class _Shooter:
         new[::N] = True  # each row starts a run
         starts = np.flatnonzero(new)
         cnt = np.diff(starts, append=M)
-        code = np.take(c16, starts)
+        code = np.take(c16, starts, mode=_IN_RANGE)
         # The extra columns are the three largest: they end each row, one run each.
         first = extras.min()
         entry = code < first
@@ -396,7 +403,7 @@ class _Shooter:
                 rows[starts[run] // N, k] = cnt[run]
         per_row = np.count_nonzero(new.reshape(P, N), axis=1) - np.count_nonzero(rows, axis=1)
         c = code[entry]
-        c = c.astype(np.int32) if labels is None else np.take(labels, c)
+        c = c.astype(np.int32) if labels is None else np.take(labels, c, mode=_IN_RANGE)
         return per_row, c, cnt[entry], rows
 
     def merge(self, span, part):
