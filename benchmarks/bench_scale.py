@@ -9,7 +9,9 @@ peak resident memory (``resource.getrusage``) of one size does not mix with anot
 - peak resident memory after the bake, and the memory plan's estimate;
 - rays/s of the form factors against raw embreex on the same scene in the same run:
   all the very rays ``shoot`` generates, once, pre-built in chunks and traced by the
-  same worker threads (as ``bench_formfactors.throughput``), only the tracing timed;
+  same worker threads (as ``bench_formfactors.throughput``), only the tracing timed; in
+  the order they are generated (``ratio``) and in the order ``shoot`` traces them
+  (``ratio_traced_order``);
 - the emission's seconds against raw embreex tracing its shadow rays (a sample of its
   batches, pre-built, OCCLUDED on the same threads);
 - the solve's seconds per iteration against one three-column product with F and one
@@ -64,14 +66,24 @@ def _best(run, repeats=3):
     return min(times)
 
 
-def raw_rate(patches, rays_per_patch, caster, chunk_rays=RAW_RAYS):
+def raw_rate(patches, rays_per_patch, caster, chunk_rays=RAW_RAYS, traced_order=False):
     """Raw embreex: (rays, rays/s) tracing every ray ``shoot`` generates, once.
 
     The very rays of the pipeline's batches (same point set, shifts and batches), on the
     same scene and worker threads (``RayCaster.map``, ``trace_local``, INTERSECT), pre-built
-    in chunks of at most ``chunk_rays`` (bounded memory); only the tracing is timed.
+    in chunks of at most ``chunk_rays`` (bounded memory); only the tracing is timed. In
+    the order they are generated in, or with ``traced_order`` in the order ``shoot``
+    traces each batch's rays (by direction, ``shooting._by_direction``).
     """
     from radiosity_addon.core.formfactors import shooting
+    from radiosity_addon.core.sampling import Workspace
+
+    def built(p0, p1, k0, k1):
+        o, d = shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1)
+        if not traced_order:
+            return o, d
+        order = shooting._by_direction(d, Workspace())
+        return np.take(o.T, order, axis=1).T, np.take(d.T, order, axis=1).T
 
     shooter = shooting._Shooter(patches, rays_per_patch, 0, caster, "csr")
     batches = shooting._batches(shooter.sampler, rays_per_patch, caster.threads)
@@ -80,7 +92,7 @@ def raw_rate(patches, rays_per_patch, caster, chunk_rays=RAW_RAYS):
         rays = []
         while i < len(batches) and sum(len(o) for o, _ in rays) < chunk_rays:
             p0, p1, k0, k1 = batches[i]
-            rays.append(shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1))
+            rays.append(built(p0, p1, k0, k1))
             i += 1
         t = time.perf_counter()
         for _ in caster.map(lambda od: caster.trace_local(*od), rays):
@@ -218,6 +230,12 @@ def child(k, rays_per_patch, order, method, methods, budget_mb, links=False):
     out["pipeline_rays_per_s"] = ff.stats["rays"] / ff.stats["seconds"]
     out["raw_rays"], out["raw_rays_per_s"] = raw_rate(patches, rays_per_patch, caster)
     out["ratio"] = out["pipeline_rays_per_s"] / out["raw_rays_per_s"]
+    # The same rays in the order the pipeline traces them (its direction order makes
+    # Embree's traversal more cache-friendly; the ratio above is against the rays as
+    # generated).
+    out["raw_traced_order_rays_per_s"] = raw_rate(patches, rays_per_patch, caster,
+                                                  traced_order=True)[1]
+    out["ratio_traced_order"] = out["pipeline_rays_per_s"] / out["raw_traced_order_rays_per_s"]
     out["shadow_rays"], out["raw_shadow_rays_per_s"] = raw_shadow_rate(
         patches, caster, lamps, settings.lamp_samples())
     # Emission seconds in units of its shadow rays' raw tracing time (1: it costs
