@@ -73,14 +73,14 @@ def raw_rate(patches, rays_per_patch, caster, chunk_rays=RAW_RAYS, traced_order=
     same scene and worker threads (``RayCaster.map``, ``trace_local``, INTERSECT), pre-built
     in chunks of at most ``chunk_rays`` (bounded memory); only the tracing is timed. In
     the order they are generated in, or with ``traced_order`` in the order ``shoot``
-    traces each batch's rays (by direction, ``shooting._by_direction``).
+    traces each batch's rays (by direction in large scenes, ``shooting._by_direction``).
     """
     from radiosity_addon.core.formfactors import shooting
     from radiosity_addon.core.sampling import Workspace
 
     def built(p0, p1, k0, k1):
         o, d = shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1)
-        if not traced_order:
+        if not (traced_order and shooter.by_direction):
             return o, d
         order = shooting._by_direction(d, Workspace())
         return np.take(o.T, order, axis=1).T, np.take(d.T, order, axis=1).T

@@ -357,3 +357,16 @@ def test_the_ranks_route_gives_the_columns_routes_matrix(monkeypatch):
     monkeypatch.setattr(shooting, "_CODES", 0)
     patches, _, _ = furnished_room(4)
     assert _digest(shoot(patches, 256, storage="csr")) == "a51e397510d8528c"
+
+
+@pytest.mark.parametrize("k, storage, codes, digest", [
+    (2, "dense", shooting._CODES, "9feb98ccf839df9a"), (4, "csr", 0, "a51e397510d8528c")])
+def test_tracing_by_direction_gives_the_reference_matrices(monkeypatch, k, storage, codes,
+                                                           digest):
+    # Large scenes trace each batch's rays in order of direction: forced on the small
+    # rooms (and with the ranks route of the largest ones), not one ray moves.
+    from tools.lab.scale_scenes import furnished_room
+    monkeypatch.setattr(shooting, "_ORDER_TRIANGLES", 0)
+    monkeypatch.setattr(shooting, "_CODES", codes)
+    patches, _, _ = furnished_room(k)
+    assert _digest(shoot(patches, 256, storage=storage)) == digest

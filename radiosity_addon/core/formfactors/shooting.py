@@ -131,6 +131,7 @@ class _Shooter:
     def __init__(self, patches, N, seed, caster, storage):
         self.n, self.N, self.storage = patches.n, N, storage
         self.caster = caster
+        self.by_direction = len(patches.triangles) >= _ORDER_TRIANGLES
         # The elevation shift first: a patch's rays then do not depend on n.
         rng = np.random.default_rng(seed)
         elevation = rng.random()
@@ -183,6 +184,10 @@ class _Shooter:
     def batch(self, span):
         """Generate, trace and count rays k0..k1-1 of patches p0..p1-1 (``span``).
 
+        In a large scene the rays are traced in the order of their directions
+        (``_by_direction``; that reorder counts as generation, putting the hits back in
+        the rays' order as counting).
+
         Returns (back hits, entries, CSR parts or None, seconds of the three stages); for
         a part of one patch's rays (counts by column (width,), counts by sky bin, seconds),
         which ``merge`` gathers.
@@ -193,16 +198,21 @@ class _Shooter:
             ws = self._local.workspace = Workspace()
         t0 = time.perf_counter()
         o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
-        order = _by_direction(d, ws)
-        so = np.take(o.T, order, axis=1, out=ws.get("sorted_o", o.T.shape, np.float32),
-                     mode=_IN_RANGE)
-        sd = np.take(d.T, order, axis=1, out=ws.get("sorted_d", d.T.shape, np.float32),
-                     mode=_IN_RANGE)
-        t1 = time.perf_counter()
-        hit = self.caster.trace_local(so.T, sd.T)
-        t2 = time.perf_counter()
-        prim = ws.get("prim", hit.shape, hit.dtype)
-        prim[order] = hit
+        if self.by_direction:
+            order = _by_direction(d, ws)
+            so = np.take(o.T, order, axis=1, mode=_IN_RANGE,
+                         out=ws.get("sorted_o", o.T.shape, np.float32))
+            sd = np.take(d.T, order, axis=1, mode=_IN_RANGE,
+                         out=ws.get("sorted_d", d.T.shape, np.float32))
+            t1 = time.perf_counter()
+            hit = self.caster.trace_local(so.T, sd.T)
+            t2 = time.perf_counter()
+            prim = ws.get("prim", hit.shape, hit.dtype)
+            prim[order] = hit
+        else:
+            t1 = time.perf_counter()
+            prim = self.caster.trace_local(o, d)
+            t2 = time.perf_counter()
         counted = self._count(p0, p1, prim, o, d, ws)
         return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
 
@@ -451,6 +461,10 @@ class _Shooter:
         return self.rows.matrix(), self.sky_rows.matrix()
 
 
+# Triangles from which a batch's rays are traced in order of direction: in smaller
+# scenes the hierarchy stays in cache and the reorder costs about what it saves
+# (measured on bench_scale's furnished room).
+_ORDER_TRIANGLES = 1 << 16
 # Cells per axis of the direction key of ``_by_direction``: 6^3 = 216 cells, one byte
 # (NumPy's stable argsort of bytes is one radix pass).
 _DIRECTION_CELLS = 6
