@@ -36,9 +36,16 @@ SAMPLER_BYTES_PER_RAY = 192
 # row width fits, else their ranks among the batch's columns (``_row_entries``).
 _CODES = 1 << 16
 # ``np.take``'s mode where every index is in range by construction (a miss's -1 picks
-# the last row, as Python's indexing does): no bounds check per element, which costs a
-# third of a gather or more.
+# the last row, as Python's indexing does): no bounds check per element, a large part
+# of a gather's cost.
 _IN_RANGE = "wrap"
+# Triangles from which a batch's rays are traced in order of direction: in smaller
+# scenes the hierarchy stays in cache and the reorder costs about what it saves
+# (measured on bench_scale's furnished room).
+_ORDER_TRIANGLES = 1 << 16
+# Cells per axis of the direction key of ``_by_direction``: 6^3 = 216 cells, one byte
+# (NumPy's stable argsort of bytes is one radix pass).
+_DIRECTION_CELLS = 6
 
 
 def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
@@ -459,15 +466,6 @@ class _Shooter:
         if self.storage == "dense":
             return DenseMatrix(self.F), self.bins
         return self.rows.matrix(), self.sky_rows.matrix()
-
-
-# Triangles from which a batch's rays are traced in order of direction: in smaller
-# scenes the hierarchy stays in cache and the reorder costs about what it saves
-# (measured on bench_scale's furnished room).
-_ORDER_TRIANGLES = 1 << 16
-# Cells per axis of the direction key of ``_by_direction``: 6^3 = 216 cells, one byte
-# (NumPy's stable argsort of bytes is one radix pass).
-_DIRECTION_CELLS = 6
 
 
 def _by_direction(d, ws):
