@@ -72,27 +72,33 @@ def raw_rate(patches, rays_per_patch, caster, chunk_rays=RAW_RAYS, traced_order=
     The very rays of the pipeline's batches (same point set, shifts and batches), on the
     same scene and worker threads (``RayCaster.map``, ``trace_local``, INTERSECT), pre-built
     in chunks of at most ``chunk_rays`` (bounded memory); only the tracing is timed. In
-    the order they are generated in, or with ``traced_order`` in the order ``shoot``
-    traces each batch's rays (by direction in large scenes, ``shooting._by_direction``).
+    the order they are generated in, each batch a call, or with ``traced_order`` as
+    ``shoot`` traces them in large scenes: a group of batches a call
+    (``shooting._groups``), its rays in order of direction (``shooting._by_direction``).
     """
     from radiosity_addon.core.formfactors import shooting
     from radiosity_addon.core.sampling import Workspace
 
-    def built(p0, p1, k0, k1):
-        o, d = shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1)
-        if not (traced_order and shooter.by_direction):
-            return o, d
-        order = shooting._by_direction(d, Workspace())
-        return np.take(o.T, order, axis=1).T, np.take(d.T, order, axis=1).T
+    def built(spans):
+        rays = [shooter.sampler.rays(p0, p1, shooter.shifts[p0:p1], None, k0, k1)
+                for p0, p1, k0, k1 in spans]
+        if not together:
+            return rays[0]
+        # (3, M) rows, as the pipeline's arrays (Embree reads the transposed views).
+        o, d = (np.concatenate([x.T for x in a], axis=1) for a in zip(*rays))
+        order = shooting._by_direction(d.T, Workspace())
+        return np.take(o, order, axis=1).T, np.take(d, order, axis=1).T
 
     shooter = shooting._Shooter(patches, rays_per_patch, 0, caster, "csr")
     batches = shooting._batches(shooter.sampler, rays_per_patch, caster.threads)
+    together = (traced_order and shooter.by_direction
+                and rays_per_patch <= shooting.BATCH_RAYS)
+    groups = shooting._groups(batches, together, caster.threads)
     count, seconds, i = 0, 0.0, 0
-    while i < len(batches):
+    while i < len(groups):
         rays = []
-        while i < len(batches) and sum(len(o) for o, _ in rays) < chunk_rays:
-            p0, p1, k0, k1 = batches[i]
-            rays.append(built(p0, p1, k0, k1))
+        while i < len(groups) and sum(len(o) for o, _ in rays) < chunk_rays:
+            rays.append(built(groups[i]))
             i += 1
         t = time.perf_counter()
         for _ in caster.map(lambda od: caster.trace_local(*od), rays):

@@ -39,6 +39,11 @@ _CODES = 1 << 16
 # the last row, as Python's indexing does): no bounds check per element, a large part
 # of a gather's cost.
 _IN_RANGE = "wrap"
+# Batches a worker traces together in order of direction (``_groups``): the more rays
+# in one order, the more of them share the hierarchy's nodes. A group's arrays (its
+# rays twice, in both orders) keep a thread within the two batches of BYTES_PER_RAY
+# the memory plan allows it (``plan.estimate_bytes``).
+TRACE_BATCHES = 4
 # Triangles from which a batch's rays are traced in order of direction: in smaller
 # scenes the hierarchy stays in cache and the reorder costs about what it saves
 # (measured on bench_scale's furnished room).
@@ -81,14 +86,16 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     t1 = time.perf_counter()
     caster.commit()  # Embree's BVH build, on the first use of this caster
     t2 = time.perf_counter()
+    groups = _groups(batches, shooter.by_direction and N <= BATCH_RAYS, caster.threads)
     # closing(): a cancelling progress callback stops the workers before it propagates.
-    with closing(caster.map(shooter.batch, batches)) as results:
-        for span, part in zip(batches, results):
-            part = shooter.merge(span, part)
-            if part is not None:
-                shooter.collect(part)
-            if progress is not None:
-                progress((span[1] - 1 + span[3] / N) / n)
+    with closing(caster.map(shooter.group, groups)) as results:
+        for spans, parts in zip(groups, results):
+            for span, part in zip(spans, parts):
+                part = shooter.merge(span, part)
+                if part is not None:
+                    shooter.collect(part)
+                if progress is not None:
+                    progress((span[1] - 1 + span[3] / N) / n)
     t3 = time.perf_counter()
     M, sky_bins = shooter.finish()
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
@@ -125,6 +132,18 @@ def _batches(sampler, N, threads):
         cuts = np.linspace(p0, p1, min(4, p1 - p0) + 1).astype(int)
         tail += list(zip(cuts[:-1].tolist(), cuts[1:].tolist()))
     return [(p0, p1, 0, N) for p0, p1 in head + tail]
+
+
+def _groups(batches, together, threads):
+    """``batches`` in the groups a worker traces at once: ``TRACE_BATCHES`` consecutive
+    ones (``together``: traced by direction, where more rays in one order share more of
+    the hierarchy's nodes), the last ``8 * threads`` alone (the short batches that
+    balance the threads' ends); else each alone."""
+    if not together:
+        return [[b] for b in batches]
+    cut = max(0, len(batches) - 8 * threads)
+    return ([batches[i:min(cut, i + TRACE_BATCHES)] for i in range(0, cut, TRACE_BATCHES)]
+            + [[b] for b in batches[cut:]])
 
 
 class _Shooter:
@@ -188,40 +207,54 @@ class _Shooter:
         self._sums = None  # counts of the patch being shot in parts (``merge``)
         self._local = threading.local()  # one Workspace per worker thread
 
-    def batch(self, span):
-        """Generate, trace and count rays k0..k1-1 of patches p0..p1-1 (``span``).
+    def group(self, spans):
+        """Generate, trace and count the rays of batches ``spans`` (each (p0, p1, k0,
+        k1): rays k0..k1-1 of patches p0..p1-1), one result per batch.
 
-        In a large scene the rays are traced in the order of their directions
-        (``_by_direction``; that reorder counts as generation, putting the hits back in
-        the rays' order as counting).
+        In a large scene a group's rays are traced together in the order of their
+        directions (``_by_direction``; that reorder counts as generation, putting the
+        hits back in the rays' order as counting; the group's generation and trace
+        seconds are shared among its batches by their rays).
 
-        Returns (back hits, entries, CSR parts or None, seconds of the three stages); for
-        a part of one patch's rays (counts by column (width,), counts by sky bin, seconds),
-        which ``merge`` gathers.
+        Each result is (back hits, entries, CSR parts or None, seconds of the three
+        stages); for a part of one patch's rays (counts by column (width,), counts by
+        sky bin, seconds), which ``merge`` gathers.
         """
-        p0, p1, k0, k1 = span
         ws = getattr(self._local, "workspace", None)
         if ws is None:
             ws = self._local.workspace = Workspace()
         t0 = time.perf_counter()
-        o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
-        if self.by_direction:
-            order = _by_direction(d, ws)
-            so = np.take(o.T, order, axis=1, mode=_IN_RANGE,
-                         out=ws.get("sorted_o", o.T.shape, np.float32))
-            sd = np.take(d.T, order, axis=1, mode=_IN_RANGE,
-                         out=ws.get("sorted_d", d.T.shape, np.float32))
-            t1 = time.perf_counter()
-            hit = self.caster.trace_local(so.T, sd.T)
-            t2 = time.perf_counter()
-            prim = ws.get("prim", hit.shape, hit.dtype)
-            prim[order] = hit
-        else:
+        if not self.by_direction:
+            p0, p1, k0, k1 = spans[0]
+            o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
             t1 = time.perf_counter()
             prim = self.caster.trace_local(o, d)
             t2 = time.perf_counter()
-        counted = self._count(p0, p1, prim, o, d, ws)
-        return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
+            counted = self._count(p0, p1, prim, o, d, ws)
+            return [counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)]
+        ends = np.cumsum([0] + [(p1 - p0) * (k1 - k0) for p0, p1, k0, k1 in spans])
+        o = ws.get("group_o", (3, ends[-1]), np.float32)
+        d = ws.get("group_d", (3, ends[-1]), np.float32)
+        for (p0, p1, k0, k1), a, b in zip(spans, ends[:-1], ends[1:]):
+            oo, dd = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
+            o[:, a:b], d[:, a:b] = oo.T, dd.T
+        order = _by_direction(d.T, ws)
+        so = np.take(o, order, axis=1, mode=_IN_RANGE,
+                     out=ws.get("sorted_o", o.shape, np.float32))
+        sd = np.take(d, order, axis=1, mode=_IN_RANGE,
+                     out=ws.get("sorted_d", d.shape, np.float32))
+        t1 = time.perf_counter()
+        hit = self.caster.trace_local(so.T, sd.T)
+        t2 = time.perf_counter()
+        prim = ws.get("prim", hit.shape, hit.dtype)
+        prim[order] = hit
+        out, t3 = [], t2
+        for (p0, p1, k0, k1), a, b in zip(spans, ends[:-1], ends[1:]):
+            counted = self._count(p0, p1, prim[a:b], o[:, a:b].T, d[:, a:b].T, ws)
+            share, t4 = (b - a) / ends[-1], time.perf_counter()
+            out.append(counted + (np.array([(t1 - t0) * share, (t2 - t1) * share, t4 - t3]),))
+            t3 = t4
+        return out
 
     def _inside(self, rows, o, d):
         """Which of these back-hitting rays (origins, directions ``o``, ``d`` (3, m)
