@@ -35,6 +35,22 @@ SAMPLER_BYTES_PER_RAY = 192
 # Distinct 16-bit codes a row's sort can tell apart: the columns themselves while the
 # row width fits, else their ranks among the batch's columns (``_row_entries``).
 _CODES = 1 << 16
+# ``np.take``'s mode where every index is in range by construction (a miss's -1 picks
+# the last row, as Python's indexing does): no bounds check per element, a large part
+# of a gather's cost.
+_IN_RANGE = "wrap"
+# Batches a worker traces together in order of direction (``_groups``): the more rays
+# in one order, the more of them share the hierarchy's nodes. A group's arrays (its
+# rays twice, in both orders) keep a thread within the two batches of BYTES_PER_RAY
+# the memory plan allows it (``plan.estimate_bytes``).
+TRACE_BATCHES = 4
+# Triangles from which a batch's rays are traced in order of direction: in smaller
+# scenes the hierarchy stays in cache and the reorder costs about what it saves
+# (measured on bench_scale's furnished room).
+_ORDER_TRIANGLES = 1 << 16
+# Cells per axis of the direction key of ``_by_direction``: 6^3 = 216 cells, one byte
+# (NumPy's stable argsort of bytes is one radix pass).
+_DIRECTION_CELLS = 6
 
 
 def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
@@ -70,14 +86,16 @@ def shoot(patches, rays_per_patch=256, *, seed=0, caster=None, progress=None,
     t1 = time.perf_counter()
     caster.commit()  # Embree's BVH build, on the first use of this caster
     t2 = time.perf_counter()
+    groups = _groups(batches, shooter.by_direction and N <= BATCH_RAYS, caster.threads)
     # closing(): a cancelling progress callback stops the workers before it propagates.
-    with closing(caster.map(shooter.batch, batches)) as results:
-        for span, part in zip(batches, results):
-            part = shooter.merge(span, part)
-            if part is not None:
-                shooter.collect(part)
-            if progress is not None:
-                progress((span[1] - 1 + span[3] / N) / n)
+    with closing(caster.map(shooter.group, groups)) as results:
+        for spans, parts in zip(groups, results):
+            for span, part in zip(spans, parts):
+                part = shooter.merge(span, part)
+                if part is not None:
+                    shooter.collect(part)
+                if progress is not None:
+                    progress((span[1] - 1 + span[3] / N) / n)
     t3 = time.perf_counter()
     M, sky_bins = shooter.finish()
     sky = np.asarray(sky_bins.row_sums() if storage == "csr" else
@@ -116,6 +134,18 @@ def _batches(sampler, N, threads):
     return [(p0, p1, 0, N) for p0, p1 in head + tail]
 
 
+def _groups(batches, together, threads):
+    """``batches`` in the groups a worker traces at once: ``TRACE_BATCHES`` consecutive
+    ones (``together``: traced by direction, where more rays in one order share more of
+    the hierarchy's nodes), the last ``8 * threads`` alone (the short batches that
+    balance the threads' ends); else each alone."""
+    if not together:
+        return [[b] for b in batches]
+    cut = max(0, len(batches) - 8 * threads)
+    return ([batches[i:min(cut, i + TRACE_BATCHES)] for i in range(0, cut, TRACE_BATCHES)]
+            + [[b] for b in batches[cut:]])
+
+
 class _Shooter:
     """Per-batch work of ``shoot``: generate, trace and count on a worker thread.
 
@@ -127,6 +157,7 @@ class _Shooter:
     def __init__(self, patches, N, seed, caster, storage):
         self.n, self.N, self.storage = patches.n, N, storage
         self.caster = caster
+        self.by_direction = len(patches.triangles) >= _ORDER_TRIANGLES
         # The elevation shift first: a patch's rays then do not depend on n.
         rng = np.random.default_rng(seed)
         elevation = rng.random()
@@ -176,24 +207,54 @@ class _Shooter:
         self._sums = None  # counts of the patch being shot in parts (``merge``)
         self._local = threading.local()  # one Workspace per worker thread
 
-    def batch(self, span):
-        """Generate, trace and count rays k0..k1-1 of patches p0..p1-1 (``span``).
+    def group(self, spans):
+        """Generate, trace and count the rays of batches ``spans`` (each (p0, p1, k0,
+        k1): rays k0..k1-1 of patches p0..p1-1), one result per batch.
 
-        Returns (back hits, entries, CSR parts or None, seconds of the three stages); for
-        a part of one patch's rays (counts by column (width,), counts by sky bin, seconds),
-        which ``merge`` gathers.
+        In a large scene a group's rays are traced together in the order of their
+        directions (``_by_direction``; that reorder counts as generation, putting the
+        hits back in the rays' order as counting; the group's generation and trace
+        seconds are shared among its batches by their rays).
+
+        Each result is (back hits, entries, CSR parts or None, seconds of the three
+        stages); for a part of one patch's rays (counts by column (width,), counts by
+        sky bin, seconds), which ``merge`` gathers.
         """
-        p0, p1, k0, k1 = span
         ws = getattr(self._local, "workspace", None)
         if ws is None:
             ws = self._local.workspace = Workspace()
         t0 = time.perf_counter()
-        o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
+        if not self.by_direction:
+            p0, p1, k0, k1 = spans[0]
+            o, d = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
+            t1 = time.perf_counter()
+            prim = self.caster.trace_local(o, d)
+            t2 = time.perf_counter()
+            counted = self._count(p0, p1, prim, o, d, ws)
+            return [counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)]
+        ends = np.cumsum([0] + [(p1 - p0) * (k1 - k0) for p0, p1, k0, k1 in spans])
+        o = ws.get("group_o", (3, ends[-1]), np.float32)
+        d = ws.get("group_d", (3, ends[-1]), np.float32)
+        for (p0, p1, k0, k1), a, b in zip(spans, ends[:-1], ends[1:]):
+            oo, dd = self.sampler.rays(p0, p1, self.shifts[p0:p1], ws, k0, k1)
+            o[:, a:b], d[:, a:b] = oo.T, dd.T
+        order = _by_direction(d.T, ws)
+        so = np.take(o, order, axis=1, mode=_IN_RANGE,
+                     out=ws.get("sorted_o", o.shape, np.float32))
+        sd = np.take(d, order, axis=1, mode=_IN_RANGE,
+                     out=ws.get("sorted_d", d.shape, np.float32))
         t1 = time.perf_counter()
-        prim = self.caster.trace_local(o, d)
+        hit = self.caster.trace_local(so.T, sd.T)
         t2 = time.perf_counter()
-        counted = self._count(p0, p1, prim, o, d, ws)
-        return counted + (np.array([t1 - t0, t2 - t1, time.perf_counter() - t2]),)
+        prim = ws.get("prim", hit.shape, hit.dtype)
+        prim[order] = hit
+        out, t3 = [], t2
+        for (p0, p1, k0, k1), a, b in zip(spans, ends[:-1], ends[1:]):
+            counted = self._count(p0, p1, prim[a:b], o[:, a:b].T, d[:, a:b].T, ws)
+            share, t4 = (b - a) / ends[-1], time.perf_counter()
+            out.append(counted + (np.array([(t1 - t0) * share, (t2 - t1) * share, t4 - t3]),))
+            t3 = t4
+        return out
 
     def _inside(self, rows, o, d):
         """Which of these back-hitting rays (origins, directions ``o``, ``d`` (3, m)
@@ -211,7 +272,7 @@ class _Shooter:
         # Component-major (3, m) float32, each step in the order of a sum over the last
         # axis of (m, 3) rows (the same roundings), without the short-axis reductions.
         frames = self._frames32
-        nrm = np.take(frames[2], rows, axis=1)
+        nrm = np.take(frames[2], rows, axis=1, mode=_IN_RANGE)
         dot = d[0] * nrm[0]
         dot += d[1] * nrm[1]
         dot += d[2] * nrm[2]
@@ -223,7 +284,7 @@ class _Shooter:
         t /= np.maximum(length, np.float32(1e-30))
         # A ray along the normal has no azimuth: use the frame's first tangent.
         along = np.flatnonzero(length <= 1e-3)
-        t[:, along] = np.take(frames[0], rows[along], axis=1)
+        t[:, along] = np.take(frames[0], rows[along], axis=1, mode=_IN_RANGE)
         # The first hit alone (no distances): only whether it is a back.
         t = np.ascontiguousarray(t.T)
         prim = self.caster.trace_local(o.T, t)
@@ -272,17 +333,18 @@ class _Shooter:
         key = ws.get("key", (M,), self.row_key.dtype)
         # The rays that may have hit a back side, and of those the ones that did.
         if self.pair_table:
-            np.take(self.column, prim, out=key)
+            np.take(self.column, prim, out=key, mode=_IN_RANGE)
             key += self.row_key[:M]
-            test = np.flatnonzero(np.take(self._may_be_back(p0, p1), key))
+            test = np.flatnonzero(np.take(self._may_be_back(p0, p1), key, mode=_IN_RANGE))
             back = test[self._hits_back(prim[test], d[test])]
         else:  # every ray tested: its column and normal from one take of its row
-            hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32))
+            hit = np.take(self.hit_table, prim, axis=0, out=ws.get("hit", (M, 4), np.int32),
+                          mode=_IN_RANGE)
             back = np.flatnonzero(self._facing(hit, d, ws) > 0.0)
         fate = None
         if len(back):
-            inside = self._inside(p0 + back // N, np.take(o.T, back, axis=1),
-                                  np.take(d.T, back, axis=1))
+            inside = self._inside(p0 + back // N, np.take(o.T, back, axis=1, mode=_IN_RANGE),
+                                  np.take(d.T, back, axis=1, mode=_IN_RANGE))
             fate = np.where(inside, self.DROPPED, self.back_column[prim[back]])
         if not self.dense_keys and N == self.N:  # whole rows, sorted within each
             per_row, c, cnt, rows = self._row_entries(hit[:, 3], back, fate, P, N, ws)
@@ -368,7 +430,7 @@ class _Shooter:
             labels = np.flatnonzero(present)
             rank = ws.get("rank", (self.width,), np.uint16)
             rank[labels] = np.arange(len(labels), dtype=np.uint16)
-            np.take(rank, ci, out=c16)
+            np.take(rank, ci, out=c16, mode=_IN_RANGE)
             labels = labels.astype(np.int32)  # gathered by the entries' codes below
             # An extra column absent from the batch gets a code no ray has.
             extras = np.where(present[extras], rank[extras], len(labels))
@@ -379,7 +441,7 @@ class _Shooter:
         new[::N] = True  # each row starts a run
         starts = np.flatnonzero(new)
         cnt = np.diff(starts, append=M)
-        code = np.take(c16, starts)
+        code = np.take(c16, starts, mode=_IN_RANGE)
         # The extra columns are the three largest: they end each row, one run each.
         first = extras.min()
         entry = code < first
@@ -391,7 +453,7 @@ class _Shooter:
                 rows[starts[run] // N, k] = cnt[run]
         per_row = np.count_nonzero(new.reshape(P, N), axis=1) - np.count_nonzero(rows, axis=1)
         c = code[entry]
-        c = c.astype(np.int32) if labels is None else np.take(labels, c)
+        c = c.astype(np.int32) if labels is None else np.take(labels, c, mode=_IN_RANGE)
         return per_row, c, cnt[entry], rows
 
     def merge(self, span, part):
@@ -437,6 +499,31 @@ class _Shooter:
         if self.storage == "dense":
             return DenseMatrix(self.F), self.bins
         return self.rows.matrix(), self.sky_rows.matrix()
+
+
+def _by_direction(d, ws):
+    """An order of rays ``d`` (M, 3) float32 (unit vectors) by the cell of their
+    direction (a 6 x 6 x 6 grid over the cube [-1, 1]^3).
+
+    Embree traces one ray at a time: rays in similar directions from nearby origins one
+    after the other visit the same nodes of the scene's hierarchy while they are in
+    cache. A batch's origins are close together (neighbouring patches), so its rays are
+    ordered by direction alone. Stable: within a cell, the batch's own order.
+    """
+    M = len(d)
+    # (d + 1) * scale in [0, 6): the largest component, 1, stays in the last cell.
+    scale = np.float32(_DIRECTION_CELLS / 2 * (1 - 2.0 ** -20))
+    key = ws.get("direction_key", (M,), np.uint8)
+    cell = ws.get("direction_cell", (M,), np.uint8)
+    tmp = ws.get("direction_tmp", (M,), np.float32)
+    key[:] = 0
+    for dc in d.T:
+        np.add(dc, np.float32(1.0), out=tmp)
+        tmp *= scale
+        np.copyto(cell, tmp, casting="unsafe")  # truncation: the cell's index
+        key *= _DIRECTION_CELLS
+        key += cell
+    return np.argsort(key, kind="stable")
 
 
 def _distinct(key, width):
