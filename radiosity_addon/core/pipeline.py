@@ -1023,7 +1023,12 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         # measures the level before's; it only ever stops a bake sooner. Its rays are
         # traced on a thread beside the oracle's (both are mostly NumPy on one core).
         stamp, checking = time.perf_counter() - start, None
-        if settings.error_target:
+        # Past the first level the target counts as met once two changes are known: a
+        # single change between two levels can fall below the noise by chance while the
+        # error is still large. Met so, the level's own check would change nothing.
+        met_change = bool(settings.error_target and prev is not None
+                          and prev.get("change") is not None and total <= target)
+        if settings.error_target and not met_change:
             geometry.caster.commit()  # before two threads trace
             side = ThreadPoolExecutor(max_workers=1)
             checking = side.submit(one_level_estimate, patches, vl, geometry, light, sol,
@@ -1074,15 +1079,11 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         n_next = refine.grown(patches, chosen)
         next_seconds = cost(n_next)
         noisy = noise > 0.5 * target and noise >= (disc or 0.0)
-        # Past the first level the target counts as met once two changes are known: a
-        # single change between two levels can fall below the noise by chance while the
-        # error is still large.
         if met_own:
             stopped = ("error target met on the first level (its noise and patch-mean check)"
                        if prev is None else
                        "error target met (the level's noise and patch-mean check)")
-        elif settings.error_target and prev is not None and prev.get("change") is not None \
-                and total <= target:
+        elif met_change:
             stopped = "error target met"
         elif wanted == patches.n and not (noisy and boost < _MAX_BOOST):
             stopped = "nothing left to refine"

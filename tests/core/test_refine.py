@@ -133,8 +133,10 @@ def test_a_level_grows_at_most_fourfold_and_records_its_predicted_seconds_and_ow
     assert all(b <= pipeline.MAX_GROWTH * a for a, b in zip(counts, counts[1:]))
     assert hist[0]["predicted_seconds"] is None
     assert all(h["predicted_seconds"] > 0 and h["level_seconds"] > 0 for h in hist[1:])
-    # Every level takes its own estimate, and none before the last met the target with it.
-    assert all(h["checked_error"] is not None for h in hist)
+    # Every level takes its own estimate (but a last one whose change already met the
+    # target), and none before the last met the target with it.
+    assert all(h["checked_error"] is not None for h in hist[:-1])
+    assert (hist[-1]["checked_error"] is None) == (out.estimate["stopped"] == "error target met")
     assert all(h["checked_error"] > 0.02 for h in hist[:-1])
     if "patch-mean check" in out.estimate["stopped"]:
         assert out.estimate["total"] == hist[-1]["checked_error"] <= 0.02
