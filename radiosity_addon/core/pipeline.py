@@ -961,8 +961,10 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
     with each split, so what remains is about the last change). With an Error Target
     every level also takes a one-level bake's own estimate (``one_level_estimate``)
     and the bake stops at the first level whose own estimate meets the target (that
-    estimate is then the one reported, the change's in ``discretisation_from_change``). When the noise is the larger part the next
-    level doubles the vertex samples instead of only splitting.
+    estimate is then the one reported, the change's in ``discretisation_from_change``).
+    When the noise is the larger part the next level doubles the vertex samples instead
+    of only splitting; when the noise alone stays above the target at the most samples,
+    the bake stops (splitting does not lower it).
 
     A refined level reuses what the split did not change (``reuse``; False recomputes
     everything, to measure what that saves): the direct light of the patches not split
