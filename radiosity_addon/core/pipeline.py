@@ -816,10 +816,9 @@ def written_corners(colour_list, reflected=False):
         corners = len(c.extra) if c.extra is not None else int(loops.max()) + 1
         if reflected and c.extra is not None:
             vals.append(c.extra)
-            wts.append(np.bincount(loops, weight, minlength=corners))
-            continue
-        v = corner_means(c.values, c.mapping, corners)
-        vals.append(v + (c.extra if c.extra is not None else 0.0))
+        else:
+            v = corner_means(c.values, c.mapping, corners)
+            vals.append(v + (c.extra if c.extra is not None else 0.0))
         wts.append(np.bincount(loops, weight, minlength=corners))
     return np.concatenate(vals), np.concatenate(wts)
 
