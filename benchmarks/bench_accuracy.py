@@ -21,6 +21,10 @@ error (log-log along its runs; below its last run, extrapolated as error ~ 1 /
 sqrt(seconds) and marked so) and the ratio. Targets checked: the default bake within
 5% at least 10x sooner than Cycles; some run within 3% in at most 1/10 of Cycles' time.
 
+Each add-on run also records its peak resident memory above what the process held
+before it (``peak_mb``; Linux's ``clear_refs`` resets the peak between bakes), so the
+refined bakes' memory can be set against the uniform subdivisions'.
+
 Writes ``accuracy.json`` and ``accuracy_<scene>.png`` (headline error against seconds,
 Cycles and the add-on) to ``--out``.
 
@@ -54,7 +58,8 @@ DEFAULT_REFS = os.path.join(ROOT, "docs", "results", "accuracy")
 # (name, rays per patch or None for the default, settings)
 VARIANTS = [("default", None, {}),
             ("128 rays", 128, {}),
-            ("patches 0.2 m", None, {"patching": "SUBDIVIDE", "patch_size": 0.2})]
+            ("patches 0.2 m", None, {"patching": "SUBDIVIDE", "patch_size": 0.2}),
+            ("patches 0.1 m", None, {"patching": "SUBDIVIDE", "patch_size": 0.1})]
 ERROR_TARGETS = (0.05, 0.03, 0.02)
 
 
@@ -98,12 +103,15 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
     for name, rays, overrides in variants(error_targets):
         if only and name not in only:
             continue
+        base = _reset_peak()
         v, seconds, report = cc.addon_bake(context, objects, rays or default_rays,
                                            overrides=overrides)
+        peak = _peak_bytes()
         values.append(v)
         est = report.get("estimated_error") or {}
         runs.append({"variant": name, "rays": rays or default_rays, "seconds": seconds,
                      "patches": report["patches"], "settings": overrides,
+                     "peak_mb": None if None in (peak, base) else (peak - base) / 2 ** 20,
                      "phases": report["seconds"],
                      "estimated_error": {k: est.get(k) for k in
                                          ("total", "noise", "discretisation",
@@ -174,15 +182,41 @@ def plot(result, path):
                    logx=True, logy=True)
 
 
+def _status_bytes(key):
+    """A ``/proc/self/status`` figure in bytes (Linux), or None."""
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) * 1024 for line in f if line.startswith(key))
+    except (OSError, StopIteration):
+        return None
+
+
+def _reset_peak():
+    """Reset the process's peak resident memory to what it holds now (Linux's
+    ``clear_refs``), so that each bake's own peak can be read in one process; returns
+    the resident bytes now (None where that cannot be done)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        return None
+    return _status_bytes("VmRSS:")
+
+
+def _peak_bytes():
+    """The peak resident bytes since ``_reset_peak``."""
+    return _status_bytes("VmHWM:")
+
+
 def summary(result):
     ref = result["reference"]
     rows = [f"## {result['scene']}",
             f"reference {ref['runs']} x {ref['samples']} samples, noise (off seams) "
             f"{ref['noise'].get('off_seam', 0):.4f}",
-            "| run | seconds | patches | error | every | seams | interior | per-vertex "
+            "| run | seconds | patches | peak MB | error | every | seams | interior | per-vertex "
             "relative (earlier headline) | Cycles same error | ratio | estimated (noise, "
             "patches) | estimated / error | estimated / net error |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def cells(r):
         return " | ".join("-" if r.get(k) is None else f"{r[k]:.4f}" for k in (
@@ -201,12 +235,13 @@ def summary(result):
                 + ("-" if net is None else f"{net:.2f}"))
 
     for r in result["cycles"]:
-        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | {cells(r)} | - | - "
+        rows.append(f"| Cycles {r['samples']} | {r['seconds']:.2f} | - | - | {cells(r)} | - | - "
                     "| - | - | - |")
     for r in result["addon"]:
         mark = " (extrapolated)" if r["cycles_extrapolated"] else ""
+        peak = "-" if r.get("peak_mb") is None else f"{r['peak_mb']:.0f}"
         rows.append(f"| add-on {r['variant']} | {r['seconds']:.2f} | {r['patches']} | "
-                    f"{cells(r)} | {r['cycles_seconds_same_error']:.1f}{mark} | "
+                    f"{peak} | {cells(r)} | {r['cycles_seconds_same_error']:.1f}{mark} | "
                     f"{r['speedup']:.1f}x | {estimate(r)} |")
     return "\n".join(rows)
 

@@ -1036,17 +1036,24 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
                                    settings, em, objects)
             side.shutdown(wait=False)
         # What the next level would be.
-        parent_B = None if prev is None else prev["reflected"][prev["parent"]]
         front = sol.reflected[:patches.n]  # the back patches follow the fronts
+        # The oracle's change test is on the interreflected light alone (the direct
+        # light's variation is its own test), with the form factors' noise.
+        gathered = (sol.reflected - em.rhs(geometry.patches.rho))[:patches.n]
+        b_noise = refine.reflected_noise(geometry.form_factors, sol.reflected)[:patches.n]
         # The oracle's direct-light variation: a patch not split keeps its own.
         variation = refine.direct_variation(patches, geometry.caster, light.lamps,
                                             seed=settings.seed + level,
                                             rows=None if carried is None else carried[1])
         if carried is not None:
             variation[~carried[1]] = carried[0][~carried[1]]
+        family = {} if prev is None else {
+            "gathered": gathered, "parent": prev["parent"],
+            "parent_gathered": prev["gathered"], "noise": b_noise,
+            "parent_noise": prev["b_noise"]}
         ind, contact = refine.indicators(patches, geometry.caster, light.lamps, front,
-                                         parent_reflected=parent_B, seed=settings.seed + level,
-                                         variation=variation)
+                                         seed=settings.seed + level, variation=variation,
+                                         **family)
         own = None if checking is None else checking.result()
         check_seconds += (own or {}).get("estimate_seconds") or 0.0
         if own and (own["total"] is None or own["discretisation"] is None):
@@ -1108,8 +1115,8 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         if noisy and boost < _MAX_BOOST:
             boost *= 2
         predicted = next_seconds
-        prev = {"corners": C, "corner_noise": corner_noise, "reflected": front,
-                "change": change}
+        prev = {"corners": C, "corner_noise": corner_noise, "gathered": gathered,
+                "b_noise": b_noise, "change": change}
         if len(chosen):
             patches, objects, prev["parent"] = refine.split(patches, objects, chosen)
             geometry = None

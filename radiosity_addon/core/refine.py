@@ -38,6 +38,9 @@ from .sampling import tangent_frames
 _POINT_PULL = 0.15
 # Shadow samples per sub-point of the direct-light test.
 _POINT_SAMPLES = 16
+# A change within this many standard deviations of the form factors' noise is taken as
+# noise (``indicators``).
+_DETECT = 2.0
 # Rays per patch of the near-contact test.
 _CONTACT_RAYS = 12
 # A hit closer than this times sqrt(area) (of the patch, or of the one hit) is near contact.
@@ -123,21 +126,30 @@ def _carry(o, new, start):
 
 # -- where to refine -----------------------------------------------------------------
 def _sub_points(patches, rows=None):
-    """Points inside each patch (3 per triangle; only the patches ``rows``, bool (n,), if
+    """Points inside each patch (6 per triangle: its corners and its edge midpoints, each
+    ``_POINT_PULL`` of the way to the centroid; only the patches ``rows``, bool (n,), if
     given), their patch and the patch's normal."""
     tris = np.arange(len(patches.triangles)) if rows is None else \
         np.flatnonzero(rows[patches.tri_patch])
     v = patches.vertices[patches.triangles[tris]]
     c = v.mean(axis=1, keepdims=True)
+    v = np.concatenate([v, 0.5 * (v + np.roll(v, -1, axis=1))], axis=1)
     pts = (v + _POINT_PULL * (c - v)).reshape(-1, 3)
-    owner = np.repeat(patches.tri_patch[tris], 3)
+    owner = np.repeat(patches.tri_patch[tris], 6)
     return pts, owner, patches.normal[owner]
 
 
 def direct_variation(patches, caster, lamps, *, seed=0, rows=None):
     """(n,) largest deviation of the direct irradiance (lamps and emitters, RGB norm) at
-    points inside each patch from the mean over those points (only at the patches
-    ``rows``, bool (n,), if given: zero at the others)."""
+    points inside each patch from its least-squares plane over those points (only at the
+    patches ``rows``, bool (n,), if given: zero at the others).
+
+    A variation linear across a patch is what its mean resolves: the vertex light is
+    taken at the vertices themselves, and what other surfaces gather from the patch
+    averages a linear variation out (to first order in the patch's size over their
+    distance; nearer surfaces are the near-contact rule's). What the plane misses (a
+    shadow or penumbra edge, the peak under a lamp) is what splitting resolves.
+    """
     if rows is not None and not rows.any():
         return np.zeros(patches.n)
     pts, owner, nrm = _sub_points(patches, rows)
@@ -147,13 +159,66 @@ def direct_variation(patches, caster, lamps, *, seed=0, rows=None):
     if patches.emission.any():
         H += emitter_irradiance_at(pts, nrm, patches, caster, samples=_POINT_SAMPLES,
                                    seed=seed + 103)
-    count = np.bincount(owner, minlength=patches.n)
-    mean = np.stack([np.bincount(owner, H[:, c], minlength=patches.n) for c in range(3)], 1)
-    mean /= np.maximum(count, 1)[:, None]
-    dev = np.linalg.norm(H - mean[owner], axis=1)
+    fit = _plane_fit(pts - patches.centroid[owner], patches.normal[owner], owner, H,
+                     np.ones(len(pts)), patches.n)
     out = np.zeros(patches.n)
-    np.maximum.at(out, owner, dev)
+    np.maximum.at(out, owner, np.linalg.norm(H - fit, axis=1))
     return out
+
+
+def _plane_fit(offset, normal, group, values, weight, groups):
+    """The weighted least-squares fit a + b u + c v of ``values`` (m, k) within each
+    ``group`` (m,) of points at ``offset`` (m, 3) from a point of their group, u and v
+    along the tangents of their group's mean ``normal`` (m, 3) (one frame a group, also
+    on a curved surface); a group of fewer than three points, or degenerate, gets its
+    weighted mean. Returns the fitted values (m, k)."""
+    mean = np.stack([np.bincount(group, normal[:, c], minlength=groups) for c in range(3)],
+                    axis=1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
+    mean[~mean.any(axis=1)] = (0.0, 0.0, 1.0)  # no points: any frame
+    frame = tangent_frames(mean)[group]
+    X = np.stack([np.ones(len(offset)), np.einsum("ij,ij->i", offset, frame[:, 0]),
+                  np.einsum("ij,ij->i", offset, frame[:, 1])], axis=1)
+    wX = X * weight[:, None]
+    # Sums per group by bincount (``np.add.at`` is many times slower).
+    XtX = np.stack([np.stack([np.bincount(group, wX[:, a] * X[:, b], minlength=groups)
+                              for b in range(3)], axis=1) for a in range(3)], axis=1)
+    XtY = np.stack([np.stack([np.bincount(group, wX[:, a] * values[:, c], minlength=groups)
+                              for c in range(values.shape[1])], axis=1)
+                    for a in range(3)], axis=1)
+    # Scale-free conditioning test: a group on a line or a point falls back to its mean.
+    scale = np.maximum(XtX[:, 1, 1] + XtX[:, 2, 2], 1e-150)
+    flat = XtX[:, 1, 1] * XtX[:, 2, 2] - XtX[:, 1, 2] ** 2
+    solid = flat / scale ** 2 > 1e-6
+    coef = np.zeros_like(XtY)
+    coef[:, 0] = XtY[:, 0] / np.maximum(XtX[:, 0, 0], 1e-300)[:, None]
+    coef[solid] = _solve3(XtX[solid], XtY[solid])
+    return np.einsum("ik,ikc->ic", X, coef[group])
+
+
+def _solve3(A, Y):
+    """Solutions of the 3 x 3 systems A (g, 3, 3) X = Y (g, 3, k) by the adjugate:
+    LAPACK's batched solve of many tiny systems is far slower."""
+    cof = np.empty_like(A)
+    for i in range(3):
+        for j in range(3):
+            r, c = [k for k in range(3) if k != i], [k for k in range(3) if k != j]
+            cof[:, j, i] = (-1) ** (i + j) * (A[:, r[0], c[0]] * A[:, r[1], c[1]]
+                                               - A[:, r[0], c[1]] * A[:, r[1], c[0]])
+    det = np.einsum("gj,gj->g", A[:, 0], cof[:, :, 0])
+    return np.einsum("gij,gjk->gik", cof, Y) / det[:, None, None]
+
+
+def reflected_noise(ff, reflected):
+    """(N,) standard deviation (RGB norm) of each patch's gathered reflected light from
+    its form factors' rays, ``reflected`` (N, 3) the solved B1 of all patches: one ray
+    from patch i brings the B1 of the patch it hits, so the estimate's variance is
+    (sum_j F_ij B_j^2 - (sum_j F_ij B_j)^2) / rays, the rays that leave the scene
+    counted as bringing nothing (the sky's light per ray is not kept)."""
+    B = np.asarray(reflected, dtype=np.float64)
+    mean = ff.matmul(B)
+    var = np.maximum(ff.matmul(B * B) - mean * mean, 0.0).sum(axis=1)
+    return np.sqrt(var / max(1, ff.rays_per_patch))
 
 
 def near_contact(patches, caster, *, seed=0, reach=CONTACT_REACH):
@@ -184,16 +249,25 @@ def near_contact(patches, caster, *, seed=0, reach=CONTACT_REACH):
     return out
 
 
-def indicators(patches, caster, lamps, reflected, *, parent_reflected=None, seed=0,
+def indicators(patches, caster, lamps, reflected, *, gathered=None, parent=None,
+               parent_gathered=None, noise=None, parent_noise=None, seed=0,
                variation=None):
     """(n,) relative indicator of unresolved light per patch, and (n,) near contact.
 
-    The indicator is the direct-light deviation inside the patch, reflected (rho / pi),
-    and, for patches of the last split, the change of their reflected light from their
-    parent's (``parent_reflected``: the parent's B1 per new patch), both relative to the
-    patch's reflected light (floored at 2% of the scene's mean, so dark corners do not
-    dominate). ``variation`` is ``direct_variation`` if already known (a refined level
-    computes it for its new patches only: a patch not split keeps its value).
+    The indicator is the larger of two deviations, each relative to the patch's
+    reflected light ``reflected`` (floored at 2% of the scene's mean, so dark corners
+    do not dominate):
+
+    - the direct light's deviation from its plane inside the patch, reflected (rho /
+      pi) (``direct_variation``; ``variation`` if already known: a refined level
+      computes it for its new patches only);
+    - after a split (``parent`` (n,): each patch's patch on the level before): how far
+      the interreflected light ``gathered`` (the reflected light less its direct part)
+      of the children of one patch departs from their own plane (a gradient the split
+      did not resolve), and how far their mean moved from their parent's
+      (``parent_gathered``; for a patch not split: its change), each net of the form
+      factors' noise (``noise``, ``parent_noise``: ``reflected_noise``): a change
+      within ``_DETECT`` standard deviations of that noise is no sign of anything.
     """
     B = np.linalg.norm(reflected, axis=1)
     floor = 0.02 * float(np.average(B, weights=patches.area)) + 1e-30
@@ -201,9 +275,38 @@ def indicators(patches, caster, lamps, reflected, *, parent_reflected=None, seed
     if variation is None:
         variation = direct_variation(patches, caster, lamps, seed=seed)
     ind = rho * variation / np.pi
-    if parent_reflected is not None:
-        ind = np.maximum(ind, np.linalg.norm(reflected - parent_reflected, axis=1))
+    if parent is not None:
+        ind = np.maximum(ind, _family_change(patches, gathered, parent, parent_gathered,
+                                             noise, parent_noise))
     return ind / np.maximum(B, floor), near_contact(patches, caster, seed=seed)
+
+
+def _family_change(patches, gathered, parent, parent_gathered, noise, parent_noise):
+    """(n,) the change of ``indicators``: each patch's departure from its family's plane
+    and its family's move from the parent, net of noise (RGB norm)."""
+    n = patches.n
+    k = np.bincount(parent, minlength=len(parent_gathered))
+    size = k[parent]
+    area = patches.area
+    # The family's plane through its area-weighted centroid: offsets from it.
+    total = np.bincount(parent, area, minlength=len(k))
+    centre = np.stack([np.bincount(parent, area * patches.centroid[:, c], minlength=len(k))
+                       for c in range(3)], axis=1) / np.maximum(total, 1e-300)[:, None]
+    fit = _plane_fit(patches.centroid - centre[parent], patches.normal, parent,
+                     gathered, area, len(k))
+    mean = np.stack([np.bincount(parent, area * gathered[:, c], minlength=len(k))
+                     for c in range(3)], axis=1) / np.maximum(total, 1e-300)[:, None]
+    sig = np.zeros(n) if noise is None else noise
+    psig = np.zeros(len(k)) if parent_noise is None else parent_noise
+    # A residual from a plane through k values keeps (k - 3) / k of each one's variance;
+    # the family's mean has its children's variance over k (equal areas).
+    resid = np.sum((gathered - fit) ** 2, axis=1)
+    resid -= _DETECT ** 2 * sig ** 2 * np.maximum(size - 3, 0) / np.maximum(size, 1)
+    resid[size < 4] = 0.0
+    mean_sig2 = np.bincount(parent, sig ** 2, minlength=len(k)) / np.maximum(k, 1) ** 2
+    moved = np.sum((mean - parent_gathered) ** 2, axis=1)
+    moved -= _DETECT ** 2 * (mean_sig2 + psig ** 2)
+    return np.sqrt(np.maximum(np.maximum(resid, 0.0), np.maximum(moved, 0.0)[parent]))
 
 
 def choose(patches, indicator, contact, target, *, min_size):

@@ -276,3 +276,52 @@ def test_a_target_below_the_noise_stops_when_the_samples_are_at_their_most():
                             replace(SETTINGS, error_target=0.01))
     assert "the noise alone" in out.estimate["stopped"], out.estimate["stopped"]
     assert out.estimate["noise"] > 0.01 and out.patches.n < 20 * patches.n
+
+
+def test_plane_fit_is_exact_on_a_linear_field_and_the_mean_where_degenerate():
+    rng = np.random.default_rng(3)
+    normal = np.tile([0.0, 0.0, 1.0], (8, 1))
+    offset = np.column_stack([rng.random((8, 2)), np.zeros(8)])
+    group = np.repeat([0, 1], 4)
+    values = np.column_stack([2 + offset[:, 0] - 3 * offset[:, 1], np.ones(8)])
+    fit = refine._plane_fit(offset, normal, group, values, np.ones(8), 3)
+    np.testing.assert_allclose(fit, values, atol=1e-12)
+    # One point, or points on a line: the mean.
+    line = np.column_stack([np.linspace(0, 1, 4), np.zeros(4), np.zeros(4)])
+    fit = refine._plane_fit(line, normal[:4], np.zeros(4, int), values[:4, :1] ** 2,
+                            np.ones(4), 1)
+    np.testing.assert_allclose(fit, np.mean(values[:4, :1] ** 2), atol=1e-12)
+
+
+def test_reflected_noise_is_the_spread_of_one_ray_over_the_rays():
+    from radiosity_addon.core.formfactors.result import FormFactors
+    from radiosity_addon.core.matrix import DenseMatrix
+
+    F = np.array([[0.0, 0.5, 0.25], [0.5, 0.0, 0.5], [0.2, 0.2, 0.0]])
+    B = np.array([[1.0, 1.0, 1.0], [3.0, 3.0, 3.0], [0.0, 0.0, 0.0]])
+    ff = FormFactors(DenseMatrix(F.astype(np.float32)), 1 - F.sum(1), 64)
+    # Patch 0's rays: half bring patch 1's B1 (3), the rest 0 (patch 2, the sky).
+    mean, square = F @ B[:, 0], F @ B[:, 0] ** 2
+    want = np.sqrt(3 * (square - mean ** 2) / 64)
+    np.testing.assert_allclose(refine.reflected_noise(ff, B), want, rtol=1e-6)
+
+
+def test_a_linear_change_within_a_family_and_noise_are_no_sign():
+    """After a split, children whose light lies on a plane, or departs from it by less
+    than the noise, do not call for another split; a step across them does."""
+    patches, meshes = scene(floor_and_box())
+    new, _, parent = refine.split(patches, meshes, np.arange(patches.n))
+    x = new.centroid[:, 0]
+    linear = np.column_stack([1 + 0.2 * x] * 3)
+    parent_B = np.stack([np.bincount(parent, new.area * linear[:, c]) /
+                         np.bincount(parent, new.area) for c in range(3)], axis=1)
+    quiet = refine._family_change(new, linear, parent, parent_B, None, None)
+    assert quiet.max() < 1e-9
+    rng = np.random.default_rng(0)
+    sig = np.full(new.n, 0.05)
+    noisy = linear + rng.normal(0, 0.05 / np.sqrt(3), linear.shape)
+    assert np.mean(refine._family_change(new, noisy, parent, parent_B, sig,
+                                         np.zeros(patches.n)) > 0) < 0.1
+    step = linear + np.where(x[:, None] > 0.6, 0.5, 0.0)
+    loud = refine._family_change(new, step, parent, parent_B, sig, np.zeros(patches.n))
+    assert loud.max() > 0.2
