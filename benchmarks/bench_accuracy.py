@@ -194,7 +194,17 @@ def _status_bytes(key):
 def _reset_peak():
     """Reset the process's peak resident memory to what it holds now (Linux's
     ``clear_refs``), so that each bake's own peak can be read in one process; returns
-    the resident bytes now (None where that cannot be done)."""
+    the resident bytes now (None where that cannot be done). The C allocator first
+    gives back the memory it keeps free (glibc's ``malloc_trim``): else a bake could
+    reuse pages an earlier one left resident, and its peak would not show them."""
+    import ctypes
+    import gc
+
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
     try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")
