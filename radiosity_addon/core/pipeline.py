@@ -1035,25 +1035,29 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             checking = side.submit(one_level_estimate, patches, vl, geometry, light, sol,
                                    settings, em, objects)
             side.shutdown(wait=False)
-        # What the next level would be.
-        front = sol.reflected[:patches.n]  # the back patches follow the fronts
-        # The oracle's change test is on the interreflected light alone (the direct
-        # light's variation is its own test), with the form factors' noise.
-        gathered = (sol.reflected - em.rhs(geometry.patches.rho))[:patches.n]
-        b_noise = refine.reflected_noise(geometry.form_factors, sol.reflected)[:patches.n]
-        # The oracle's direct-light variation: a patch not split keeps its own.
-        variation = refine.direct_variation(patches, geometry.caster, light.lamps,
-                                            seed=settings.seed + level,
-                                            rows=None if carried is None else carried[1])
-        if carried is not None:
-            variation[~carried[1]] = carried[0][~carried[1]]
-        family = {} if prev is None else {
-            "gathered": gathered, "parent": prev["parent"],
-            "parent_gathered": prev["gathered"], "noise": b_noise,
-            "parent_noise": prev["b_noise"]}
-        ind, contact = refine.indicators(patches, geometry.caster, light.lamps, front,
-                                         seed=settings.seed + level, variation=variation,
-                                         **family)
+        # What the next level would be: the oracle, unless the bake stops here anyway
+        # (met by the changes), when the next level is taken to grow as the last did
+        # (the oracle's rays would be spent on that figure alone).
+        if not met_change:
+            front = sol.reflected[:patches.n]  # the back patches follow the fronts
+            # The oracle's change test is on the interreflected light alone (the direct
+            # light's variation is its own test), with the form factors' noise.
+            gathered = (sol.reflected - em.rhs(geometry.patches.rho))[:patches.n]
+            b_noise = refine.reflected_noise(geometry.form_factors,
+                                             sol.reflected)[:patches.n]
+            # The oracle's direct-light variation: a patch not split keeps its own.
+            variation = refine.direct_variation(patches, geometry.caster, light.lamps,
+                                                seed=settings.seed + level,
+                                                rows=None if carried is None else carried[1])
+            if carried is not None:
+                variation[~carried[1]] = carried[0][~carried[1]]
+            family = {} if prev is None else {
+                "gathered": gathered, "parent": prev["parent"],
+                "parent_gathered": prev["gathered"], "noise": b_noise,
+                "parent_noise": prev["b_noise"]}
+            ind, contact = refine.indicators(patches, geometry.caster, light.lamps, front,
+                                             seed=settings.seed + level,
+                                             variation=variation, **family)
         own = None if checking is None else checking.result()
         check_seconds += (own or {}).get("estimate_seconds") or 0.0
         if own and (own["total"] is None or own["discretisation"] is None):
@@ -1066,7 +1070,6 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         records.append(level_record(level, stamp, patches.n, est,
                                     level_seconds=costs[-1][1], predicted_seconds=predicted,
                                     checked=own and own["total"]))
-        chosen = refine.choose(patches, ind, contact, target, min_size=0.0)
         # A level's seconds, extrapolated along the line through the last two levels (a
         # fixed part and a part per patch), proportional to the patches before that.
         (n1, t1), (n0, t0) = costs[-1], costs[-2] if len(costs) > 1 else (0, 0.0)
@@ -1082,9 +1085,13 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         most = min(MAX_GROWTH * patches.n, refine.MAX_PATCHES)
         if budget:
             most = min(most, int(n1 + (budget - elapsed - t1) / slope))
-        wanted = refine.grown(patches, chosen)
-        chosen = refine.limit(patches, chosen, ind, contact, max(most, patches.n))
-        n_next = refine.grown(patches, chosen)
+        if met_change:
+            wanted = n_next = int(round(n1 * n1 / costs[-2][0]))
+        else:
+            chosen = refine.choose(patches, ind, contact, target, min_size=0.0)
+            wanted = refine.grown(patches, chosen)
+            chosen = refine.limit(patches, chosen, ind, contact, max(most, patches.n))
+            n_next = refine.grown(patches, chosen)
         next_seconds = cost(n_next)
         noisy = noise > 0.5 * target and noise >= (disc or 0.0)
         if met_own:
