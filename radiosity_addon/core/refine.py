@@ -172,8 +172,7 @@ def _plane_fit(offset, normal, group, values, weight, groups):
     along the tangents of their group's mean ``normal`` (m, 3) (one frame a group, also
     on a curved surface); a group of fewer than three points, or degenerate, gets its
     weighted mean. Returns the fitted values (m, k)."""
-    mean = np.stack([np.bincount(group, normal[:, c], minlength=groups) for c in range(3)],
-                    axis=1)
+    mean = _group_sums(group, normal, np.ones(len(group)), groups)
     mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
     mean[~mean.any(axis=1)] = (0.0, 0.0, 1.0)  # no points: any frame
     frame = tangent_frames(mean)[group]
@@ -181,11 +180,8 @@ def _plane_fit(offset, normal, group, values, weight, groups):
                   np.einsum("ij,ij->i", offset, frame[:, 1])], axis=1)
     wX = X * weight[:, None]
     # Sums per group by bincount (``np.add.at`` is many times slower).
-    XtX = np.stack([np.stack([np.bincount(group, wX[:, a] * X[:, b], minlength=groups)
-                              for b in range(3)], axis=1) for a in range(3)], axis=1)
-    XtY = np.stack([np.stack([np.bincount(group, wX[:, a] * values[:, c], minlength=groups)
-                              for c in range(values.shape[1])], axis=1)
-                    for a in range(3)], axis=1)
+    XtX = np.stack([_group_sums(group, X, wX[:, a], groups) for a in range(3)], axis=1)
+    XtY = np.stack([_group_sums(group, values, wX[:, a], groups) for a in range(3)], axis=1)
     # Scale-free conditioning test: a group on a line or a point falls back to its mean.
     scale = np.maximum(XtX[:, 1, 1] + XtX[:, 2, 2], 1e-150)
     flat = XtX[:, 1, 1] * XtX[:, 2, 2] - XtX[:, 1, 2] ** 2
@@ -194,6 +190,12 @@ def _plane_fit(offset, normal, group, values, weight, groups):
     coef[:, 0] = XtY[:, 0] / np.maximum(XtX[:, 0, 0], 1e-300)[:, None]
     coef[solid] = _solve3(XtX[solid], XtY[solid])
     return np.einsum("ik,ikc->ic", X, coef[group])
+
+
+def _group_sums(group, values, weight, groups):
+    """(groups, k) sums of ``weight`` (m,) times ``values`` (m, k) within each group."""
+    return np.stack([np.bincount(group, weight * values[:, c], minlength=groups)
+                     for c in range(values.shape[1])], axis=1)
 
 
 def _solve3(A, Y):
@@ -289,13 +291,11 @@ def _family_change(patches, gathered, parent, parent_gathered, noise, parent_noi
     size = k[parent]
     area = patches.area
     # The family's plane through its area-weighted centroid: offsets from it.
-    total = np.bincount(parent, area, minlength=len(k))
-    centre = np.stack([np.bincount(parent, area * patches.centroid[:, c], minlength=len(k))
-                       for c in range(3)], axis=1) / np.maximum(total, 1e-300)[:, None]
+    total = np.maximum(np.bincount(parent, area, minlength=len(k)), 1e-300)[:, None]
+    centre = _group_sums(parent, patches.centroid, area, len(k)) / total
     fit = _plane_fit(patches.centroid - centre[parent], patches.normal, parent,
                      gathered, area, len(k))
-    mean = np.stack([np.bincount(parent, area * gathered[:, c], minlength=len(k))
-                     for c in range(3)], axis=1) / np.maximum(total, 1e-300)[:, None]
+    mean = _group_sums(parent, gathered, area, len(k)) / total
     sig = np.zeros(n) if noise is None else noise
     psig = np.zeros(len(k)) if parent_noise is None else parent_noise
     # A residual from a plane through k values keeps (k - 3) / k of each one's variance;
