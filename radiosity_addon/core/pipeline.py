@@ -604,7 +604,7 @@ def _corner_scales(patches, objects, vl, domain):
 
 
 def one_level_estimate(patches, vertex_light, geometry, light, solution, settings,
-                       emission_=None, objects=None, *, share=NOISE_SHARE):
+                       emission_=None, objects=None, *, share=NOISE_SHARE, scales=None):
     """A bake without refinement's own error estimate (``report["estimated_error"]``),
     without a reference or a second level: its corner light's noise and what its patch
     means cost.
@@ -624,15 +624,17 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
     corner's share of the faces' area and C its colour, and a POINT bake's noise is
     that of its vertex means (``_corner_scales``); the total is their root sum of
     squares. ``emission_`` (the bake's ``Emission``) gives the patches' direct light;
-    without it the discretisation is None. ``estimate_seconds`` is what the estimate
-    took. None without light at the corners.
+    without it the discretisation is None. ``scales`` is ``_corner_scales`` of these
+    corners if the caller has it. ``estimate_seconds`` is what the estimate took. None
+    without light at the corners.
     """
     vl, start = vertex_light, time.perf_counter()
     if vl is None or (vl.direct is None and vl.indirect is None):
         return None
     checked = _checked_light(patches, vl, geometry, light, solution, settings, emission_,
                              share, vl.indirect is not None)
-    return _estimate(patches, vl, settings, objects, checked, time.perf_counter() - start)
+    return _estimate(patches, vl, settings, objects, checked, time.perf_counter() - start,
+                     scales)
 
 
 def gather_with_estimate(patches, vertex_light, geometry, light, solution, settings,
@@ -694,14 +696,16 @@ def _checked_light(patches, vl, geometry, light, solution, settings, emission_, 
     return share, again, halves
 
 
-def _estimate(patches, vl, settings, objects, checked, seconds):
+def _estimate(patches, vl, settings, objects, checked, seconds, scales=None):
     """``one_level_estimate``'s dict from ``checked`` (``_checked_light``) and the
-    corner light ``vl``; ``seconds`` what the checked light took."""
+    corner light ``vl``; ``seconds`` what the checked light took; ``scales`` the
+    corners' ``_corner_scales`` if known."""
     start = time.perf_counter()
     share, again, halves = checked
-    w, rho, spread = ((np.ones(len(vl.normals)), np.ones((len(vl.normals), 3)), 1.0)
-                      if objects is None else
-                      _corner_scales(patches, objects, vl, settings.domain))
+    if scales is None:
+        scales = ((np.ones(len(vl.normals)), np.ones((len(vl.normals), 3)), 1.0)
+                  if objects is None else _corner_scales(patches, objects, vl, settings.domain))
+    w, rho, spread = scales
     w, rho = w[::share], rho[::share]
     first = sum(h[::share] for h in (vl.direct, vl.indirect) if h is not None)
     disc_sq = None if halves is None else np.einsum("ij,ij->i", rho * halves[0],
@@ -999,8 +1003,8 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         # corners' noise is independent (``_corner_scales``, as the one-level estimate
         # takes it). The change between levels is taken over the corners, so its noise
         # is the corners'.
-        noise = corner_noise * (np.sqrt(_corner_scales(patches, objects, vl, settings.domain)[2])
-                                if vl is not None else 1.0)
+        scales = None if vl is None else _corner_scales(patches, objects, vl, settings.domain)
+        noise = corner_noise * (1.0 if scales is None else np.sqrt(scales[2]))
         disc = change = None
         if prev is not None:
             change = refine.field_error(C, prev["corners"], w)
@@ -1033,7 +1037,7 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             geometry.caster.commit()  # before two threads trace
             side = ThreadPoolExecutor(max_workers=1)
             checking = side.submit(one_level_estimate, patches, vl, geometry, light, sol,
-                                   settings, em, objects)
+                                   settings, em, objects, scales=scales)
             side.shutdown(wait=False)
         # What the next level would be: the oracle, unless the bake stops here anyway
         # (met by the changes), when the next level is taken to grow as the last did
