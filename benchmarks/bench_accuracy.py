@@ -52,6 +52,7 @@ sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "blender_scripts"))
 
 import compare_cycles as cc  # noqa: E402
+from tools.lab import memory  # noqa: E402
 from tools.lab.accuracy_scenes import SCENES  # noqa: E402
 
 DEFAULT_REFS = os.path.join(ROOT, "docs", "results", "accuracy")
@@ -103,10 +104,10 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
     for name, rays, overrides in variants(error_targets):
         if only and name not in only:
             continue
-        base = _reset_peak()
+        base = memory.reset_peak()
         v, seconds, report = cc.addon_bake(context, objects, rays or default_rays,
                                            overrides=overrides)
-        peak = _peak_bytes()
+        peak = memory.peak_bytes()
         values.append(v)
         est = report.get("estimated_error") or {}
         runs.append({"variant": name, "rays": rays or default_rays, "seconds": seconds,
@@ -180,42 +181,6 @@ def plot(result, path):
     save_line_plot(path, series, title=f"{result['scene']} vs converged Cycles",
                    xlabel="seconds", ylabel="field error (off concave seams)",
                    logx=True, logy=True)
-
-
-def _status_bytes(key):
-    """A ``/proc/self/status`` figure in bytes (Linux), or None."""
-    try:
-        with open("/proc/self/status") as f:
-            return next(int(line.split()[1]) * 1024 for line in f if line.startswith(key))
-    except (OSError, StopIteration):
-        return None
-
-
-def _reset_peak():
-    """Reset the process's peak resident memory to what it holds now (Linux's
-    ``clear_refs``), so that each bake's own peak can be read in one process; returns
-    the resident bytes now (None where that cannot be done). The C allocator first
-    gives back the memory it keeps free (glibc's ``malloc_trim``): else a bake could
-    reuse pages an earlier one left resident, and its peak would not show them."""
-    import ctypes
-    import gc
-
-    gc.collect()
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):
-        pass
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-    except OSError:
-        return None
-    return _status_bytes("VmRSS:")
-
-
-def _peak_bytes():
-    """The peak resident bytes since ``_reset_peak``."""
-    return _status_bytes("VmHWM:")
 
 
 def summary(result):

@@ -37,6 +37,7 @@ from radiosity_addon.core import pipeline, refine  # noqa: E402
 from radiosity_addon.core.lamps import Lamp  # noqa: E402
 from radiosity_addon.core.settings import BakeSettings  # noqa: E402
 from tools.lab import cornell  # noqa: E402
+from tools.lab.memory import status_bytes  # noqa: E402
 from tools.lab.refine_scenes import (bake, floor_and_box, scene, uniform,  # noqa: E402
                                      vertex_field)
 
@@ -128,11 +129,6 @@ def run(name, targets, ab_runs):
     return {"rows": rows, "one_level": one_level, "checks": checks}
 
 
-def _rss_bytes():
-    with open("/proc/self/status") as f:
-        return next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmRSS:"))
-
-
 def one_bake(name, bake_kind, value):
     """In a process of its own (``--one``): one bake of scene ``name``, uniform split
     ``value`` times or adaptive to target ``value``; its patches, seconds, the resident
@@ -143,7 +139,7 @@ def one_bake(name, bake_kind, value):
     patches, meshes = scene(objects)
     if bake_kind == "uniform":
         patches, meshes = uniform(patches, meshes, int(value))
-    before = _rss_bytes()
+    before = status_bytes("VmRSS:")
     t = time.perf_counter()
     if bake_kind == "uniform":
         bake(patches, meshes, light, SETTINGS)
