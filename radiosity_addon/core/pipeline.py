@@ -384,8 +384,47 @@ def corner_frame(patches, o) -> CornerFrame:
     has = np.bincount(o.loops, o.weight, minlength=nl) > 0
     idx = np.flatnonzero(has & (length > 1e-12))
     x = o.corner_points[idx]
-    return CornerFrame(o.name, nl, idx, x + _CORNER_PULL * (centre[idx] - x),
-                       normal[idx] / length[idx, None])
+    points, normal = x + _CORNER_PULL * (centre[idx] - x), normal[idx] / length[idx, None]
+    # A face that is not flat (a quad on a sphere) has its centre off its triangles: a
+    # point pulled towards it lies under the surface, and its shadow rays start inside
+    # the object. Such a point is moved up onto the plane of its corner's own triangle
+    # (above it, in a fold that rises, it can stay), and every corner takes its own
+    # triangle's normal, as a renderer shades the triangulated face; on a flat face
+    # nothing changes.
+    tri = _corner_triangles(patches, o, idx, x)
+    v = patches.vertices[patches.triangles[np.maximum(tri, 0)]]
+    cross = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    size = np.linalg.norm(cross, axis=1)
+    own = np.flatnonzero((tri >= 0) & (size > 0))
+    n = cross[own] / size[own, None]
+    below = np.minimum(np.einsum("ij,ij->i", points[own] - x[own], n), 0.0)
+    points[own] -= below[:, None] * n
+    normal[own] = n
+    return CornerFrame(o.name, nl, idx, points, normal)
+
+
+def _corner_triangles(patches, o, idx, x):
+    """Per corner ``idx`` of object ``o`` (at ``x``): a triangle, of the patch its
+    mapping weighs most, that has the corner's vertex among its own (-1 if none)."""
+    loops, patch, weight = o.mapping
+    order = np.lexsort((-weight, loops))
+    first = np.r_[True, loops[order][1:] != loops[order][:-1]]
+    main = np.full(len(o.corner_points), -1)
+    main[loops[order][first]] = patch[order][first] + o.first_patch
+    main = main[idx]
+    by_patch = np.argsort(patches.tri_patch, kind="stable")
+    start = np.searchsorted(patches.tri_patch[by_patch], np.arange(patches.n + 1))
+    count = np.where(main >= 0, start[main + 1] - start[main], 0)
+    best, found = np.full(len(idx), np.inf), np.full(len(idx), -1)
+    tol = (1e-9 * max(patches.extent, 1e-300)) ** 2
+    for j in range(int(count.max()) if len(count) else 0):
+        rows = np.flatnonzero(count > j)
+        t = by_patch[start[main[rows]] + j]
+        d = np.min(np.sum((patches.vertices[patches.triangles[t]] - x[rows, None]) ** 2,
+                          axis=2), axis=1)
+        better = d < np.minimum(best[rows], tol * 4)
+        best[rows[better]], found[rows[better]] = d[better], t[better]
+    return found
 
 
 def corner_mapping(patches, o, geometry):

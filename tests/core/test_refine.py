@@ -80,8 +80,8 @@ def test_gather_near_contact_keeps_the_box_bottom_dark():
 
 
 @pytest.mark.parametrize("name", ["cornell", pytest.param("floor_and_box", marks=pytest.mark.xfail(
-    strict=True, reason="met on the first level, whose own estimate is 0.2x the measured "
-    "error here (0.17% against 0.89%): its patch-mean check finds nothing"))])
+    strict=True, reason="met on the first level, whose own estimate is 0.4x the measured "
+    "error here (0.33% against 0.83%): its patch-mean check finds little"))])
 def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name):
     """The measured error is against the mean of 4 fine bakes (one fine bake's noise is
     most of the Cornell box's error)."""
@@ -325,3 +325,30 @@ def test_a_linear_change_within_a_family_and_noise_are_no_sign():
     step = linear + np.where(x[:, None] > 0.6, 0.5, 0.0)
     loud = refine._family_change(new, step, parent, parent_B, sig, np.zeros(patches.n))
     assert loud.max() > 0.2
+
+
+def test_corners_of_a_curved_mesh_are_lit_from_their_own_triangles():
+    """A sphere of projected quads (faces that are not flat) in the sun: no corner's
+    point lies under its own triangle, and its direct light is the unshadowed cosine
+    law, not shadowed by the sphere itself (a point pulled towards a bent face's
+    centre lies under the surface)."""
+    from tools.lab.accuracy_scenes import sphere
+
+    ob = sphere("Ball", (0.0, 0.0, 1.0), 0.35, (0.8, 0.8, 0.8), 4)
+    patches, meshes = scene([ob])
+    down = np.array([0.3, 0.2, -1.0]) / np.linalg.norm([0.3, 0.2, -1.0])
+    sun = Lamp("SUN", (1.0, 1.0, 1.0), 3.0, direction=down, angle=0.0)
+    g = pipeline.form_factors(patches, SETTINGS)
+    vl = pipeline.vertex_direct(patches, meshes, g, pipeline.Light([sun]), SETTINGS)
+    frame = vl.frames[0]
+    v = patches.vertices[patches.triangles]
+    normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    # Height of each point over the planes of its vertex's triangles.
+    gap = np.einsum("ctk,tk->ct", frame.points[:, None] - v[None, :, 0], normal)
+    touching = np.isclose(np.linalg.norm(v[None] - ob.vertices[ob.faces].reshape(-1, 3)
+                                         [frame.index][:, None, None], axis=3), 0).any(2)
+    assert (np.where(touching, gap, -np.inf).max(axis=1) > -1e-12).all()
+    cos = frame.normals @ -down
+    lit = cos > 0.1
+    np.testing.assert_allclose(vl.direct[lit, 0], 3.0 * cos[lit], rtol=1e-6)
