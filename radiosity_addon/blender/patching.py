@@ -180,7 +180,7 @@ def coarse_mesh_notes(patches, objects, caster, lamps, seed=0):
     for o in objects:
         if not o.writable or o.corner_points is None:
             continue
-        frame = corner_frame(patches, o)
+        frame = corner_frame(patches, o, caster)
         corner = np.full(frame.corners, np.nan)
         corner[frame.index] = _direct(frame.points, frame.normals, patches, caster, lamps,
                                       seed)

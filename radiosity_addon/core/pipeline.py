@@ -28,7 +28,7 @@ from itertools import islice
 
 import numpy as np
 
-from . import backsides, formfactors, probes, refine
+from . import backsides, formfactors, probes, refine, seams
 from . import contact as near_rule
 from .contact import FrameLight, near_contact, short_hits
 from .emitters import emitter_irradiance, emitter_irradiance_at
@@ -44,9 +44,15 @@ from .system import RadiositySystem
 
 # Histories longer than this are thinned where they are stored (the plot needs no more).
 _HISTORY_POINTS = 400
-# Direct light at vertices is evaluated this fraction of the way from each corner's
-# vertex towards its face's centre: inside the face, off the seam with its neighbours.
-_CORNER_PULL = 0.02
+# Light at vertices is evaluated this fraction of the way from each corner's vertex
+# towards its face's centre: inside the face, and near enough to the vertex that the
+# light there is the vertex's (by a box 1 cm above the floor the light changes within
+# millimetres); at least _PULL_FLOOR times the lift of a ray leaving there
+# (``RayCaster.offsets``). On a concave seam (``core.seams``), where the other surface
+# is as near, _SEAM_PULL: a gather's rays must not start against it.
+_CORNER_PULL = 0.002
+_PULL_FLOOR = 4.0
+_SEAM_PULL = 0.02
 # Weight, in a corner's mean, of a patch of the other kind (covered or open).
 _COVERED_WEIGHT = 1e-3
 # Entries of the gather matrix per block of its product.
@@ -366,16 +372,20 @@ def corner_means(values, mapping, corners):
 class CornerFrame:
     """Where light is evaluated on one object: the ``index`` of its corners that have a
     patch (of ``corners``), each at its vertex pulled slightly towards its face's
-    centre (``points``), with the face's unit normal."""
+    centre (``points``), with the face's unit normal, and whether it lies on a concave
+    seam (``seam``, ``core.seams``)."""
 
     name: str
     corners: int
     index: np.ndarray
     points: np.ndarray
     normals: np.ndarray
+    seam: np.ndarray
 
 
-def corner_frame(patches, o) -> CornerFrame:
+def corner_frame(patches, o, caster) -> CornerFrame:
+    """``CornerFrame`` of object ``o`` on ``patches``; ``caster`` (their ``RayCaster``)
+    finds the corners on concave seams."""
     sl = slice(o.first_patch, o.first_patch + o.patches)
     nl = len(o.corner_points)
     centre = corner_means(patches.centroid[sl], o.mapping, nl)
@@ -384,7 +394,13 @@ def corner_frame(patches, o) -> CornerFrame:
     has = np.bincount(o.loops, o.weight, minlength=nl) > 0
     idx = np.flatnonzero(has & (length > 1e-12))
     x = o.corner_points[idx]
-    points, normal = x + _CORNER_PULL * (centre[idx] - x), normal[idx] / length[idx, None]
+    towards, normal = centre[idx] - x, normal[idx] / length[idx, None]
+    away = np.linalg.norm(towards, axis=1)
+    pull = np.clip(_PULL_FLOOR * caster.offsets(x) / np.where(away > 0, away, 1.0),
+                   _CORNER_PULL, _SEAM_PULL)
+    seam = seams.on_seams(x, _SEAM_PULL * towards, normal, caster)
+    pull[seam] = _SEAM_PULL
+    points = x + pull[:, None] * towards
     # A face that is not flat (a quad on a sphere) has its centre off its triangles: a
     # point pulled towards it lies under the surface, and its shadow rays start inside
     # the object. Such a point is moved up onto the plane of its corner's own triangle
@@ -400,7 +416,7 @@ def corner_frame(patches, o) -> CornerFrame:
     below = np.minimum(np.einsum("ij,ij->i", points[own] - x[own], n), 0.0)
     points[own] -= below[:, None] * n
     normal[own] = n
-    return CornerFrame(o.name, nl, idx, points, normal)
+    return CornerFrame(o.name, nl, idx, points, normal, seam)
 
 
 def _corner_triangles(patches, o, idx, x):
@@ -434,7 +450,7 @@ def corner_mapping(patches, o, geometry):
     cov = geometry.covered[o.first_patch:o.first_patch + o.patches]
     if not cov.any() or o.corner_points is None:
         return o.mapping
-    f = corner_frame(patches, o)
+    f = corner_frame(patches, o, geometry.caster)
     corner_cov = np.zeros(f.corners, dtype=bool)
     corner_cov[f.index] = probes.covered(
         patches, *probes.back_probes(patches, f.points, f.normals, geometry.caster)[1:])
@@ -486,7 +502,7 @@ def vertex_direct(patches, objects, geometry, light, settings, *, samples=None, 
     """
     if settings.domain != "POINT" or not settings.direct_at_vertices:
         return None
-    frames = tuple(corner_frame(patches, o) for o in objects
+    frames = tuple(corner_frame(patches, o, geometry.caster) for o in objects
                    if o.writable and o.corner_points is not None)
     if not frames:
         return None
@@ -611,15 +627,16 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
 
 def _corner_scales(patches, objects, vl, domain):
     """Per corner of ``vl`` (a ``VertexLight`` of ``objects``): its weight (its share of
-    the faces' area), its reflectance (3,), so that errors are taken on the written
-    colours as the accuracy benchmark weighs them; and the factor by which the vertex
-    mean of a POINT bake divides the corners' squared noise (its corners' light is
-    independent: sum_v W_v sum_c a_c^2 |C_c|^2 / sum_v W_v |V_v|^2, a_c a corner's share
-    of its vertex, V_v = sum_c a_c C_c)."""
-    m = len(vl.normals)
+    the faces' area; 0 on a concave seam, which the accuracy benchmark's headline leaves
+    out), its reflectance (3,), so that errors are taken on the written colours as the
+    benchmark weighs them; and the factor by which the vertex mean of a POINT bake
+    divides the corners' squared noise (its corners' light is independent: sum_v W_v
+    sum_c a_c^2 |C_c|^2 / sum_v W_v |V_v|^2, a_c a corner's share of its vertex,
+    V_v = sum_c a_c C_c)."""
+    m, off = len(vl.normals), ~np.concatenate([f.seam for f in vl.frames])
     writable = [o for o in objects if o.writable and o.corner_points is not None]
     if len(writable) != len(vl.frames):
-        return np.ones(m), np.ones((m, 3)), 1.0
+        return off.astype(np.float64), np.ones((m, 3)), 1.0
     w, rho, vertex, base = [], [], [], 0
     for o, f in zip(writable, vl.frames):
         sl = slice(o.first_patch, o.first_patch + o.patches)
@@ -628,7 +645,7 @@ def _corner_scales(patches, objects, vl, domain):
         _, inverse = np.unique(o.corner_points[f.index], axis=0, return_inverse=True)
         vertex.append(base + inverse.ravel())
         base += int(inverse.max()) + 1 if len(inverse) else 0
-    w, rho, vertex = np.concatenate(w), np.concatenate(rho), np.concatenate(vertex)
+    w, rho, vertex = np.concatenate(w) * off, np.concatenate(rho), np.concatenate(vertex)
     if domain != "POINT" or not len(w):
         return w, rho, 1.0
     C = rho * sum(h for h in (vl.direct, vl.indirect) if h is not None)
@@ -658,8 +675,8 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
     ``core.contact``) the near-contact rule is run deeper (``_regather``); the change,
     largely free of its own noise (the product of two sets of rays), is the
     discretisation. Both are field errors over those corners'
-    reflected light, sqrt(sum w |change|^2 / sum w |C|^2) (the accuracy benchmark's
-    headline measure); with ``objects`` (the scene's per-object ranges) w is each
+    reflected light, sqrt(sum w |change|^2 / sum w |C|^2), off the concave seams (the
+    accuracy benchmark's headline measure); with ``objects`` (the scene's per-object ranges) w is each
     corner's share of the faces' area and C its colour, and a POINT bake's noise is
     that of its vertex means (``_corner_scales``); the total is their root sum of
     squares. ``emission_`` (the bake's ``Emission``) gives the patches' direct light;
@@ -848,6 +865,21 @@ class Refined:
     estimate: dict
 
 
+def off_seams(colour_list, vertex_light):
+    """(corners,) 1 where a corner of ``written_corners(colour_list)`` lies off the
+    concave seams of ``vertex_light``'s frames, 0 on them (all 1 without frames)."""
+    frames = {f.name: f for f in vertex_light.frames} if vertex_light is not None else {}
+    out = []
+    for c in colour_list:
+        loops, _, _ = c.mapping
+        keep = np.ones(len(c.extra) if c.extra is not None else int(loops.max()) + 1)
+        f = frames.get(c.name)
+        if f is not None and f.corners == len(keep):
+            keep[f.index[f.seam]] = 0.0
+        out.append(keep)
+    return np.concatenate(out) if out else np.zeros(0)
+
+
 def written_corners(colour_list, reflected=False):
     """(corners, 3) values written at every corner of ``colour_list`` (``ObjectColours``)
     and (corners,) their weights (the mapping's), concatenated. ``reflected``: only the
@@ -901,7 +933,7 @@ def _vertex_direct(patches, objects, geometry, light, settings, N, seed, before)
     point and normal did not move (their patches were not split)."""
     if before is None or before.direct is None:
         return vertex_direct(patches, objects, geometry, light, settings, samples=N, seed=seed)
-    frames = tuple(corner_frame(patches, o) for o in objects
+    frames = tuple(corner_frame(patches, o, geometry.caster) for o in objects
                    if o.writable and o.corner_points is not None)
     if len(frames) != len(before.frames) or not all(
             a.name == b.name and np.array_equal(a.index, b.index)
@@ -1033,9 +1065,10 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
             patches, objects, light, settings, geometry, boost, progress, kept)
         costs.append((patches.n, time.perf_counter() - t))
         # In the accuracy benchmark's field measure (emitting faces on their reflected
-        # light: their emission would hide the error of the rest), as the one-level
-        # estimate.
+        # light: their emission would hide the error of the rest; the concave seams left
+        # out, as its headline), as the one-level estimate.
         C, w = written_corners(cols, reflected=True)
+        w = w * off_seams(cols, vl)
         corner_noise = 0.5 * refine.field_error(written_corners(ca, True)[0],
                                                 written_corners(cb, True)[0], w)
         # The noise of what is written: a POINT attribute holds vertex means, whose

@@ -79,9 +79,7 @@ def test_gather_near_contact_keeps_the_box_bottom_dark():
     assert refine.corner_error(C, R, w) < 0.6 * refine.corner_error(leaky, R, w)
 
 
-@pytest.mark.parametrize("name", ["cornell", pytest.param("floor_and_box", marks=pytest.mark.xfail(
-    strict=True, reason="met on the first level, whose own estimate is 0.4x the measured "
-    "error here (0.33% against 0.83%): its patch-mean check finds little"))])
+@pytest.mark.parametrize("name", ["cornell", "floor_and_box"])
 def test_estimate_within_a_factor_1_5_of_the_error_against_a_fine_reference(name):
     """The measured error is against the mean of 4 fine bakes (one fine bake's noise is
     most of the Cornell box's error)."""
@@ -275,7 +273,8 @@ def test_a_target_below_the_noise_stops_when_the_samples_are_at_their_most():
     out = pipeline.adaptive(patches, meshes, pipeline.Light(),
                             replace(SETTINGS, error_target=0.01))
     assert "the noise alone" in out.estimate["stopped"], out.estimate["stopped"]
-    assert out.estimate["noise"] > 0.01 and out.patches.n < 20 * patches.n
+    # 95 patches: three levels split to about 5000 (the runaway made 87 000).
+    assert out.estimate["noise"] > 0.01 and out.patches.n < 100 * patches.n
 
 
 def test_plane_fit_is_exact_on_a_linear_field_and_the_mean_where_degenerate():
@@ -352,3 +351,23 @@ def test_corners_of_a_curved_mesh_are_lit_from_their_own_triangles():
     cos = frame.normals @ -down
     lit = cos > 0.1
     np.testing.assert_allclose(vl.direct[lit, 0], 3.0 * cos[lit], rtol=1e-6)
+
+
+def test_corners_on_concave_seams_are_found_and_kept_off_the_other_surface():
+    """A box standing on a floor: the floor's corners under its walls and the box's
+    bottom corners are on seams (kept further into their faces); a box 1 cm above the
+    floor makes none, and its bottom corners are evaluated near their vertices."""
+    for gap, seam in ((0.0, True), (0.01, False)):
+        patches, meshes = scene(floor_and_box(face=0.3, gap=gap))
+        g = pipeline.form_factors(patches, SETTINGS)
+        floor, box = (pipeline.corner_frame(g.patches, o, g.caster) for o in meshes)
+        under = np.all(np.abs(meshes[0].corner_points[floor.index][:, :2]) <= 0.3 + 1e-9,
+                       axis=1)
+        sides = np.abs(box.normals[:, 2]) < 0.5
+        low = meshes[1].corner_points[box.index][:, 2] < gap + 1e-9
+        assert floor.seam[under & np.any(np.isclose(
+            np.abs(meshes[0].corner_points[floor.index][:, :2]), 0.3), axis=1)].all() == seam
+        assert box.seam[sides & low].all() == seam and not box.seam[~low].any()
+        assert not floor.seam[~under].any()
+        pulled = np.linalg.norm(box.points - meshes[1].corner_points[box.index], axis=1)
+        assert (pulled[sides & low] > 0.005).all() == seam
