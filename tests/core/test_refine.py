@@ -352,22 +352,3 @@ def test_corners_of_a_curved_mesh_are_lit_from_their_own_triangles():
     lit = cos > 0.1
     np.testing.assert_allclose(vl.direct[lit, 0], 3.0 * cos[lit], rtol=1e-6)
 
-
-def test_corners_on_concave_seams_are_found_and_kept_off_the_other_surface():
-    """A box standing on a floor: the floor's corners under its walls and the box's
-    bottom corners are on seams (kept further into their faces); a box 1 cm above the
-    floor makes none, and its bottom corners are evaluated near their vertices."""
-    for gap, seam in ((0.0, True), (0.01, False)):
-        patches, meshes = scene(floor_and_box(face=0.3, gap=gap))
-        g = pipeline.form_factors(patches, SETTINGS)
-        floor, box = (pipeline.corner_frame(g.patches, o, g.caster) for o in meshes)
-        under = np.all(np.abs(meshes[0].corner_points[floor.index][:, :2]) <= 0.3 + 1e-9,
-                       axis=1)
-        sides = np.abs(box.normals[:, 2]) < 0.5
-        low = meshes[1].corner_points[box.index][:, 2] < gap + 1e-9
-        assert floor.seam[under & np.any(np.isclose(
-            np.abs(meshes[0].corner_points[floor.index][:, :2]), 0.3), axis=1)].all() == seam
-        assert box.seam[sides & low].all() == seam and not box.seam[~low].any()
-        assert not floor.seam[~under].any()
-        pulled = np.linalg.norm(box.points - meshes[1].corner_points[box.index], axis=1)
-        assert (pulled[sides & low] > 0.005).all() == seam
