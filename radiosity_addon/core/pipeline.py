@@ -431,15 +431,14 @@ def _corner_triangles(patches, o, idx, x):
     by_patch = np.argsort(patches.tri_patch, kind="stable")
     start = np.searchsorted(patches.tri_patch[by_patch], np.arange(patches.n + 1))
     count = np.where(main >= 0, start[main + 1] - start[main], 0)
-    best, found = np.full(len(idx), np.inf), np.full(len(idx), -1)
-    tol = (1e-9 * max(patches.extent, 1e-300)) ** 2
+    found = np.full(len(idx), -1)
+    tol = (2e-9 * max(patches.extent, 1e-300)) ** 2
     for j in range(int(count.max()) if len(count) else 0):
-        rows = np.flatnonzero(count > j)
+        rows = np.flatnonzero((count > j) & (found < 0))
         t = by_patch[start[main[rows]] + j]
         d = np.min(np.sum((patches.vertices[patches.triangles[t]] - x[rows, None]) ** 2,
                           axis=2), axis=1)
-        better = d < np.minimum(best[rows], tol * 4)
-        best[rows[better]], found[rows[better]] = d[better], t[better]
+        found[rows[d <= tol]] = t[d <= tol]
     return found
 
 
@@ -674,12 +673,12 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
     hit, and at a short one (which takes the light at the hit point already,
     ``core.contact``) the near-contact rule is run deeper (``_regather``); the change,
     largely free of its own noise (the product of two sets of rays), is the
-    discretisation. Both are field errors over those corners'
-    reflected light, sqrt(sum w |change|^2 / sum w |C|^2), off the concave seams (the
-    accuracy benchmark's headline measure); with ``objects`` (the scene's per-object ranges) w is each
-    corner's share of the faces' area and C its colour, and a POINT bake's noise is
-    that of its vertex means (``_corner_scales``); the total is their root sum of
-    squares. ``emission_`` (the bake's ``Emission``) gives the patches' direct light;
+    discretisation. Both are field errors over those corners' reflected light,
+    sqrt(sum w |change|^2 / sum w |C|^2), off the concave seams (the accuracy
+    benchmark's headline measure); with ``objects`` (the scene's per-object ranges) w
+    is each corner's share of the faces' area and C its colour, and a POINT bake's
+    noise is that of its vertex means (``_corner_scales``); the total is their root sum
+    of squares. ``emission_`` (the bake's ``Emission``) gives the patches' direct light;
     without it the discretisation is None. ``scales`` is ``_corner_scales`` of these
     corners if the caller has it. ``estimate_seconds`` is what the estimate took. None
     without light at the corners.
