@@ -261,8 +261,9 @@ def vertex_weights(objects):
 
 def vertex_emission(objects):
     """Per vertex (objects concatenated): the emission (3,) the add-on writes there, the
-    area-weighted mean over the vertex's faces of their emission colour x strength (as
-    ``blender.attributes.per_domain`` spreads a face's value over its vertices)."""
+    mean over the vertex's corners of their face's emission colour x strength (as
+    ``blender.attributes.per_domain`` spreads a face's value over its vertices; faces of
+    no area have no patch and do not count)."""
     from radiosity_addon.blender.materials import read_material
     from radiosity_addon.blender.scene_read import read_array
 
@@ -278,7 +279,7 @@ def vertex_emission(objects):
         emission = np.array([read_material(m)[1] for m in slots], dtype=np.float64)
         face = emission[np.clip(mat_index, 0, len(slots) - 1)]
         loop_poly = np.repeat(np.arange(len(area)), total)
-        w = area[loop_poly]
+        w = (area > 0)[loop_poly].astype(np.float64)
         sums = np.stack([np.bincount(loop_vert, w * face[loop_poly, c], minlength=nv)
                          for c in range(3)], axis=1)
         wsum = np.bincount(loop_vert, w, minlength=nv)

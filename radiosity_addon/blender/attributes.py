@@ -60,10 +60,12 @@ def per_domain(mesh, values, domain, mapping=None, corner_extra=None):
 
     ``mapping`` holds (corner, patch, weight) triples (default: one patch per polygon,
     weighted by its area). CORNER: each face corner gets the weighted mean of its
-    patches (flat per patch). POINT: the weighted mean over every corner of the vertex
-    (smooth across the faces of one mesh). Corners without a patch (zero-area faces)
-    take their vertex's value. ``corner_extra`` (corners, 3), optional, is added to
-    each corner's value before the vertex mean (e.g. light evaluated at the corner).
+    patches (flat per patch). POINT: the mean over the vertex's corners, each counted
+    once, as Blender's own bake to a POINT colour attribute averages them (smooth
+    across the faces of one mesh). Corners without a patch (zero-area faces) take
+    their vertex's value and do not count in it. ``corner_extra`` (corners, 3),
+    optional, is added to each corner's value before the vertex mean (e.g. light
+    evaluated at the corner).
     """
     loops, patch, weight = polygon_mapping(mesh) if mapping is None else mapping
     nl, nv = len(mesh.loops), len(mesh.vertices)
@@ -72,16 +74,17 @@ def per_domain(mesh, values, domain, mapping=None, corner_extra=None):
     corner = np.stack([np.bincount(loops, weight * values[patch, c], minlength=nl)
                        for c in range(values.shape[1])], axis=1)
     cw = np.bincount(loops, weight, minlength=nl)
+    corner /= np.where(cw > 0, cw, 1.0)[:, None]
     if corner_extra is not None:
-        corner += cw[:, None] * corner_extra
-    point = np.stack([np.bincount(loop_vert, corner[:, c], minlength=nv)
+        corner += corner_extra
+    has = cw > 0
+    point = np.stack([np.bincount(loop_vert, has * corner[:, c], minlength=nv)
                       for c in range(values.shape[1])], axis=1)
-    pw = np.bincount(loop_vert, cw, minlength=nv)
-    point /= np.where(pw > 0, pw, 1.0)[:, None]
+    pw = np.bincount(loop_vert, has, minlength=nv)
+    point /= np.where(pw > 0, pw, 1)[:, None]
     if domain == "POINT":
         return point
-    corner /= np.where(cw > 0, cw, 1.0)[:, None]
-    corner[cw <= 0] = point[loop_vert[cw <= 0]]
+    corner[~has] = point[loop_vert[~has]]
     return corner
 
 

@@ -630,8 +630,8 @@ def _corner_scales(patches, objects, vl, domain):
     out), its reflectance (3,), so that errors are taken on the written colours as the
     benchmark weighs them; and the factor by which the vertex mean of a POINT bake
     divides the corners' squared noise (its corners' light is independent: sum_v W_v
-    sum_c a_c^2 |C_c|^2 / sum_v W_v |V_v|^2, a_c a corner's share of its vertex,
-    V_v = sum_c a_c C_c)."""
+    sum_c a_c^2 |C_c|^2 / sum_v W_v |V_v|^2, a_c = 1 / (the vertex's corners), as
+    ``blender.attributes.per_domain`` averages them, V_v = sum_c a_c C_c)."""
     m, off = len(vl.normals), ~np.concatenate([f.seam for f in vl.frames])
     writable = [o for o in objects if o.writable and o.corner_points is not None]
     if len(writable) != len(vl.frames):
@@ -649,7 +649,7 @@ def _corner_scales(patches, objects, vl, domain):
         return w, rho, 1.0
     C = rho * sum(h for h in (vl.direct, vl.indirect) if h is not None)
     W = np.bincount(vertex, w)
-    a = w / np.where(W > 0, W, 1.0)[vertex]
+    a = 1.0 / np.bincount(vertex)[vertex]
     V = np.stack([np.bincount(vertex, a * C[:, k], minlength=len(W)) for k in range(3)], 1)
     with np.errstate(invalid="ignore", over="ignore"):  # light too large: NaN, refused
         spread = np.bincount(vertex, a * a * np.einsum("ij,ij->i", C, C), minlength=len(W))
