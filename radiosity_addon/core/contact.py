@@ -130,6 +130,19 @@ def contact_points(patches, caster, ray, rays, points, patch, *, secondary=SECON
     return ContactPoints(rays, ray, S, first)
 
 
+def truncated(cp, bounces):
+    """``cp`` cut to its first ``bounces`` levels: what ``contact_points`` traces with
+    that many and the same seed (each level's rays come from the seed and the level).
+    Its points are a prefix of ``cp``'s (``ContactPoints.lit``), so their direct light
+    is a prefix of ``cp``'s too."""
+    levels = list(cp.first.levels())[:bounces + 1]
+    last = levels[-1]
+    first = Bounce(last.points, last.patch, keep=last.keep)
+    for b in levels[-2::-1]:
+        first = Bounce(b.points, b.patch, b.column, first, b.keep)
+    return ContactPoints(cp.rays, cp.ray, cp.secondary, first)
+
+
 def _roulette(column, inner, n, keep, rng):
     """``_secondary``'s answer with each short hit followed with probability ``keep``:
     the others' columns black (-1), the followed ones' renumbered."""

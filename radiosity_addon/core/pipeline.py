@@ -544,12 +544,20 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
 
 # Every NOISE_SHARE-th corner's light is evaluated again for a one-level bake's own
 # error estimate (``one_level_estimate``), or more of them so that at least
-# _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by).
-NOISE_SHARE = 16
+# _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by: at every
+# 16th the patch-mean check's spread over seeds was about twice as wide).
+NOISE_SHARE = 8
 _CHECKED_CORNERS = 128
-# Of every _HIT_STRIDE rays of a point two have their hit's direct light evaluated
-# (``_regather``): the change's cost at a fraction of the shadow rays.
+# Of every _HIT_STRIDE rays of a point, one short hit has the near-contact rule run
+# deeper (``_regather``): that check's cost at a fraction of its rays.
 _HIT_STRIDE = 8
+# Of every _IND_STRIDE far hits one has its indirect light gathered at the hit, by
+# _IND_RAYS rays (``_regather``): the indirect part of the patch-mean check.
+_IND_STRIDE = 4
+_IND_RAYS = 8
+# The second of the patch-mean check's two independent gathers takes the check's seed
+# plus this (``_checked_light``), clear of the seeds the first derives from its own.
+_SECOND_CHECK = 101
 # Levels of short hits the near-contact check traces beyond the rule's (``_regather``).
 _DEEPER = 2
 # A gather ray's hit counts as everything-short for the patch-mean check (``_regather``):
@@ -557,24 +565,25 @@ _DEEPER = 2
 _EVERY_HIT = 1e30
 
 
-def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, rays, seed):
+def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, rays, seed,
+              indirect=None):
     """The gather at ``pts`` as ``vertex_gather`` does it (same rays, same near-contact
     rule), and what the patch means cost there.
 
-    At each hit y of a ray that is not short, the patch mean's direct part (lamps and
+    At every hit y of a ray that is not short, the patch mean's direct part (lamps and
     emitters, ``shadow_rayed``) is replaced by the direct light at y itself, one shadow
     sample (the final gather with direct light recomputed at the hit, cf. Wallace,
-    Cohen and Greenberg, "A two-pass solution to the rendering equation"). At a short
-    hit, which takes the near-contact rule's light already, the rule is evaluated again
-    ``_DEEPER`` levels deeper: what its stop costs. The change
-    is estimated twice, from the rays k = 0 and k = 1 modulo ``_HIT_STRIDE`` of each
-    point (each set spread over the hemisphere): the product of the two is free of the
-    noise they do not share (the shadow samples, most of where the rays land). The two
-    sets are neighbours on one point's lattice, so part of their error is shared and
-    raises the product (docs/refinement.md, "Limits").
+    Cohen and Greenberg, "A two-pass solution to the rendering equation"); at one in
+    ``_IND_STRIDE`` of them its indirect part, ``indirect`` (n, 3) (the irradiance the
+    solve gave the patch from the others and the sky), by the light gathered at y from
+    the patches (``_IND_RAYS`` rays). At a short hit, which takes the near-contact
+    rule's light already, the rule is evaluated ``_DEEPER`` levels deeper on one ray in
+    ``_HIT_STRIDE``, its first levels the same rays as the rule's: what its stop costs.
 
-    Returns (H (m, 3), the change from the first set of rays, from the second),
-    irradiance.
+    Returns (H (m, 3), the change (m, 3)): irradiance. The change holds the noise of
+    where its rays land and of its samples; a call with another seed has independent
+    noise, so the product of the two changes estimates the square of what the patch
+    means cost on average (``_checked_light``).
     """
     m, K, caster = len(pts), max(_HIT_STRIDE, int(rays)), geometry.caster
     world = light.world
@@ -582,7 +591,7 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
     # The gather's table holds float32: a hit not short returns exactly its entry.
     table = reflected.astype(np.float32).astype(np.float64)
     origins = pts + caster.offsets(pts)[:, None] * nrms
-    halves = np.zeros((2, m, 3))
+    change = np.zeros((m, 3))
 
     def radiance_at(points, normals, patch, ray):
         L = table[patch]
@@ -590,25 +599,30 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
         if not far.all():
             close = ~far
             L[close] = rule.radiance_at(points[close], normals[close], patch[close], ray[close])
-            deeper(points, patch, ray, close & (ray % _HIT_STRIDE < 2), L)
-        far &= ray % _HIT_STRIDE < 2
+            deeper(points, patch, ray, close & (ray % _HIT_STRIDE == 0))
         x, nx, j, r = points[far], normals[far], patch[far], ray[far]
         E = np.zeros((len(x), 3))
         if light.lamps:
             E += irradiance_at(x, nx, caster, light.lamps, samples=1, seed=seed + 11)
         if patches.emission.any():
             E += emitter_irradiance_at(x, nx, patches, caster, samples=1, seed=seed + 13)
-        add(r, patches.rho[j] * (E - shadow_rayed[j]) / np.pi)
+        add(r, patches.rho[j] * (E - shadow_rayed[j]) / K)
+        if indirect is not None:
+            sel = r % _IND_STRIDE == 0
+            Hy = gather_irradiance(x[sel], nx[sel], patches, caster, reflected, world,
+                                   rays=_IND_RAYS, seed=seed + 23)
+            add(r[sel], patches.rho[j[sel]] * (Hy - indirect[j[sel]]) * (_IND_STRIDE / K))
         return L
 
-    def add(r, dL):
-        for h in (0, 1):
-            sel = r % _HIT_STRIDE == h
-            np.add.at(halves[h], r[sel] // K, dL[sel] * (_HIT_STRIDE * np.pi / K))
+    def add(ray, dH):
+        # By columns: np.add.at is several times slower.
+        for c in range(3):
+            change[:, c] += np.bincount(ray // K, dH[:, c], minlength=m)
 
-    def deeper(points, patch, ray, sel, L):
-        # The rule stops BOUNCES levels deep; the same rule _DEEPER levels further
-        # (other rays) measures what the stop costs.
+    def deeper(points, patch, ray, sel):
+        # The rule stops BOUNCES levels deep; the same rays _DEEPER levels further
+        # measure what the stop costs. The first BOUNCES levels are the same rays and
+        # shadow samples in both (``contact.truncated``): only what lies beyond differs.
         if not sel.any():
             return
         cp = near_rule.contact_points(patches, caster, ray[sel], K, points[sel], patch[sel],
@@ -616,12 +630,16 @@ def _regather(patches, pts, nrms, geometry, light, reflected, shadow_rayed, *, r
                                       reach=rule.reach)
         direct = (near_rule.emitter_light(cp, patches, caster, seed=seed + 19)
                   + near_rule.lamp_light(cp, patches, caster, light.lamps, seed=seed + 19))
-        add(ray[sel], near_rule.radiance(cp, patches, reflected, world, direct) - L[sel])
+        stop = near_rule.truncated(cp, near_rule.BOUNCES)
+        dL = (near_rule.radiance(cp, patches, reflected, world, direct)
+              - near_rule.radiance(stop, patches, reflected, world,
+                                   direct[:sum(len(b.patch) for b in stop.first.levels())]))
+        add(ray[sel], dL * (_HIT_STRIDE * np.pi / K))
 
     near = NearContact(radiance_at, rule.size, _EVERY_HIT)
     H = gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K, seed=seed,
                           near=near)
-    return H, halves[0], halves[1]
+    return H, change
 
 
 def _corner_scales(patches, objects, vl, domain):
@@ -669,11 +687,11 @@ def one_level_estimate(patches, vertex_light, geometry, light, solution, setting
     samples and rays). Two independent estimates of equal variance
     differ by sqrt(2) times the error of either: the noise is the field error of the
     difference over sqrt(2). The gather taken again sees patch means; at each hit not
-    short the direct part of the hit patch's mean is replaced by the direct light at the
-    hit, and at a short one (which takes the light at the hit point already,
-    ``core.contact``) the near-contact rule is run deeper (``_regather``); the change,
-    largely free of its own noise (the product of two sets of rays), is the
-    discretisation. Both are field errors over those corners' reflected light,
+    short the hit patch's mean is replaced by the light at the hit (its direct part,
+    and at some hits its indirect part), and at a short one (which takes the light at
+    the hit point already, ``core.contact``) the near-contact rule is run deeper
+    (``_regather``); the change, taken twice with independent noise and multiplied, is
+    the discretisation. Both are field errors over those corners' reflected light,
     sqrt(sum w |change|^2 / sum w |C|^2), off the concave seams (the accuracy
     benchmark's headline measure); with ``objects`` (the scene's per-object ranges) w
     is each corner's share of the faces' area and C its colour, and a POINT bake's
@@ -719,9 +737,13 @@ def gather_with_estimate(patches, vertex_light, geometry, light, solution, setti
 def _checked_light(patches, vl, geometry, light, solution, settings, emission_, share,
                    gathered):
     """``one_level_estimate``'s corners (every ``share``-th of ``vl``'s) and their light
-    evaluated again: (share, again (c, 3), the discretisation's two halves (c, 3) each or
-    None), ``gathered`` whether ``vl`` has (or is to have) gathered light. Only the
-    corners' points and normals and ``vl.sources`` are read."""
+    evaluated again: (share, again (c, 3), two independent estimates (c, 3) of what the
+    patch means cost there or None), ``gathered`` whether ``vl`` has (or is to have)
+    gathered light. Only the corners' points and normals and ``vl.sources`` are read.
+
+    The second estimate comes from a gather of half the rays, with other seeds: its
+    noise is independent of the first's, which is all the product of the two needs
+    (it then estimates the squared change; fewer rays widen only its spread)."""
     share = max(1, min(share, len(vl.normals) // _CHECKED_CORNERS))
     pts, nrms = vl.points[::share], vl.normals[::share]
     seed, caster = settings.seed + 1, geometry.caster
@@ -742,10 +764,15 @@ def _checked_light(patches, vl, geometry, light, solution, settings, emission_, 
             again += gather_irradiance(pts, nrms, patches, caster, reflected, world, rays=K,
                                        seed=seed, near=rule)
         else:
-            H, even, odd = _regather(patches, pts, nrms, geometry, light, reflected,
-                                     emission_.shadow_rayed, rays=K, seed=seed)
+            # The irradiance the solve gave each patch from the others and the sky.
+            ind = np.pi * np.asarray(geometry.form_factors.matmul(reflected)) + emission_.sky
+            H, first = _regather(patches, pts, nrms, geometry, light, reflected,
+                                 emission_.shadow_rayed, rays=K, seed=seed, indirect=ind)
+            _, second = _regather(patches, pts, nrms, geometry, light, reflected,
+                                  emission_.shadow_rayed, rays=max(_HIT_STRIDE, K // 2),
+                                  seed=seed + _SECOND_CHECK, indirect=ind)
             again += H
-            halves = (even, odd)
+            halves = (first, second)
     elif emission_ is not None:
         halves = (np.zeros((len(pts), 3)), np.zeros((len(pts), 3)))
     return share, again, halves

@@ -242,8 +242,9 @@ def test_gather_with_estimate_is_the_gather_then_the_estimate():
 
 def test_the_patch_mean_check_gathers_as_the_bake_does():
     """``pipeline._regather`` returns the bake's own gather (same rays, same near-contact
-    rule) besides its two estimates of what the patch means cost, which are finite and
-    not all zero under a lamp whose shadow crosses 1 m floor faces."""
+    rule) besides its estimate of what the patch means cost, which is finite, not all
+    zero under a lamp whose shadow crosses 1 m floor faces, and another with another
+    seed."""
     from radiosity_addon.core.contact import near_contact
     from radiosity_addon.core.gather import gather_irradiance
 
@@ -255,14 +256,16 @@ def test_the_patch_mean_check_gathers_as_the_bake_does():
     sol = pipeline.solve(pipeline.system(P, g.form_factors, em), em.Le, SETTINGS)
     vl = pipeline.vertex_direct(P, meshes, g, light, SETTINGS)
     B1 = np.maximum(sol.reflected, 0.0)
-    H, a, b = pipeline._regather(P, vl.points, vl.normals, g, light, B1, em.shadow_rayed,
-                                 rays=64, seed=3)
+    H, a = pipeline._regather(P, vl.points, vl.normals, g, light, B1, em.shadow_rayed,
+                              rays=64, seed=3)
+    _, b = pipeline._regather(P, vl.points, vl.normals, g, light, B1, em.shadow_rayed,
+                              rays=64, seed=4)
     rule = near_contact(P, g.caster, light.lamps, B1, None, rays=64, seed=3)
     plain = gather_irradiance(vl.points, vl.normals, P, g.caster, B1, None, rays=64, seed=3,
                               near=rule)
     np.testing.assert_allclose(H, plain, rtol=1e-6, atol=1e-9)
     assert np.isfinite(a).all() and np.isfinite(b).all() and np.abs(a).max() > 0
-    assert not np.array_equal(a, b)  # two sets of rays, not one
+    assert not np.array_equal(a, b)  # other seeds, other rays
 
 
 def test_a_target_below_the_noise_stops_when_the_samples_are_at_their_most():
