@@ -32,6 +32,10 @@ Run: ``make bench-accuracy`` or
 ``python benchmarks/bench_accuracy.py --out out/bench [--scenes a,b] [--cycles-samples 16,64]
 [--saved-cycles]``.
 
+``--estimate-seeds N`` also takes each scene's default bake's own error estimate again
+with N other seeds of its check (``estimate_spread``): how far one bake's estimate falls
+from the mean of its kind.
+
 ``--ab COMMIT`` times instead the default bake of each scene (any ``compare_cycles``
 scene, no reference needed) with the add-on of ``COMMIT`` (``git archive``, imported
 under another name) and with this tree's, alternating ``--ab-runs`` times in one
@@ -149,6 +153,47 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
     return result
 
 
+def estimate_spread(context, scene, refs, seeds):
+    """The default bake's own error estimate taken again with ``seeds`` other seeds of
+    its check (the same bake; the checked corners' rays and samples drawn anew), against
+    the bake's measured error and that error net of the reference's noise: how far one
+    bake's estimate can fall from its mean. The bake is the benchmark's default one,
+    scored as ``bench_scene`` scores it; its stages are caught at
+    ``pipeline.gather_with_estimate``, which the bake calls."""
+    from dataclasses import replace
+
+    from radiosity_addon.core import pipeline
+
+    caught = {}
+    original = pipeline.gather_with_estimate
+
+    def catch(*args, **kwargs):
+        out = original(*args, **kwargs)
+        caught.update(args=args, gathered=out[0])
+        return out
+
+    pipeline.gather_with_estimate = catch
+    try:
+        result = bench_scene(context, scene, refs, None, progress=lambda _: None,
+                             only=["default"], error_targets=())
+    finally:
+        pipeline.gather_with_estimate = original
+    run = result["addon"][0]
+    patches, _, geometry, light, solution, settings, emission_, objects = caught["args"][:8]
+    totals = [pipeline.one_level_estimate(
+        patches, caught["gathered"], geometry, light, solution,
+        replace(settings, seed=settings.seed + 100 * (k + 1)), emission_, objects)["total"]
+        for k in range(seeds)]
+    error, net = run[cc.HEADLINE], run.get(cc.HEADLINE.replace("err_", "err_net_", 1))
+    out = {"seeds": seeds, "error": error, "net": net, "estimates": totals}
+    for key, value in (("over_error", error), ("over_net", net)):
+        ratio = np.array(totals) / value
+        out[key] = {"min": float(ratio.min()), "mean": float(ratio.mean()),
+                    "max": float(ratio.max()),
+                    "outside_1_5x": int(np.sum((ratio < 1 / 1.5) | (ratio > 1.5)))}
+    return out
+
+
 def targets(addon_runs):
     """The issue's targets, met or missed, with the figures."""
     default = next((r for r in addon_runs if r["variant"] == "default"), None)
@@ -185,6 +230,7 @@ def plot(result, path):
 
 def summary(result):
     ref = result["reference"]
+    spread = result.get("estimate_spread")
     rows = [f"## {result['scene']}",
             f"reference {ref['runs']} x {ref['samples']} samples, noise (off seams) "
             f"{ref['noise'].get('off_seam', 0):.4f}",
@@ -218,6 +264,12 @@ def summary(result):
         rows.append(f"| add-on {r['variant']} | {r['seconds']:.2f} | {r['patches']} | "
                     f"{peak} | {cells(r)} | {r['cycles_seconds_same_error']:.1f}{mark} | "
                     f"{r['speedup']:.1f}x | {estimate(r)} |")
+    if spread:
+        rows.append(f"default bake's estimate over {spread['seeds']} seeds of its check: "
+                    + "; ".join(f"{name} {d['min']:.2f}-{d['max']:.2f} (mean {d['mean']:.2f}, "
+                                f"{d['outside_1_5x']} outside 1.5x)"
+                                for name, d in (("/ error", spread["over_error"]),
+                                                ("/ net error", spread["over_net"]))))
     return "\n".join(rows)
 
 
@@ -289,6 +341,9 @@ def main(argv=None):
                         help="time the default bake of --scenes with the add-on of COMMIT "
                              "against this tree's, alternating, in one process")
     parser.add_argument("--ab-runs", type=int, default=5)
+    parser.add_argument("--estimate-seeds", type=int, default=0, metavar="N",
+                        help="also take each scene's default bake's own estimate again "
+                             "with N other seeds of its check (its spread)")
     args = parser.parse_args(argv)
     if args.ab:
         import bpy
@@ -318,6 +373,9 @@ def main(argv=None):
                              only=[v for v in args.variants.split(",") if v],
                              error_targets=args.error_targets)
         result.update(scene=scene, code=cc.code_version())
+        if args.estimate_seeds > 0:
+            result["estimate_spread"] = estimate_spread(bpy.context, scene, args.refs,
+                                                        args.estimate_seeds)
         results[scene] = result
         plot(result, os.path.join(args.out, f"accuracy_{scene}.png"))
         print(summary(result), flush=True)

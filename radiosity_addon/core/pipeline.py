@@ -546,8 +546,8 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
 # error estimate (``one_level_estimate``), or more of them so that at least
 # _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by: at every
 # 16th the patch-mean check's spread over seeds was about twice as wide).
-NOISE_SHARE = 8
-_CHECKED_CORNERS = 128
+NOISE_SHARE = 16
+_CHECKED_CORNERS = 256
 # Of every _HIT_STRIDE rays of a point, one short hit has the near-contact rule run
 # deeper (``_regather``): that check's cost at a fraction of its rays.
 _HIT_STRIDE = 8

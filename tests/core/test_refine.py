@@ -271,13 +271,14 @@ def test_the_patch_mean_check_gathers_as_the_bake_does():
 def test_a_target_below_the_noise_stops_when_the_samples_are_at_their_most():
     """Splitting does not lower the corners' sampling noise: once the vertex samples are
     at their most and the noise alone is above the target, the bake stops and says so
-    (it went on to 87 000 patches before)."""
+    (at 1% it went on to 87 000 patches before; at 1% the patch-mean check now reads
+    0.8% there and stops it as met, so the target is 0.5%)."""
     patches, meshes = scene(cornell.cornell_box(0.14))
     out = pipeline.adaptive(patches, meshes, pipeline.Light(),
-                            replace(SETTINGS, error_target=0.01))
+                            replace(SETTINGS, error_target=0.005))
     assert "the noise alone" in out.estimate["stopped"], out.estimate["stopped"]
     # 95 patches: three levels split to about 5000 (the runaway made 87 000).
-    assert out.estimate["noise"] > 0.01 and out.patches.n < 100 * patches.n
+    assert out.estimate["noise"] > 0.005 and out.patches.n < 100 * patches.n
 
 
 def test_plane_fit_is_exact_on_a_linear_field_and_the_mean_where_degenerate():
