@@ -272,7 +272,7 @@ def test_a_target_below_the_noise_stops_when_the_samples_are_at_their_most():
     """Splitting does not lower the corners' sampling noise: once the vertex samples are
     at their most and the noise alone is above the target, the bake stops and says so
     (at 1% it went on to 87 000 patches before; at 1% the patch-mean check now reads
-    0.8% there and stops it as met, so the target is 0.5%)."""
+    below 1% there and stops it as met, so the target is 0.5%)."""
     patches, meshes = scene(cornell.cornell_box(0.14))
     out = pipeline.adaptive(patches, meshes, pipeline.Light(),
                             replace(SETTINGS, error_target=0.005))
