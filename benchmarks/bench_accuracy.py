@@ -182,7 +182,7 @@ def estimate_spread(context, scene, refs, seeds):
     patches, _, geometry, light, solution, settings, emission_, objects = caught["args"][:8]
     totals = [pipeline.one_level_estimate(
         patches, caught["gathered"], geometry, light, solution,
-        replace(settings, seed=settings.seed + 100 * (k + 1)), emission_, objects)["total"]
+        replace(settings, seed=settings.seed + 997 * (k + 1)), emission_, objects)["total"]
         for k in range(seeds)]
     error, net = run[cc.HEADLINE], run.get(cc.HEADLINE.replace("err_", "err_net_", 1))
     out = {"seeds": seeds, "error": error, "net": net, "estimates": totals}

@@ -555,8 +555,12 @@ _HIT_STRIDE = 8
 # _IND_RAYS rays (``_regather``): the indirect part of the patch-mean check.
 _IND_STRIDE = 4
 _IND_RAYS = 8
-# The second of the patch-mean check's two independent gathers takes the check's seed
-# plus this (``_checked_light``), clear of the seeds the first derives from its own.
+# The one-level check's seed is the bake's plus _CHECK_SEED (``_checked_light``), clear
+# of the seeds of an adaptive level's two halves (the bake's and the next): sharing
+# one, on a scene whose every corner is checked, the noise came out low. The second of
+# the patch-mean check's two independent gathers adds _SECOND_CHECK, clear of the
+# seeds the first derives from its own.
+_CHECK_SEED = 1009
 _SECOND_CHECK = 101
 # Levels of short hits the near-contact check traces beyond the rule's (``_regather``).
 _DEEPER = 2
@@ -746,7 +750,7 @@ def _checked_light(patches, vl, geometry, light, solution, settings, emission_, 
     (it then estimates the squared change; fewer rays widen only its spread)."""
     share = max(1, min(share, len(vl.normals) // _CHECKED_CORNERS))
     pts, nrms = vl.points[::share], vl.normals[::share]
-    seed, caster = settings.seed + 1, geometry.caster
+    seed, caster = settings.seed + _CHECK_SEED, geometry.caster
     again = np.zeros((len(pts), 3))
     if vl.direct is not None:
         N = vl.sources.get("vertex_light_samples") or settings.vertex_samples(
