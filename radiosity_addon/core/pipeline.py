@@ -544,8 +544,8 @@ def vertex_gather(patches, vertex_light, geometry, light, solution, settings, pr
 
 # Every NOISE_SHARE-th corner's light is evaluated again for a one-level bake's own
 # error estimate (``one_level_estimate``), or more of them so that at least
-# _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by: at every
-# 16th the patch-mean check's spread over seeds was about twice as wide).
+# _CHECKED_CORNERS are (fewer corners give a spread too wide to estimate by: with 128
+# of a 2000-corner room checked, its estimates over seeds spread about twice as wide).
 NOISE_SHARE = 16
 _CHECKED_CORNERS = 256
 # Of every _HIT_STRIDE rays of a point, one short hit has the near-contact rule run
