@@ -120,8 +120,8 @@ def bench_scene(context, scene, refs, cycles_samples=None, progress=print, only=
                      "phases": report["seconds"],
                      "estimated_error": {k: est.get(k) for k in
                                          ("total", "noise", "discretisation",
-                                          "estimate_seconds", "levels", "stopped",
-                                          "history")}})
+                                          "standard_error", "estimate_seconds", "levels",
+                                          "stopped", "history")}})
         progress(f"{scene}: add-on {name}: {seconds:.2f} s, {report['patches']} patches")
     if cycles_samples:
         cc.one_sided_emitters(materials)
@@ -185,7 +185,10 @@ def estimate_spread(context, scene, refs, seeds):
         replace(settings, seed=settings.seed + 997 * (k + 1)), emission_, objects)["total"]
         for k in range(seeds)]
     error, net = run[cc.HEADLINE], run.get(cc.HEADLINE.replace("err_", "err_net_", 1))
-    out = {"seeds": seeds, "error": error, "net": net, "estimates": totals}
+    # The bake's own standard error, beside the spread it stands for.
+    out = {"seeds": seeds, "error": error, "net": net, "estimates": totals,
+           "std": float(np.std(totals, ddof=1)) if seeds > 1 else None,
+           "standard_error": run["estimated_error"].get("standard_error")}
     for key, value in (("over_error", error), ("over_net", net)):
         ratio = np.array(totals) / value
         out[key] = {"min": float(ratio.min()), "mean": float(ratio.mean()),
@@ -252,7 +255,8 @@ def summary(result):
         cost = ("" if e.get("estimate_seconds") is None else
                 f", {e['estimate_seconds']:.2f} s")
         net = r.get("estimate_over_net")
-        return (f"{e['total']:.4f} ({parts}{cost}) | {r['estimate_over_measured']:.2f} | "
+        pm = "" if e.get("standard_error") is None else f" +/- {e['standard_error']:.4f}"
+        return (f"{e['total']:.4f}{pm} ({parts}{cost}) | {r['estimate_over_measured']:.2f} | "
                 + ("-" if net is None else f"{net:.2f}"))
 
     for r in result["cycles"]:
@@ -266,6 +270,8 @@ def summary(result):
                     f"{r['speedup']:.1f}x | {estimate(r)} |")
     if spread:
         rows.append(f"default bake's estimate over {spread['seeds']} seeds of its check: "
+                    f"std {spread['std'] or 0:.4f} (its own standard error "
+                    f"{spread['standard_error'] or 0:.4f}); "
                     + "; ".join(f"{name} {d['min']:.2f}-{d['max']:.2f} (mean {d['mean']:.2f}, "
                                 f"{d['outside_1_5x']} outside 1.5x)"
                                 for name, d in (("/ error", spread["over_error"]),

@@ -230,7 +230,9 @@ class RADIOSITY_PT_results(_Sidebar, bpy.types.Panel):
         est = report.get("estimated_error")
         if est and est.get("total") is not None:
             disc = est.get("discretisation")
-            col.label(text=f"Estimated error: {100 * est['total']:.1f}%  (noise "
+            pm = est.get("standard_error")
+            col.label(text=f"Estimated error: {100 * est['total']:.1f}%"
+                           + ("" if pm is None else f" +/- {100 * pm:.1f}%") + "  (noise "
                            f"{100 * est['noise']:.1f}%, patches "
                            + ("not estimated)" if disc is None else f"{100 * disc:.1f}%)"))
         for name, c in report.get("compare", {}).items():

@@ -800,16 +800,33 @@ def _estimate(patches, vl, settings, objects, checked, seconds, scales=None):
                if disc_sq is not None else
                "one level: the patches' error is not estimated (no patch light given)")
     with np.errstate(invalid="ignore", over="ignore"):
-        noise = np.sqrt(spread) * refine.squared_field_error(
-            np.sum((rho * (first - again)) ** 2, axis=1) / 2.0, rho * first, w)
+        noise_sq = np.sum((rho * (first - again)) ** 2, axis=1) / 2.0
+        noise = np.sqrt(spread) * refine.squared_field_error(noise_sq, rho * first, w)
         disc = None if disc_sq is None else refine.squared_field_error(disc_sq, rho * first, w)
         total = float(np.hypot(noise, disc or 0.0))
-    if not all(np.isfinite(x) for x in (noise, disc or 0.0, total, float(np.sum(first)))):
-        noise = disc = total = None  # too large for float64 sums
+        error = _standard_error(w * (spread * noise_sq + (0.0 if disc_sq is None else disc_sq)),
+                                rho * first, w, total)
+    if not all(np.isfinite(x) for x in (noise, disc or 0.0, total, error,
+                                        float(np.sum(first)))):
+        noise = disc = total = error = None  # too large for float64 sums
         stopped = "the corner light is too large to estimate its error"
-    return {"total": total, "noise": noise, "discretisation": disc, "target": None,
-            "levels": 1, "corners_checked": len(again), "stopped": stopped,
+    return {"total": total, "noise": noise, "discretisation": disc, "standard_error": error,
+            "target": None, "levels": 1, "corners_checked": len(again), "stopped": stopped,
             "estimate_seconds": seconds + time.perf_counter() - start}
+
+
+def _standard_error(terms, reference, weights, total):
+    """The standard error of ``total``, an estimate sqrt(sum terms / sum w |reference|^2)
+    from the checked corners' ``terms`` (each w times its squared change): the spread
+    of the sum over the corners checked, as if each were drawn anew (their rays, their
+    samples and which corners they are), carried to the root (d sqrt(x) = dx / 2
+    sqrt(x))."""
+    m = len(terms)
+    whole = float(np.sum(weights * np.einsum("ij,ij->i", reference, reference)))
+    if m < 2 or whole <= 0 or total <= 0:
+        return 0.0
+    spread_sum = np.sqrt(m / (m - 1) * float(np.sum((terms - terms.mean()) ** 2)))
+    return float(spread_sum / whole / (2.0 * total))
 
 
 # -- colours -----------------------------------------------------------------------
@@ -1168,9 +1185,13 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         check_seconds += (own or {}).get("estimate_seconds") or 0.0
         if own and (own["total"] is None or own["discretisation"] is None):
             own = None
-        met_own = bool(own) and own["total"] <= target
+        # Met only with the estimate's own uncertainty: it is a sampled sum over some
+        # of the corners, and below the target by less than its standard error it may
+        # as well be above.
+        met_own = bool(own) and own["total"] + (own.get("standard_error") or 0.0) <= target
         if own and (prev is None or met_own):
-            est = {**{k: own[k] for k in ("total", "noise", "discretisation")},
+            est = {**{k: own[k] for k in ("total", "noise", "discretisation",
+                                          "standard_error")},
                    "discretisation_from_change": disc}
             total = est["total"]
         records.append(level_record(level, stamp, patches.n, est,
@@ -1201,9 +1222,10 @@ def adaptive(patches, objects, light, settings, *, geometry=None, progress=None,
         next_seconds = cost(n_next)
         noisy = noise > 0.5 * target and noise >= (disc or 0.0)
         if met_own:
-            stopped = ("error target met on the first level (its noise and patch-mean check)"
-                       if prev is None else
-                       "error target met (the level's noise and patch-mean check)")
+            stopped = ("error target met on the first level (its noise and patch-mean "
+                       "check, with its standard error)" if prev is None else
+                       "error target met (the level's noise and patch-mean check, with its "
+                       "standard error)")
         elif met_change:
             stopped = "error target met"
         elif wanted == patches.n and not (noisy and boost < _MAX_BOOST):

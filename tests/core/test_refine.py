@@ -240,6 +240,24 @@ def test_gather_with_estimate_is_the_gather_then_the_estimate():
         k: v for k, v in est.items() if k != "estimate_seconds"}
 
 
+def test_the_estimates_standard_error_is_the_spread_of_its_sum_over_the_corners():
+    """``pipeline._standard_error`` of sqrt(sum of the corners' terms / the field's sum)
+    matches the spread of that root over the corners drawn anew (the terms
+    independent, skewed, some below zero as a product of two changes can be)."""
+    rng = np.random.default_rng(5)
+    m, draws = 400, 3000
+    reference, weights = np.ones((m, 3)), np.full(m, 1.0 / m)
+    whole = float(np.sum(weights * 3.0))
+    totals, errors = [], []
+    for _ in range(draws):
+        terms = weights * (rng.exponential(0.02, m) + rng.normal(0.0, 0.01, m))
+        total = float(np.sqrt(max(terms.sum(), 0.0) / whole))
+        totals.append(total)
+        errors.append(pipeline._standard_error(terms, reference, weights, total))
+    assert np.std(totals) == pytest.approx(np.mean(errors), rel=0.1)
+    assert pipeline._standard_error(np.zeros(1), reference[:1], weights[:1], 0.1) == 0.0
+
+
 def test_the_patch_mean_check_gathers_as_the_bake_does():
     """``pipeline._regather`` returns the bake's own gather (same rays, same near-contact
     rule) besides its estimate of what the patch means cost, which is finite, not all
