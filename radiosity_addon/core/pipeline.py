@@ -442,14 +442,15 @@ def _corner_triangles(patches, o, idx, x):
     return found
 
 
-def corner_mapping(patches, o, geometry):
+def corner_mapping(patches, o, geometry, frame=None):
     """``o.mapping`` with each corner's weights moved to patches of its own kind
-    (covered or open), so a lamp's covered top does not darken the ceiling's vertices."""
+    (covered or open), so a lamp's covered top does not darken the ceiling's vertices.
+    ``frame`` is ``o``'s ``CornerFrame`` if the caller has it (else it is built)."""
     loops, patch, weight = o.mapping
     cov = geometry.covered[o.first_patch:o.first_patch + o.patches]
     if not cov.any() or o.corner_points is None:
         return o.mapping
-    f = corner_frame(patches, o, geometry.caster)
+    f = frame if frame is not None else corner_frame(patches, o, geometry.caster)
     corner_cov = np.zeros(f.corners, dtype=bool)
     corner_cov[f.index] = probes.covered(
         patches, *probes.back_probes(patches, f.points, f.normals, geometry.caster)[1:])
@@ -862,6 +863,7 @@ def colours(patches, objects, geometry, system_, emission_, solution, vertex_lig
     # known per patch: none is replaced.
     scale = rho if radiosity else (rho > 0).astype(np.float64)
     corner_light = vertex_light.at_corners() if vertex_light is not None else None
+    frames = {} if vertex_light is None else {f.name: f for f in vertex_light.frames}
     if corner_light is None:
         values = full
     elif vertex_light.indirect is not None:
@@ -873,7 +875,7 @@ def colours(patches, objects, geometry, system_, emission_, solution, vertex_lig
         if not o.writable:
             continue
         sl = slice(o.first_patch, o.first_patch + o.patches)
-        mapping = corner_mapping(patches, o, geometry)
+        mapping = corner_mapping(patches, o, geometry, frames.get(o.name))
         extra = None
         if corner_light is not None and o.name in corner_light:
             Hc = corner_light[o.name]
@@ -1462,8 +1464,11 @@ class FrameCorners:
     def __init__(self, patches, objects, geometry, settings, progress=None):
         self.patches, self.geometry, self.settings = patches, geometry, settings
         self.objects = [o for o in objects if o.writable]
-        self.mappings = {o.name: corner_mapping(patches, o, geometry) for o in self.objects}
         self.vertex_light = vertex_direct(patches, self.objects, geometry, Light(), settings)
+        frames = ({} if self.vertex_light is None else
+                  {f.name: f for f in self.vertex_light.frames})
+        self.mappings = {o.name: corner_mapping(patches, o, geometry, frames.get(o.name))
+                         for o in self.objects}
         self.gather = self.contact = None
         self._lit = None  # the corners made ready for one shadow ray each
         self._scales = {}  # (object, output, corners) -> the corners' mean reflectivity
