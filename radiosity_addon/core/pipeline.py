@@ -442,6 +442,11 @@ def _corner_triangles(patches, o, idx, x):
     return found
 
 
+def _frames_by_name(vertex_light):
+    """{object name: its ``CornerFrame``} of ``vertex_light`` ({} without one)."""
+    return {} if vertex_light is None else {f.name: f for f in vertex_light.frames}
+
+
 def corner_mapping(patches, o, geometry, frame=None):
     """``o.mapping`` with each corner's weights moved to patches of its own kind
     (covered or open), so a lamp's covered top does not darken the ceiling's vertices.
@@ -863,7 +868,7 @@ def colours(patches, objects, geometry, system_, emission_, solution, vertex_lig
     # known per patch: none is replaced.
     scale = rho if radiosity else (rho > 0).astype(np.float64)
     corner_light = vertex_light.at_corners() if vertex_light is not None else None
-    frames = {} if vertex_light is None else {f.name: f for f in vertex_light.frames}
+    frames = _frames_by_name(vertex_light)
     if corner_light is None:
         values = full
     elif vertex_light.indirect is not None:
@@ -917,7 +922,7 @@ class Refined:
 def off_seams(colour_list, vertex_light):
     """(corners,) 1 where a corner of ``written_corners(colour_list)`` lies off the
     concave seams of ``vertex_light``'s frames, 0 on them (all 1 without frames)."""
-    frames = {f.name: f for f in vertex_light.frames} if vertex_light is not None else {}
+    frames = _frames_by_name(vertex_light)
     out = []
     for c in colour_list:
         loops, _, _ = c.mapping
@@ -1465,8 +1470,7 @@ class FrameCorners:
         self.patches, self.geometry, self.settings = patches, geometry, settings
         self.objects = [o for o in objects if o.writable]
         self.vertex_light = vertex_direct(patches, self.objects, geometry, Light(), settings)
-        frames = ({} if self.vertex_light is None else
-                  {f.name: f for f in self.vertex_light.frames})
+        frames = _frames_by_name(self.vertex_light)
         self.mappings = {o.name: corner_mapping(patches, o, geometry, frames.get(o.name))
                          for o in self.objects}
         self.gather = self.contact = None
